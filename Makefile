@@ -1,0 +1,20 @@
+# `make demo` and `make test` set the environment up themselves (scripts/setup.sh).
+SHELL := /bin/bash
+PYTEST_ARGS ?=
+
+.PHONY: setup demo test bench clean
+
+setup:
+	@./scripts/setup.sh
+
+demo: setup
+	@source scripts/env.sh && .venv/bin/dexgys hands gallery --out out/gallery
+
+test: setup
+	@source scripts/env.sh && .venv/bin/python -m pytest $(PYTEST_ARGS)
+
+bench: setup
+	@source scripts/env.sh && for b in benchmarks/bench_*.py; do echo "== $$b"; .venv/bin/python $$b; done
+
+clean:
+	rm -rf out .pytest_cache

@@ -1,0 +1,1 @@
+"""Builders that turn upstream hand descriptions into one MuJoCo spec per hand."""

@@ -1,0 +1,28 @@
+"""Test-wide settings: the asset mirror beside the checkout, and a deterministic torch."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+_MIRROR = Path(__file__).resolve().parents[1].parent / "shared" / "assets"
+if "DEXGYS_ASSET_DIR" not in os.environ and (_MIRROR / "hands").is_dir():
+    os.environ["DEXGYS_ASSET_DIR"] = str(_MIRROR)
+# Tests never reach the network: a missing asset must fail loudly, not try a download.
+os.environ.setdefault("DEXGYS_OFFLINE", "1")
+
+import dexgys  # noqa: E402,F401  (chooses the GL backend before mujoco loads)
+
+torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+
+
+@pytest.fixture
+def mirror() -> Path:
+    """The asset mirror folder (shared/assets)."""
+    path = Path(os.environ["DEXGYS_ASSET_DIR"])
+    if not (path / "hands").is_dir():
+        pytest.fail(f"asset mirror not found at {path}; set DEXGYS_ASSET_DIR")
+    return path

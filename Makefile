@@ -2,7 +2,10 @@
 SHELL := /bin/bash
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test bench clean
+# CI sizes for the slow end-to-end tests (smaller than the acceptance sweeps; raise them locally).
+export DEXGYS_OBJECT_SEEDS ?= 8
+
+.PHONY: setup demo test test-fast bench clean
 
 setup:
 	@./scripts/setup.sh
@@ -11,6 +14,9 @@ demo: setup
 	@source scripts/env.sh && .venv/bin/dexgys hands gallery --out out/gallery
 
 test: setup
+	@source scripts/env.sh && DEXGYS_RUN_SLOW=1 .venv/bin/python -m pytest $(PYTEST_ARGS)
+
+test-fast: setup
 	@source scripts/env.sh && .venv/bin/python -m pytest $(PYTEST_ARGS)
 
 bench: setup

@@ -26,3 +26,13 @@ def mirror() -> Path:
     if not (path / "hands").is_dir():
         pytest.fail(f"asset mirror not found at {path}; set DEXGYS_ASSET_DIR")
     return path
+
+
+def pytest_collection_modifyitems(config, items):
+    """Slow end-to-end tests run only when asked for: `-m slow`, or DEXGYS_RUN_SLOW=1 (as `make test` does)."""
+    if "slow" in (config.getoption("-m") or "") or os.environ.get("DEXGYS_RUN_SLOW") == "1":
+        return
+    skip = pytest.mark.skip(reason="slow: run with -m slow or DEXGYS_RUN_SLOW=1")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

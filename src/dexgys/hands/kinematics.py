@@ -35,8 +35,8 @@ class KinematicTree(torch.nn.Module):
             col[name_to_jid[name]] = c
         max_j = int(model.body_jntnum[1:].max()) if nb else 0
         njs = max(max_j, 1)
-        # slot[b, k] = column of q of the k-th joint of link b, or -1 where the link has fewer joints.
-        slot = np.full((nb, njs), -1, dtype=np.int64)
+        # slot[b, k] = column of q of the k-th joint of link b, or J (a zero column) where it has fewer joints.
+        slot = np.full((nb, njs), model.njnt, dtype=np.int64)
         off_rot = np.zeros((nb, 3, 3))
         for b in range(nb):
             mujoco.mju_quat2Mat(off_rot[b].reshape(9), model.body_quat[b + 1])
@@ -64,27 +64,35 @@ class KinematicTree(torch.nn.Module):
         pos_in_level = np.empty(nb, dtype=np.int64)
         for lv in levels:
             pos_in_level[lv] = np.arange(len(lv))
+        # Constants are stored in level order, so that each level is a contiguous slice.
         self.n_links = nb
         self.max_joints_per_body = max_j
         self.has_anchor = bool(np.abs(anchor).max() > 0)
-        self.register_buffer("off_pos", torch.tensor(model.body_pos[1:], dtype=torch.float64))
-        self.register_buffer("off_rot", torch.tensor(off_rot))
-        self.register_buffer("rot_b", torch.tensor(np.einsum("bij,bjk->bik", off_rot, k1[0])))
-        self.register_buffer("rot_c", torch.tensor(np.einsum("bij,bjk->bik", off_rot, k2[0])))
-        self.register_buffer("k1", torch.tensor(k1))
-        self.register_buffer("k2", torch.tensor(k2))
-        self.register_buffer("anchor", torch.tensor(anchor))
-        self.register_buffer("slot", torch.tensor(slot, dtype=torch.long))
+        o = order
+        self.register_buffer("off_pos", torch.tensor(model.body_pos[1:][o], dtype=torch.float64))
+        self.register_buffer("off_rot", torch.tensor(off_rot[o]))
+        self.register_buffer("rot_b", torch.tensor(np.einsum("bij,bjk->bik", off_rot, k1[0])[o]))
+        self.register_buffer("rot_c", torch.tensor(np.einsum("bij,bjk->bik", off_rot, k2[0])[o]))
+        self.register_buffer("k1", torch.tensor(k1[:, o]))
+        self.register_buffer("k2", torch.tensor(k2[:, o]))
+        self.register_buffer("anchor", torch.tensor(anchor[:, o]))
+        self.register_buffer("slot", torch.tensor(slot[o], dtype=torch.long))
         self.register_buffer("inverse", torch.tensor(inverse, dtype=torch.long))
-        self._levels = [torch.tensor(lv, dtype=torch.long) for lv in levels]
-        self._level_parent = [torch.tensor(pos_in_level[parent[lv]], dtype=torch.long) for lv in levels[1:]]
+        bounds = np.cumsum([0] + [len(lv) for lv in levels])
+        self._slices = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        # Parent of each body of level d, as an index into level d-1 (None where all share one parent).
+        parents = []
+        for lv in levels[1:]:
+            par = pos_in_level[parent[lv]]
+            parents.append(None if np.all(par == par[0]) else torch.tensor(par, dtype=torch.long))
+        self._shared_parent = [int(pos_in_level[parent[lv]][0]) for lv in levels[1:]]
+        self._level_parent = parents
         self._cast: dict[tuple[torch.dtype, torch.device], dict[str, Tensor]] = {}
 
     def _apply(self, fn, recurse=True):  # keep the plain index lists on the module's device
         super()._apply(fn, recurse)
         dev = self.off_pos.device
-        self._levels = [t.to(dev) for t in self._levels]
-        self._level_parent = [t.to(dev) for t in self._level_parent]
+        self._level_parent = [None if t is None else t.to(dev) for t in self._level_parent]
         self._cast = {}
         return self
 
@@ -96,10 +104,10 @@ class KinematicTree(torch.nn.Module):
         return self._cast[key]
 
     def local_transforms(self, q: Tensor) -> tuple[Tensor, Tensor]:
-        """Each link's transform relative to its parent: (R [B, L, 3, 3], t [B, L, 3])."""
+        """Each link's transform relative to its parent, in level order: (R [B, L, 3, 3], t [B, L, 3])."""
         c = self._consts(q.dtype)
-        pad = torch.cat([q, torch.zeros_like(q[:, :1])], dim=1)  # column -1 -> angle 0 (identity)
-        ang = pad[:, self.slot]  # [B, L, S]
+        pad = torch.cat([q, torch.zeros_like(q[:, :1])], dim=1)  # column J -> angle 0 (identity)
+        ang = pad.index_select(1, self.slot.reshape(-1)).reshape(q.shape[0], *self.slot.shape)  # [B, L, S]
         s, vc = torch.sin(ang), 1.0 - torch.cos(ang)
         r = c["off_rot"] + s[:, :, 0, None, None] * c["rot_b"] + vc[:, :, 0, None, None] * c["rot_c"]
         t = c["off_pos"].expand(q.shape[0], -1, -1)
@@ -121,13 +129,17 @@ class KinematicTree(torch.nn.Module):
         r = (root_rot @ lr[:, 0])[:, None]
         t = (root_pos + (root_rot @ lt[:, 0, :, None]).squeeze(-1))[:, None]
         rs, ts = [r], [t]
-        for lv, par in zip(self._levels[1:], self._level_parent):
-            pr, pt = r[:, par], t[:, par]  # parents all sit in the previous level
-            r = pr @ lr[:, lv]
-            t = pt + (pr @ lt[:, lv, :, None]).squeeze(-1)
+        for (a, b), par, shared in zip(self._slices[1:], self._level_parent, self._shared_parent):
+            # Parents all sit in the previous level; a level with one common parent needs no gather.
+            if par is None:
+                pr, pt = r[:, shared : shared + 1], t[:, shared : shared + 1]
+            else:
+                pr, pt = r.index_select(1, par), t.index_select(1, par)
+            r = pr @ lr[:, a:b]
+            t = pt + (pr @ lt[:, a:b, :, None]).squeeze(-1)
             rs.append(r)
             ts.append(t)
-        return torch.cat(ts, dim=1)[:, self.inverse], torch.cat(rs, dim=1)[:, self.inverse]
+        return torch.cat(ts, dim=1).index_select(1, self.inverse), torch.cat(rs, dim=1).index_select(1, self.inverse)
 
 
 def split_pose(pose: Tensor, dof: int) -> tuple[Tensor, Tensor, Tensor]:

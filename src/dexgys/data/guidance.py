@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-INTENTS = {"0001": "use", "0002": "hold", "0003": "lift up", "0004": "hand over"}
+from dexgys.data.records import ACTIONS as INTENTS
 INTENT_IDS = {v: k for k, v in INTENTS.items()} | {"lift": "0003", "handover": "0004", "hand_over": "0004"}
 
 # Synonyms a sentence may use for each finger; the first is the default.

@@ -11,7 +11,11 @@ def _known_errors() -> tuple[type[BaseException], ...]:
     from dexgys.hands.config import HandConfigError
     from dexgys.viz.render import RenderError
 
-    known: list[type[BaseException]] = [AssetError, HandBuildError, HandConfigError, RenderError]
+    from dexgys.data.guidance import GuidanceError
+    from dexgys.data.records import RecordError
+
+    known: list[type[BaseException]] = [AssetError, GuidanceError, HandBuildError, HandConfigError, RecordError,
+                                        RenderError]
     try:
         from dexgys.objects import ObjectError  # type: ignore[attr-defined]
 

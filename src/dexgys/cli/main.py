@@ -6,6 +6,7 @@ import sys
 
 import click
 
+from dexgys.cli.data import data
 from dexgys.cli.errors import run_guarded
 from dexgys.cli.hands import hands
 
@@ -17,6 +18,7 @@ def cli() -> None:
 
 
 cli.add_command(hands)
+cli.add_command(data)
 
 try:  # the objects commands live with the objects package
     from dexgys.cli.objects import objects

@@ -1,0 +1,61 @@
+"""Convex decomposition for simulation (CoACD), cached on disk per mesh and settings."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .io import atomic_write_bytes
+
+DEFAULTS = {"threshold": 0.05, "max_convex_hull": 24, "preprocess_mode": "off", "resolution": 2000,
+            "mcts_iterations": 100, "mcts_nodes": 20, "mcts_max_depth": 3, "seed": 0}
+
+
+def default_cache_dir() -> Path:
+    """Per-user cache folder for decompositions."""
+    import platformdirs
+    return Path(platformdirs.user_cache_dir("dexgys")) / "coacd"
+
+
+def mesh_key(mesh: trimesh.Trimesh, settings: dict) -> str:
+    """Content hash of the mesh geometry and the CoACD settings."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    h.update(json.dumps(settings, sort_keys=True).encode())
+    return h.hexdigest()[:32]
+
+
+def convex_decomposition(mesh: trimesh.Trimesh, cache_dir: str | Path | None = None,
+                         **settings: float | int | str) -> list[trimesh.Trimesh]:
+    """Approximate convex decomposition (keeps holes such as a mug's handle), cached by content."""
+    import coacd
+
+    cfg = {**DEFAULTS, **settings}
+    unknown = set(cfg) - set(DEFAULTS)
+    if unknown:
+        raise TypeError(f"unknown CoACD settings: {sorted(unknown)}")
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    path = cache / f"{mesh_key(mesh, cfg)}.npz"
+    if path.exists():
+        with np.load(path) as z:
+            n = int(z["count"])
+            return [trimesh.Trimesh(z[f"v{i}"], z[f"f{i}"], process=False) for i in range(n)]
+    coacd.set_log_level("error")
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64),
+                                       np.asarray(mesh.faces, dtype=np.int64)), **cfg)
+    hulls = [trimesh.Trimesh(np.asarray(v), np.asarray(f), process=False) for v, f in parts]
+    # Order pieces deterministically (CoACD's output order is an implementation detail).
+    hulls.sort(key=lambda m: tuple(np.round(m.centroid, 6)))
+    buf = io.BytesIO()
+    arrays = {"count": np.array(len(hulls))}
+    for i, m in enumerate(hulls):
+        arrays[f"v{i}"], arrays[f"f{i}"] = np.asarray(m.vertices), np.asarray(m.faces)
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+    return hulls

@@ -1,0 +1,7 @@
+"""Error type for everything that goes wrong with object input."""
+
+from __future__ import annotations
+
+
+class ObjectError(ValueError):
+    """Bad object input: names the file, field or value that is wrong."""

@@ -52,3 +52,11 @@ def test_contact_anchors_on_palmar_side():
         # Anchors sit on the surface, on the side the palm faces.
         d = hand.signed_distance(a[None], pose)[0]
         assert d.abs().max() < 2e-3, name
+
+
+def test_fingertips_lie_on_the_collision_surface():
+    for name in ("shadow", "allegro", "leap", "human"):
+        hand = load_hand(name, dtype=torch.float64)
+        pose = hand.open_pose()
+        d = hand.signed_distance(hand.fingertips(pose), pose)
+        assert d.abs().max() < 3e-3, (name, d)

@@ -10,7 +10,7 @@ import click
 
 @click.group()
 def data() -> None:
-    """DexGYSNet-format datasets: statistics (and, later, building)."""
+    """DexGYSNet-format datasets: build them, summarise them."""
 
 
 @data.command("stats")
@@ -26,3 +26,51 @@ def stats(root: Path, out: Path | None, as_json: bool) -> None:
     click.echo(json.dumps(s, indent=2) if as_json else format_stats(s))
     fig = plot_stats(s, out or root / "stats.png")
     click.echo(f"wrote {fig}")
+
+
+def _parse_shard(value: str) -> tuple[int, int]:
+    try:
+        i, n = (int(x) for x in value.split("/"))
+    except ValueError:
+        raise click.BadParameter(f"expected i/n (e.g. 0/4), got {value!r}") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise click.BadParameter(f"shard {value!r}: need 0 <= i < n")
+    return i, n
+
+
+@data.command("build")
+@click.option("--hand", type=click.Choice(["shadow", "allegro", "leap"]), default="shadow", show_default=True)
+@click.option("--preset", type=click.Choice(["tiny", "small", "default", "large"]), default="small", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--shard", default="0/1", show_default=True, help="do the i-th of n shares of the objects")
+@click.option("--guidance", type=click.Choice(["offline", "llm"]), default="offline", show_default=True)
+@click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
+@click.option("--protocol", type=click.Choice(["fc", "gravity6"]), default="fc", show_default=True)
+def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: str, categories: str | None,
+          protocol: str) -> None:
+    """Build a DexGYSNet-format dataset: objects, human grasps, HOIR, quality filter, guidance."""
+    from tqdm import tqdm
+
+    from dexgys.data.builder import BuildConfig, DatasetBuilder
+
+    cfg = BuildConfig(out=out, hand=hand, preset=preset, seed=seed, shard=_parse_shard(shard), guidance=guidance,
+                      categories=categories.split(",") if categories else None, protocol=protocol)
+    bars: dict[str, tqdm] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        if stage not in bars:
+            bars[stage] = tqdm(total=total, desc=stage, unit="obj")
+        bars[stage].n = done
+        bars[stage].refresh()
+        if done == total:
+            bars[stage].close()
+
+    summary = DatasetBuilder(cfg, progress).run()
+    if summary is None:
+        click.echo(f"shard {shard} done; other shards still have objects to do (rerun any shard to assemble)")
+        return
+    c = summary["counts"]
+    click.echo(f"objects {c['objects']} -> human grasps {c['human']} -> robot grasps {c['robot']} -> "
+               f"passed quality {c['passed_quality']} -> with guidance {c['described']}")
+    click.echo(f"wrote {out / 'train.json'} ({summary['train']}) and {out / 'test.json'} ({summary['test']})")

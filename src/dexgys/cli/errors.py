@@ -7,22 +7,21 @@ import click
 
 def _known_errors() -> tuple[type[BaseException], ...]:
     from dexgys.assets import AssetError
-    from dexgys.hands.builders.common import HandBuildError
-    from dexgys.hands.config import HandConfigError
-    from dexgys.viz.render import RenderError
-
+    from dexgys.data.builder import BuildError
     from dexgys.data.guidance import GuidanceError
     from dexgys.data.records import RecordError
+    from dexgys.hands.builders.common import HandBuildError
+    from dexgys.hands.config import HandConfigError
+    from dexgys.objects import ObjectError
+    from dexgys.sim.config import SimConfigError
+    from dexgys.sim.scene import SceneError
+    from dexgys.synthesis.hoir import MappingError
+    from dexgys.synthesis.intents import IntentError
+    from dexgys.synthesis.records import RecordError as HumanRecordError
+    from dexgys.viz.render import RenderError
 
-    known: list[type[BaseException]] = [AssetError, GuidanceError, HandBuildError, HandConfigError, RecordError,
-                                        RenderError]
-    try:
-        from dexgys.objects import ObjectError  # type: ignore[attr-defined]
-
-        known.append(ObjectError)
-    except ImportError:
-        pass
-    return tuple(known)
+    return (AssetError, BuildError, GuidanceError, HandBuildError, HandConfigError, HumanRecordError, IntentError,
+            MappingError, ObjectError, RecordError, RenderError, SceneError, SimConfigError)
 
 
 def run_guarded(group: click.Group, argv: list[str]) -> int:

@@ -8,7 +8,10 @@ import click
 
 from dexgys.cli.data import data
 from dexgys.cli.errors import run_guarded
+from dexgys.cli.evaluate import evaluate_grasps
 from dexgys.cli.hands import hands
+from dexgys.cli.objects import objects
+from dexgys.cli.synth import retarget, synth
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -17,18 +20,8 @@ def cli() -> None:
     """Language-guided dexterous grasping (Grasp as You Say)."""
 
 
-cli.add_command(hands)
-cli.add_command(data)
-
-try:  # the objects commands live with the objects package
-    from dexgys.cli.objects import objects
-
-    cli.add_command(objects)
-except ImportError:  # pragma: no cover - only while that package is absent
-    pass
-
-# The group is also importable as `main` for registering further command groups.
-main_group = cli
+for command in (hands, objects, synth, retarget, evaluate_grasps, data):
+    cli.add_command(command)
 
 
 def main(argv: list[str] | None = None) -> int:

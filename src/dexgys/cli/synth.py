@@ -1,0 +1,125 @@
+"""``dexgys synth human`` (human grasps with intent) and ``dexgys retarget`` (HOIR onto robot hands)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+@click.group("synth")
+def synth() -> None:
+    """Synthesise grasps."""
+
+
+def _ids(objects_dir: Path, categories: str | None, limit: int | None) -> list[tuple[str, str]]:
+    from dexgys.objects.loaders import _read_meta
+
+    meta = _read_meta(objects_dir)
+    out = []
+    for oid in sorted(meta):
+        rec = meta[oid][0]
+        cat = rec.get("category") or rec.get("cate_id") or ""
+        if categories and cat not in categories.split(","):
+            continue
+        out.append((oid, cat))
+    return out[:limit] if limit else out
+
+
+@synth.command("human")
+@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              required=True, help="OakInk-style object folder (e.g. from `dexgys objects make`).")
+@click.option("--grasps-per-object", type=click.IntRange(min=1), default=8, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--categories", default=None, help="Comma-separated categories to keep (default: all).")
+@click.option("--limit-objects", type=click.IntRange(min=1), default=None, help="Only the first N objects.")
+@click.option("--candidates", type=click.IntRange(min=1), default=None, help="Poses optimised per variant batch.")
+@click.option("--iterations", type=click.IntRange(min=1), default=None)
+@click.option("--intents", "intents_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=None, help="A custom intent library TOML (default: the packaged one).")
+def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categories: str | None,
+          limit_objects: int | None, candidates: int | None, iterations: int | None,
+          intents_file: Path | None) -> None:
+    """Synthesise human grasps with intent for every object of a folder (resumable: done objects are kept)."""
+    from tqdm import tqdm
+
+    from dexgys.objects import load_object
+    from dexgys.synthesis.human import HumanGraspSynthesizer, SynthesisConfig
+    from dexgys.synthesis.intents import IntentError, load_intents, variants_for
+    from dexgys.synthesis.records import write_json_atomic
+
+    cfg = SynthesisConfig()
+    if candidates:
+        cfg.candidates = candidates
+    if iterations:
+        cfg.iterations = iterations
+    settings = {"grasps_per_object": grasps_per_object, "seed": seed, "candidates": cfg.candidates,
+                "iterations": cfg.iterations, "intents": str(intents_file) if intents_file else None}
+    doc = {"format": "dexgys-human-grasps/1", "settings": settings, "done": [], "grasps": []}
+    if out.exists():
+        try:
+            old = json.loads(out.read_text())
+        except json.JSONDecodeError as exc:
+            raise click.ClickException(f"{out}: exists but is not valid JSON ({exc}); remove it") from exc
+        if isinstance(old, dict) and old.get("settings") == settings:
+            doc = old
+        else:
+            raise click.ClickException(f"{out}: exists with other settings; remove it or choose another --out")
+    try:
+        library = load_intents(intents_file)
+    except IntentError as exc:
+        raise click.ClickException(str(exc)) from exc
+    synth_ = HumanGraspSynthesizer(cfg)
+    todo = [(o, c) for o, c in _ids(objects_dir, categories, limit_objects) if o not in set(doc["done"])]
+    bar = tqdm(todo, desc="objects", unit="obj")
+    for oid, cat in bar:
+        obj = load_object(oid, root=objects_dir, category=cat or None)
+        try:
+            vs = variants_for(obj.category, library=library, parts=list(obj.part_names))
+        except IntentError:
+            vs = []
+        grasps = synth_.synthesize_object(obj, grasps_per_object, seed=seed, variants=vs) if vs else []
+        doc["grasps"].extend(g.to_record() for g in grasps)
+        doc["done"].append(oid)
+        write_json_atomic(out, doc)
+        bar.set_postfix(grasps=len(doc["grasps"]))
+    click.echo(f"wrote {len(doc['grasps'])} human grasps on {len(doc['done'])} objects to {out}")
+
+
+@click.command("retarget")
+@click.argument("human_file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--hand", type=click.Choice(["shadow", "allegro", "leap"]), required=True)
+@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              default=None, help="Object folder the human grasps refer to (default: procedural ids).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the object samples the losses use.")
+@click.option("--batch-size", type=click.IntRange(min=1), default=None)
+@click.option("--mapping", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="A custom joint-mapping TOML (default: dexgys/synthesis/configs/<hand>.toml).")
+def retarget(human_file: Path, hand: str, objects_dir: Path | None, out: Path, seed: int,
+             batch_size: int | None, mapping: Path | None) -> None:
+    """Retarget human grasps (HOIR, 3 steps) onto a robot hand; write DexGYSNet-format records."""
+    from tqdm import tqdm
+
+    from dexgys.synthesis.hoir import HOIR, JointMapping, MappingError
+    from dexgys.synthesis.pipeline import ObjectStore, finger_contacts, retarget_batch
+    from dexgys.synthesis.records import RecordError, load_human_records, robot_record, write_json_atomic
+
+    try:
+        batch = load_human_records(human_file)
+        hoir = HOIR(hand, mapping=JointMapping.load(mapping) if mapping else None)
+    except (RecordError, MappingError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    if batch_size:
+        hoir.cfg.batch_size = batch_size
+    store = ObjectStore(objects_dir)
+    with tqdm(total=len(batch.records), desc=f"HOIR {hand}", unit="grasp") as bar:
+        poses = retarget_batch(hoir, batch, store, seed=seed, progress=bar.update)
+    ids = [r["obj_id"] for r in batch.records]
+    contacts = finger_contacts(hoir, poses, ids, store)
+    recs = [robot_record(r, hand, poses[i].tolist(), contacts[i], i) for i, r in enumerate(batch.records)]
+    write_json_atomic(out, recs)
+    click.echo(f"wrote {len(recs)} {hand} grasps to {out}")

@@ -1,0 +1,254 @@
+"""The DexGYSNet-format dataset builder: objects -> human grasps -> HOIR -> quality filter -> guidance -> files.
+
+Every stage works per object and writes one file per object under `<out>/.work/<stage>/` atomically, so a
+killed build resumes where it stopped with nothing lost or doubled, and `--shard i/n` splits the objects over
+processes or machines. Every random step is seeded from (seed, object, stage), so results do not depend on
+the order objects are processed in, on sharding, or on interruptions. The final files are assembled once
+every object has passed every stage.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dexgys.data.contacts import contact_info
+from dexgys.data.dataset import EXTRAS_FILE, record_key
+from dexgys.data.guidance import brief_instruction, offline_guidance, record_seed
+from dexgys.data.records import Record, atomic_write_json
+
+MAX_PENETRATION = 0.005  # m: the quality filter's bound (with simulated success)
+STAGES = ("human", "robot", "sim")
+
+
+class BuildError(RuntimeError):
+    """The dataset could not be built (bad arguments, inconsistent work folder)."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Sizes of a build."""
+
+    categories: int
+    objects_per_category: int
+    grasps_per_object: int
+
+
+PRESETS = {
+    "tiny": Preset(2, 2, 2),        # tests
+    "small": Preset(12, 8, 6),
+    "default": Preset(18, 40, 12),
+    "large": Preset(18, 120, 16),
+}
+
+
+@dataclass
+class BuildConfig:
+    """What to build and where."""
+
+    out: Path
+    hand: str = "shadow"
+    preset: str = "small"
+    seed: int = 0
+    protocol: str = "fc"
+    test_fraction: float = 0.2
+    guidance: str = "offline"          # or "llm"
+    categories: list[str] | None = None
+    workers: int = 1
+    shard: tuple[int, int] = (0, 1)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def sizes(self) -> Preset:
+        """The preset's sizes."""
+        if self.preset not in PRESETS:
+            raise BuildError(f"unknown preset {self.preset!r}; choose from {sorted(PRESETS)}")
+        return PRESETS[self.preset]
+
+
+def plan_objects(cfg: BuildConfig) -> list[tuple[str, int]]:
+    """(category, seed) of every object of the build, in a fixed order."""
+    from dexgys.objects import categories
+
+    sizes = cfg.sizes()
+    cats = cfg.categories or categories()[: sizes.categories]
+    unknown = [c for c in cats if c not in categories()]
+    if unknown:
+        raise BuildError(f"unknown categories {unknown}; known: {categories()}")
+    return [(c, cfg.seed * 10_000 + k) for c in cats for k in range(sizes.objects_per_category)]
+
+
+def _work(cfg: BuildConfig, stage: str, obj_id: str) -> Path:
+    return cfg.out / ".work" / f"{cfg.hand}-{cfg.preset}-{cfg.seed}" / stage / f"{obj_id}.json"
+
+
+def _read(path: Path) -> Any:
+    return json.loads(path.read_text())
+
+
+class DatasetBuilder:
+    """Runs the pipeline for one BuildConfig; `run()` does this shard's share and assembles when complete."""
+
+    def __init__(self, cfg: BuildConfig, progress: Callable[[str, int, int], None] | None = None) -> None:
+        self.cfg = cfg
+        self.progress = progress or (lambda stage, done, total: None)
+        self.objects_dir = cfg.out / "objects"
+        self._human = None
+        self._hoir = None
+
+    # ----- stage helpers ------------------------------------------------------------------------------------
+    def _objects(self) -> list:
+        from dexgys.objects import make_object
+        from dexgys.objects.io import write_dataset
+
+        objs = [make_object(c, s) for c, s in plan_objects(self.cfg)]
+        meta = self.objects_dir / "metaV2" / "object_id.json"
+        have = set(json.loads(meta.read_text())) if meta.is_file() else set()
+        missing = [o for o in objs if o.obj_id not in have]
+        if missing:
+            write_dataset(missing, self.objects_dir)
+        return objs
+
+    def _mine(self, objs: list) -> list:
+        i, n = self.cfg.shard
+        return [o for k, o in enumerate(objs) if k % n == i]
+
+    def _stage_human(self, obj) -> None:
+        from dexgys.synthesis.human import HumanGraspSynthesizer
+
+        path = _work(self.cfg, "human", obj.obj_id)
+        if path.is_file():
+            return
+        if self._human is None:
+            self._human = HumanGraspSynthesizer()
+        seed = record_seed(self.cfg.seed, obj.obj_id, "human") % (2**31)
+        grasps = self._human.synthesize_object(obj, self.cfg.sizes().grasps_per_object, seed=seed)
+        atomic_write_json(path, [g.to_record() for g in grasps])
+
+    def _stage_robot(self, obj) -> None:
+        from dexgys.synthesis.hoir import HOIR
+
+        path = _work(self.cfg, "robot", obj.obj_id)
+        if path.is_file():
+            return
+        human = _read(_work(self.cfg, "human", obj.obj_id))
+        if not human:
+            atomic_write_json(path, [])
+            return
+        if self._hoir is None:
+            self._hoir = HOIR(self.cfg.hand)
+        torch.manual_seed(record_seed(self.cfg.seed, obj.obj_id, "robot") % (2**31))
+        pose = torch.tensor([h["pose"] for h in human], dtype=torch.float32)
+        kps = torch.tensor([h["keypoints"] for h in human], dtype=torch.float32)
+        n = self._hoir.cfg.object_points
+        pts, _, _ = obj.sample_points(n, record_seed(self.cfg.seed, obj.obj_id, "cloud") % (2**31))
+        cloud = torch.as_tensor(np.asarray(pts), dtype=torch.float32)[None].expand(len(human), -1, -1)
+        robot = self._hoir.retarget_batched(pose, kps, cloud)
+        atomic_write_json(path, [[round(float(v), 7) for v in r] for r in robot.tolist()])
+
+    def _stage_sim(self, obj) -> None:
+        from dexgys.sim.runner import GraspTask, evaluate_tasks
+
+        path = _work(self.cfg, "sim", obj.obj_id)
+        if path.is_file():
+            return
+        robot = _read(_work(self.cfg, "robot", obj.obj_id))
+        tasks = [GraspTask(i, obj.obj_id, p) for i, p in enumerate(robot)]
+        rows = evaluate_tasks(self.cfg.hand, tasks, {obj.obj_id: obj}, protocol=self.cfg.protocol, workers=1) if tasks else []
+        keep = ("success", "q1", "max_penetration", "failure_reason")
+        atomic_write_json(path, [{k: r.get(k) for k in keep} for r in rows])
+
+    # ----- assembly -----------------------------------------------------------------------------------------
+    def _split(self, objs: list) -> dict[str, str]:
+        """obj_id -> 'train'/'test': 80/20 by object instance within each category, seeded."""
+        out: dict[str, str] = {}
+        by_cat: dict[str, list[str]] = {}
+        for o in objs:
+            by_cat.setdefault(o.category, []).append(o.obj_id)
+        for cat, ids in by_cat.items():
+            order = sorted(ids, key=lambda i: record_seed(self.cfg.seed, "split", i))
+            n_test = int(round(len(ids) * self.cfg.test_fraction))
+            if len(ids) >= 2:
+                n_test = min(max(n_test, 1), len(ids) - 1)
+            for k, oid in enumerate(order):
+                out[oid] = "test" if k < n_test else "train"
+        return out
+
+    def _guidance_fn(self):
+        if self.cfg.guidance == "offline":
+            return None
+        if self.cfg.guidance == "llm":
+            from dexgys.data.llm import LLMClient
+
+            return LLMClient.from_env()
+        raise BuildError(f"guidance must be 'offline' or 'llm', got {self.cfg.guidance!r}")
+
+    def assemble(self, objs: list) -> dict[str, Any]:
+        """Quality filter, contact information, guidance, split; writes train/test JSON and extras."""
+        from dexgys.data.words import contact_description
+        from dexgys.hands import load_hand
+
+        hand = load_hand(self.cfg.hand)
+        llm = self._guidance_fn()
+        split = self._split(objs)
+        files: dict[str, list[dict]] = {"train": [], "test": []}
+        extras: dict[str, dict[str, dict]] = {"train": {}, "test": {}}
+        counts = {"objects": len(objs), "human": 0, "robot": 0, "passed_quality": 0, "described": 0}
+        for obj in objs:
+            human = _read(_work(self.cfg, "human", obj.obj_id))
+            robot = _read(_work(self.cfg, "robot", obj.obj_id))
+            sim = _read(_work(self.cfg, "sim", obj.obj_id))
+            counts["human"] += len(human)
+            counts["robot"] += len(robot)
+            keep = [i for i, s in enumerate(sim)
+                    if s["success"] and s["max_penetration"] is not None and s["max_penetration"] <= MAX_PENETRATION]
+            counts["passed_quality"] += len(keep)
+            if not keep:
+                continue
+            poses = torch.tensor([robot[i] for i in keep], dtype=hand.dtype)
+            infos = contact_info(hand, poses, obj)
+            for i, info in zip(keep, infos):
+                by_part = info.by_part()
+                if not by_part:
+                    continue  # nothing touches a part: there is nothing to say
+                h = human[i]
+                brief = brief_instruction(h["action_id"], obj.category)
+                if llm is None:
+                    text = offline_guidance(brief, by_part, hand.finger_names, obj.part_labels,
+                                            seed=record_seed(self.cfg.seed, obj.obj_id, i, "guidance")).text
+                else:
+                    text = llm.guidance(brief, contact_description(info, obj.part_labels))
+                rec = Record(obj.category, obj.obj_id, h["action_id"], text, robot[i])
+                s = split[obj.obj_id]
+                files[s].append(rec.to_dict())
+                extras[s][record_key(rec)] = {
+                    "hand": self.cfg.hand, "brief": brief, "contacts": info.to_json(),
+                    "human_contacts": h.get("contacts"), "intent_variant": h.get("variant"),
+                    "grasp_type": h.get("grasp_type"), "metrics": sim[i],
+                }
+                counts["described"] += 1
+        for s in ("train", "test"):
+            atomic_write_json(self.cfg.out / f"{s}.json", files[s])
+            atomic_write_json(self.cfg.out / EXTRAS_FILE.format(split=s), extras[s])
+        summary = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self.cfg).items()},
+                   "counts": counts, "train": len(files["train"]), "test": len(files["test"])}
+        atomic_write_json(self.cfg.out / "build_summary.json", summary, indent=1)
+        return summary
+
+    def run(self) -> dict[str, Any] | None:
+        """Do this shard's work; assemble and return the summary once every object is done (else None)."""
+        objs = self._objects()
+        mine = self._mine(objs)
+        for stage, fn in (("human", self._stage_human), ("robot", self._stage_robot), ("sim", self._stage_sim)):
+            self.progress(stage, 0, len(mine))
+            for k, obj in enumerate(mine):
+                fn(obj)
+                self.progress(stage, k + 1, len(mine))
+        if all(_work(self.cfg, st, o.obj_id).is_file() for st in STAGES for o in objs):
+            return self.assemble(objs)
+        return None

@@ -1,0 +1,84 @@
+"""The dataset builder: determinism, resumption, sharding, and the kept records' verdicts."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dexgys.data.builder import BuildConfig, BuildError, DatasetBuilder, plan_objects
+
+# One category, two objects, two grasps each: the whole pipeline in well under a minute.
+KW = dict(preset="tiny", categories=["mug"])
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(root.glob("*.json"))}
+
+
+def _build(out: Path, **kw) -> dict:
+    cfg = BuildConfig(out=out, **{**KW, **kw})
+    return DatasetBuilder(cfg).run()
+
+
+def test_plan_and_bad_arguments(tmp_path):
+    assert plan_objects(BuildConfig(out=tmp_path, preset="tiny")) == [
+        ("mug", 0), ("mug", 1), ("cup", 0), ("cup", 1)]
+    with pytest.raises(BuildError, match="unknown preset"):
+        plan_objects(BuildConfig(out=tmp_path, preset="huge"))
+    with pytest.raises(BuildError, match="unknown categories"):
+        plan_objects(BuildConfig(out=tmp_path, categories=["spaceship"]))
+
+
+@pytest.mark.slow
+def test_build_resume_and_shards(tmp_path):
+    a = _build(tmp_path / "a")
+    assert a["counts"]["objects"] == 2 and a["counts"]["human"] >= 1
+    files = _files(tmp_path / "a")
+    assert {"train.json", "test.json", "train_extras.json", "test_extras.json", "build_summary.json"} <= set(files)
+    # Every kept record passed the quality filter, and names its hand.
+    for split in ("train", "test"):
+        extras = json.loads(files[f"{split}_extras.json"])
+        for e in extras.values():
+            assert e["metrics"]["success"] and e["metrics"]["max_penetration"] <= 0.005 and e["hand"] == "shadow"
+    # Interrupted after some objects' stages: drop work files and rebuild -> identical files.
+    work = next((tmp_path / "a" / ".work").iterdir())
+    for stage in ("robot", "sim"):
+        for p in sorted((work / stage).glob("*.json"))[:1]:
+            p.unlink()
+    _build(tmp_path / "a")
+    assert _files(tmp_path / "a") == files
+    # Two shards, in either order, give the same files.
+    assert _build(tmp_path / "b", shard=(1, 2)) is None
+    _build(tmp_path / "b", shard=(0, 2))
+    b = _files(tmp_path / "b")
+    assert {k: v for k, v in b.items() if k != "build_summary.json"} == {
+        k: v for k, v in files.items() if k != "build_summary.json"}
+
+
+@pytest.mark.slow
+def test_sigkill_and_resume_gives_identical_files(tmp_path):
+    ref = tmp_path / "ref"
+    _build(ref)
+    expected = {k: v for k, v in _files(ref).items() if k != "build_summary.json"}
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "dexgys.cli.main", "data", "build", "--preset", "tiny", "--categories", "mug",
+           "--out", str(out)]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    kills = int(os.environ.get("DEXGYS_KILLS", "3"))
+    for k in range(kills):
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
+        time.sleep(3.0 + 4.0 * k)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert subprocess.run(cmd, env=env, capture_output=True).returncode == 0
+    got = {k: v for k, v in _files(out).items() if k != "build_summary.json"}
+    assert got == expected
+    assert not list(out.rglob(".*.tmp")) and not list(out.rglob(".part-*"))

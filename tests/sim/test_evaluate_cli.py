@@ -1,0 +1,76 @@
+"""``dexgys evaluate-grasps``: per-record results in input order, bad records reported, summary printed."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dexgys.cli.main import main
+from tests.sim.conftest import load_references
+
+
+@pytest.fixture(scope="module")
+def objects_dir(tmp_path_factory, ref_objects) -> Path:
+    from dexgys.objects.io import write_dataset
+    root = tmp_path_factory.mktemp("shapes")
+    write_dataset([ref_objects["R_cylinder"]], root)
+    return root
+
+
+def _records(kinds: list[str]) -> list[dict]:
+    refs = {r["kind"]: r for r in load_references("shadow") if r["obj_id"] == "R_cylinder"}
+    return [refs[k] for k in kinds]
+
+
+def test_evaluate_grasps_end_to_end(tmp_path: Path, objects_dir: Path, capsys) -> None:
+    recs = _records(["wrap", "far"])
+    corrupt = dict(recs[0], dex_grasp=[0.0] * 5)
+    missing = dict(recs[0], obj_id="P999999")
+    grasps = tmp_path / "g.json"
+    grasps.write_text(json.dumps([recs[0], corrupt, recs[1], missing, "junk"]))
+    out = tmp_path / "res.json"
+    code = main(["evaluate-grasps", str(grasps), "--hand", "shadow", "--objects", str(objects_dir),
+                 "--out", str(out), "--workers", "1"])
+    assert code == 0
+    rows = json.loads(out.read_text())
+    assert [r["index"] for r in rows] == [0, 1, 2, 3, 4]
+    assert [r["success"] for r in rows] == [True, False, False, False, False]
+    assert [r["failure_reason"] for r in rows] == [None, "invalid_record", "no_contact", "missing_object",
+                                                   "invalid_record"]
+    assert "record 1" in rows[1]["detail"] and "dex_grasp" in rows[1]["detail"]
+    assert rows[0]["q1"] > 0.05 and 0 <= rows[0]["max_penetration"] < 0.005
+    text = capsys.readouterr().out
+    assert "success rate" in text and "20.00 %" in text and "mean max penetration" in text and " cm" in text
+
+
+def test_unreadable_file_is_one_clear_error(tmp_path: Path, objects_dir: Path, capsys) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    code = main(["evaluate-grasps", str(bad), "--objects", str(objects_dir)])
+    assert code != 0
+    assert "not valid JSON" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_many_grasps(tmp_path: Path, objects_dir: Path, capsys) -> None:
+    """Acceptance size: DEXGYS_EVAL_GRASPS=200 (default 24), jittered references, all cores."""
+    n = int(os.environ.get("DEXGYS_EVAL_GRASPS", "24"))
+    base = _records(["wrap", "far", "fingertip"])
+    rng = np.random.default_rng(0)
+    recs = []
+    for i in range(n):
+        r = dict(base[i % 3])
+        g = np.array(r["dex_grasp"])
+        g[6:] += rng.normal(0, 0.02, len(g) - 6)
+        r["dex_grasp"] = g.tolist()
+        recs.append(r)
+    grasps = tmp_path / "many.json"
+    grasps.write_text(json.dumps(recs))
+    assert main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir)]) == 0
+    rows = json.loads(grasps.with_suffix(".eval.json").read_text())
+    assert len(rows) == n and all({"success", "q1", "max_penetration", "failure_reason"} <= set(r) for r in rows)
+    assert "success rate" in capsys.readouterr().out

@@ -1,0 +1,105 @@
+"""Simulation mechanics: config, scene, determinism, early acceptance, gravity6, the process pool."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from dexgys.sim.config import SimConfigError, default_config_path, load_sim_config
+from dexgys.sim.runner import GraspTask, evaluate_tasks
+from tests.sim.conftest import load_references
+
+
+def _ref(hand: str, obj_id: str, kind: str) -> np.ndarray:
+    r = [r for r in load_references(hand) if r["obj_id"] == obj_id and r["kind"] == kind]
+    assert r, f"no {kind} reference on {obj_id} for {hand}"
+    return np.array(r[0]["dex_grasp"])
+
+
+def test_config_errors(tmp_path: Path) -> None:
+    text = default_config_path().read_text()
+    bad = tmp_path / "a.toml"
+    bad.write_text(text.replace("timestep = 0.004", "timestep = 0.004\nbogus = 1"))
+    with pytest.raises(SimConfigError, match=r"unknown keys \['bogus'\] in \[physics\]"):
+        load_sim_config(bad)
+    bad.write_text(text.replace('cone = "elliptic"', 'cone = "round"'))
+    with pytest.raises(SimConfigError, match="cone 'round'"):
+        load_sim_config(bad)
+    bad.write_text(text.replace("[fc]", "[fcx]"))
+    with pytest.raises(SimConfigError, match="unknown sections"):
+        load_sim_config(bad)
+    with pytest.raises(SimConfigError, match="does not exist"):
+        load_sim_config(tmp_path / "none.toml")
+
+
+def test_scene_follows_config(simulators, sim_config) -> None:
+    sim = simulators("shadow", "R_cylinder")
+    m = sim.model
+    assert m.opt.timestep == sim_config.physics.timestep
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.noslip_iterations == 2
+    assert m.nu == sim.hand.dof and m.neq == 1 and m.nmocap == 1
+    assert m.body_mass[sim.scene.obj_body] == pytest.approx(sim_config.object.mass)
+    assert np.allclose(m.actuator_gainprm[:, 0], sim_config.gains("shadow").kp)
+    obj_geoms = m.geom_bodyid == sim.scene.obj_body
+    assert (m.geom_condim[obj_geoms] == 4).all()
+    assert np.allclose(m.geom_friction[obj_geoms], sim_config.physics.friction)
+
+
+def test_same_input_same_result(simulators) -> None:
+    sim = simulators("shadow", "R_cylinder")
+    pose = _ref("shadow", "R_cylinder", "wrap")
+    a, b = sim.run(pose).to_dict(), sim.run(pose).to_dict()
+    assert a == b and a["success"]
+
+
+@pytest.mark.parametrize("kind", ["wrap", "fingertip"])
+def test_early_acceptance_keeps_the_outcome(simulators, sim_config, ref_objects, kind: str) -> None:
+    from dexgys.hands import load_hand
+    from dexgys.sim.protocol import GraspSimulator
+    full = dataclasses.replace(sim_config, settle=dataclasses.replace(sim_config.settle, enabled=False))
+    pose = _ref("shadow", "R_cylinder", kind)
+    slow = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], full).run(pose)
+    fast = simulators("shadow", "R_cylinder").run(pose)
+    assert slow.direction_success == fast.direction_success
+    assert slow.success == fast.success == (kind == "wrap")
+
+
+def test_invalid_pose_is_a_failed_record(simulators) -> None:
+    sim = simulators("shadow", "R_cylinder")
+    res = sim.run(np.zeros(10))
+    assert not res.success and res.failure_reason == "invalid_pose" and "28" in res.detail
+    bad = _ref("shadow", "R_cylinder", "wrap")
+    bad[7] = np.nan
+    assert sim.run(bad).failure_reason == "invalid_pose"
+
+
+def test_gravity6_reports_both_aggregations(simulators, sim_config, ref_objects) -> None:
+    sim = simulators("shadow", "R_cylinder")
+    wrap = sim.run(_ref("shadow", "R_cylinder", "wrap"), "gravity6")
+    far = sim.run(_ref("shadow", "R_cylinder", "far"), "gravity6")
+    assert set(wrap.direction_success) == {"+x", "-x", "+y", "-y", "+z", "-z"}
+    assert wrap.success_any and wrap.success == wrap.success_any
+    assert wrap.success_all == all(wrap.direction_success.values())
+    assert not far.success_any and not far.success
+    with pytest.raises(ValueError, match="protocol"):
+        sim.run(_ref("shadow", "R_cylinder", "wrap"), "shake")
+
+
+def test_pool_keeps_order_and_isolates_failures(ref_objects) -> None:
+    wrap = _ref("shadow", "R_cylinder", "wrap").tolist()
+    tip = _ref("shadow", "R_cylinder", "fingertip").tolist()
+    tasks = [GraspTask(0, "R_cylinder", wrap), GraspTask(1, "nope", wrap), GraspTask(2, "R_cylinder", [0.0] * 5),
+             GraspTask(3, "R_cylinder", tip), GraspTask(4, "R_cylinder", wrap)]
+    objs = {"R_cylinder": ref_objects["R_cylinder"]}
+    pooled = evaluate_tasks("shadow", tasks, objs, "fc", workers=2, metrics=False)
+    serial = evaluate_tasks("shadow", tasks, objs, "fc", workers=1, metrics=False)
+    assert [r["index"] for r in pooled] == [0, 1, 2, 3, 4]
+    assert [r["success"] for r in pooled] == [True, False, False, False, True]
+    assert pooled[1]["failure_reason"] == "missing_object" and "nope" in pooled[1]["detail"]
+    assert pooled[2]["failure_reason"] == "invalid_pose"
+    for a, b in zip(pooled, serial):
+        assert a == b

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import urllib.error
 import urllib.request
 from functools import lru_cache
@@ -16,6 +15,8 @@ from importlib import resources
 from pathlib import Path
 
 import platformdirs
+
+from dexgys.atomic import write_bytes_atomic
 
 ENV_VAR = "DEXGYS_ASSET_DIR"
 
@@ -92,10 +93,7 @@ def _download(rel: str, dest: Path, expected: str) -> None:
     digest = hashlib.sha256(data).hexdigest()
     if digest != expected:
         raise AssetError(f"downloaded asset {rel!r} from {url} has SHA-256 {digest}, expected {expected}")
-    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=".part-")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, dest)
+    write_bytes_atomic(dest, data)
 
 
 def asset_path(rel: str, *, verify: bool = True) -> Path:

@@ -82,15 +82,8 @@ def gallery(out: Path, seed: int) -> None:
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="MJCF file to write")
 def export(name: str, out: Path) -> None:
     """Write the MJCF that hand NAME is compiled from (meshes referenced by absolute path)."""
-    import os
-    import tempfile
-
+    from dexgys.atomic import write_text_atomic
     from dexgys.hands import load_hand
 
-    hand = load_hand(name)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(hand.mjcf)
-    os.replace(tmp, out)
+    write_text_atomic(out, load_hand(name).mjcf)
     click.echo(f"wrote {out}")

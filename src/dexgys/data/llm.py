@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import time
 import urllib.error
 import urllib.request
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import platformdirs
 
+from dexgys.atomic import write_json_atomic
 from dexgys.data.guidance import GuidanceError
 
 # The paper's prompts (appendix, "Prompt of LLM"), verbatim.
@@ -76,11 +76,7 @@ class LLMClient:
         return None
 
     def _store(self, key: str, text: str, user: str) -> None:
-        self.cache_dir.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.cache_dir, prefix=".part-")
-        with os.fdopen(fd, "w") as f:
-            json.dump({"model": self.model, "prompt": user, "text": text}, f)
-        os.replace(tmp, self.cache_dir / f"{key}.json")
+        write_json_atomic(self.cache_dir / f"{key}.json", {"model": self.model, "prompt": user, "text": text})
 
     def chat(self, system: str, user: str) -> str:
         """The model's answer to (system, user), from the cache when it has been asked before."""

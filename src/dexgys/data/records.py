@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from dexgys.atomic import write_json_atomic
 
 ACTIONS = {"0001": "use", "0002": "hold", "0003": "lift up", "0004": "hand over"}
 
@@ -117,19 +117,7 @@ def read_records_lenient(path: str | Path, dof: int | None = None,
 
 def atomic_write_json(path: str | Path, data: Any, indent: int | None = None) -> Path:
     """Write JSON to a temp file beside `path`, then os.replace it into place."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=indent, allow_nan=False)
-            f.write("\n")
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
+    return write_json_atomic(path, data, indent=indent)
 
 
 def write_records(path: str | Path, records: list[Record] | list[dict[str, Any]], indent: int | None = None) -> Path:

@@ -10,9 +10,9 @@ Layout (relative to the output root)::
 
 from __future__ import annotations
 
+from dexgys.atomic import write_bytes_atomic
+
 import json
-import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -29,17 +29,7 @@ VIRTUAL_DIR = "OakInkVirtualObjectsV2"
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temp file in the same directory and os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_bytes_atomic(path, data)
 
 
 def obj_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:

@@ -238,7 +238,7 @@ class GraspSimulator:
             res.detail = (f"pose must be {6 + self.hand.dof} finite numbers for hand {self.hand.name!r}, "
                           f"got {pose.shape[0]}" + ("" if np.isfinite(pose).all() else " with non-finite values"))
             return res
-        cfg, m, d = self.cfg, self.model, self.data
+        cfg, m = self.cfg, self.model
         ph = self.phases(pose)
         limit = cfg.grasp.max_penetration
 

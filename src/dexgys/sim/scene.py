@@ -122,7 +122,7 @@ def build_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | 
             b.gravcomp = 1.0
             stack.extend(b.bodies)
     root.add_freejoint(name="dexgys_root")
-    mocap = spec.worldbody.add_body(name=MOCAP, mocap=True)
+    spec.worldbody.add_body(name=MOCAP, mocap=True)
     eq = spec.add_equality(name=WELD)
     eq.type = mujoco.mjtEq.mjEQ_WELD
     eq.objtype = mujoco.mjtObj.mjOBJ_BODY

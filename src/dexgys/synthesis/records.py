@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,6 +11,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.atomic import write_json_atomic as _write_json
 from dexgys.geometry import matrix_to_axis_angle
 
 
@@ -21,18 +20,8 @@ class RecordError(ValueError):
 
 
 def write_json_atomic(path: str | Path, data: Any) -> Path:
-    """Write JSON to a temp file beside `path`, then os.replace it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, separators=(",", ":"))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Write compact JSON to a temp file beside `path`, then os.replace it into place."""
+    return _write_json(path, data, compact=True, newline=False)
 
 
 def read_json_list(path: str | Path) -> list[dict[str, Any]]:

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -11,6 +10,8 @@ import mujoco
 import numpy as np
 import trimesh
 from PIL import Image
+
+from dexgys.atomic import write_bytes_atomic
 
 Color = tuple[float, float, float, float]
 
@@ -130,17 +131,9 @@ def view_from(normal: Sequence[float], turn: float = 25.0) -> tuple[float, float
 
 def save_png(image: np.ndarray, path: str | Path) -> Path:
     """Write an (H, W, 3) uint8 image to PNG atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    try:
-        Image.fromarray(np.asarray(image, dtype=np.uint8)).save(tmp, format="PNG")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def tile(images: Sequence[np.ndarray], columns: int) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..parts import (Assembly, capsule_chain, cylinder, ellipsoid, mov, revolve, ring_segment,
+from ..parts import (Assembly, capsule_chain, cylinder, mov, revolve, ring_segment,
                      rot, rounded_box, sphere, stroke2d, extrude_cs, xz)
 from . import register
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..parts import (Assembly, capsule_chain, cylinder, ellipsoid, mov, revolve, ring_segment, rot,
+from ..parts import (Assembly, capsule_chain, cylinder, ellipsoid, revolve, ring_segment, rot,
                      rounded_box)
 from . import register
 

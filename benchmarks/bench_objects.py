@@ -17,17 +17,7 @@ import torch
 import trimesh
 
 from dexgys.objects import categories, make_object
-from dexgys.objects.sdf import SignedDistanceField
-
-
-def queries(obj, n: int, seed: int = 0) -> np.ndarray:
-    """Half within 1 cm of the surface, half uniform in the bbox padded by 3 cm (the accuracy mix)."""
-    rng = np.random.default_rng(seed)
-    p, nn, _ = obj.sample_points(n // 2, seed)
-    near = p + nn * rng.uniform(-0.01, 0.01, (n // 2, 1)).astype(np.float32)
-    lo, hi = obj.mesh.bounds
-    far = rng.uniform(lo - 0.03, hi + 0.03, (n - n // 2, 3)).astype(np.float32)
-    return np.concatenate([near, far])
+from dexgys.objects.sdf import SignedDistanceField, accuracy_queries
 
 
 def main() -> None:
@@ -62,7 +52,7 @@ def main() -> None:
             sdf = SignedDistanceField(o.mesh)
             builds.append(time.perf_counter() - t)
         t_build = float(np.median(builds))
-        pts = torch.from_numpy(queries(o, args.points)).reshape(1, -1, 3)
+        pts = torch.from_numpy(accuracy_queries(o, args.points)).reshape(1, -1, 3)
         x = pts[:, :1000].clone().requires_grad_(True)
         sdf(x)[0].sum().backward()   # warm-up (device tensors cached)
         runs = []
@@ -73,7 +63,7 @@ def main() -> None:
             d.sum().backward()
             runs.append(time.perf_counter() - t)
         ours = args.points / float(np.median(runs))
-        tp = queries(o, args.trimesh_points, seed=1)
+        tp = accuracy_queries(o, args.trimesh_points, seed=1)
         t = time.perf_counter()
         trimesh.proximity.signed_distance(o.mesh, tp)
         ref = args.trimesh_points / (time.perf_counter() - t)

@@ -6,22 +6,13 @@ import torch
 import trimesh
 
 from dexgys.objects import ObjectError, categories, make_object
-from dexgys.objects.sdf import (SignedDistanceField, closest_on_faces, closest_point_on_triangle,
+from dexgys.objects.sdf import (SignedDistanceField, accuracy_queries, closest_on_faces, closest_point_on_triangle,
                                 triangle_table)
-
-
-def _queries(o, n, seed=0):
-    rng = np.random.default_rng(seed)
-    p, nn, _ = o.sample_points(n // 2, seed)
-    near = p + nn * rng.uniform(-0.01, 0.01, (n // 2, 1)).astype(np.float32)
-    lo, hi = o.mesh.bounds
-    far = rng.uniform(lo - 0.03, hi + 0.03, (n - n // 2, 3)).astype(np.float32)
-    return np.concatenate([near, far])
 
 
 def _check_accuracy(cat, n, seed=1):
     o = make_object(cat, seed)
-    pts = _queries(o, n)
+    pts = accuracy_queries(o, n)
     ref = -trimesh.proximity.signed_distance(o.mesh, pts)   # trimesh is positive inside
     d, _ = o.signed_distance(torch.from_numpy(pts)[None])
     d = d[0].numpy().astype(np.float64)
@@ -47,7 +38,7 @@ def test_accuracy_full(cat):
 
 def test_gradient_is_normal_and_shapes():
     o = make_object("bottle", 0)
-    pts = torch.from_numpy(_queries(o, 600)).reshape(2, 300, 3).requires_grad_(True)
+    pts = torch.from_numpy(accuracy_queries(o, 600)).reshape(2, 300, 3).requires_grad_(True)
     d, n = o.signed_distance(pts)
     assert d.shape == (2, 300) and n.shape == (2, 300, 3) and d.dtype == torch.float32
     d.sum().backward()

@@ -656,3 +656,13 @@ def _surface_samples(tris: np.ndarray, area: np.ndarray, spacing: float
     pts = np.concatenate([pts, tris[:, 0], tris[:, 1], tris[:, 2]])
     face = np.concatenate([face, np.arange(len(tris)), np.arange(len(tris)), np.arange(len(tris))])
     return pts, face
+
+
+def accuracy_queries(obj, n: int, seed: int = 0) -> np.ndarray:
+    """Query points of the acceptance mix: half within 1 cm of the surface, half uniform in the bbox + 3 cm."""
+    rng = np.random.default_rng(seed)
+    p, nn, _ = obj.sample_points(n // 2, seed)
+    near = p + nn * rng.uniform(-0.01, 0.01, (n // 2, 1)).astype(np.float32)
+    lo, hi = obj.mesh.bounds
+    far = rng.uniform(lo - 0.03, hi + 0.03, (n - n // 2, 3)).astype(np.float32)
+    return np.concatenate([near, far])

@@ -47,15 +47,19 @@ def _parse_shard(value: str) -> tuple[int, int]:
 @click.option("--guidance", type=click.Choice(["offline", "llm"]), default="offline", show_default=True)
 @click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
 @click.option("--protocol", type=click.Choice(["fc", "gravity6"]), default="fc", show_default=True)
+@click.option("--quality", type=click.Choice(["sim", "penetration"]), default="sim", show_default=True,
+              help="keep grasps that pass the simulation and the penetration bound, or the bound only")
+@click.option("--no-settle", is_flag=True, help="skip contact settling after HOIR")
 def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: str, categories: str | None,
-          protocol: str) -> None:
+          protocol: str, quality: str, no_settle: bool) -> None:
     """Build a DexGYSNet-format dataset: objects, human grasps, HOIR, quality filter, guidance."""
     from tqdm import tqdm
 
     from dexgys.data.builder import BuildConfig, DatasetBuilder
 
     cfg = BuildConfig(out=out, hand=hand, preset=preset, seed=seed, shard=_parse_shard(shard), guidance=guidance,
-                      categories=categories.split(",") if categories else None, protocol=protocol)
+                      categories=categories.split(",") if categories else None, protocol=protocol,
+                      quality=quality, settle=not no_settle)
     bars: dict[str, tqdm] = {}
 
     def progress(stage: str, done: int, total: int) -> None:

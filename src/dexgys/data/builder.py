@@ -25,6 +25,7 @@ from dexgys.data.records import Record, atomic_write_json
 
 MAX_PENETRATION = 0.005  # m: the quality filter's bound (with simulated success)
 STAGES = ("human", "robot", "sim")
+QUALITY = ("sim", "penetration")
 
 
 class BuildError(RuntimeError):
@@ -57,6 +58,8 @@ class BuildConfig:
     preset: str = "small"
     seed: int = 0
     protocol: str = "fc"
+    quality: str = "sim"               # "sim": success and penetration; "penetration": penetration only
+    settle: bool = True                # contact settling after HOIR (dexgys.synthesis.settle)
     test_fraction: float = 0.2
     guidance: str = "offline"          # or "llm"
     categories: list[str] | None = None
@@ -84,7 +87,8 @@ def plan_objects(cfg: BuildConfig) -> list[tuple[str, int]]:
 
 
 def _work(cfg: BuildConfig, stage: str, obj_id: str) -> Path:
-    return cfg.out / ".work" / f"{cfg.hand}-{cfg.preset}-{cfg.seed}" / stage / f"{obj_id}.json"
+    tag = f"{cfg.hand}-{cfg.preset}-{cfg.seed}" + ("" if cfg.settle else "-nosettle")
+    return cfg.out / ".work" / tag / stage / f"{obj_id}.json"
 
 
 def _read(path: Path) -> Any:
@@ -100,6 +104,7 @@ class DatasetBuilder:
         self.objects_dir = cfg.out / "objects"
         self._human = None
         self._hoir = None
+        self._settler = None
 
     # ----- stage helpers ------------------------------------------------------------------------------------
     def _objects(self) -> list:
@@ -149,6 +154,12 @@ class DatasetBuilder:
         pts, _, _ = obj.sample_points(n, record_seed(self.cfg.seed, obj.obj_id, "cloud") % (2**31))
         cloud = torch.as_tensor(np.asarray(pts), dtype=torch.float32)[None].expand(len(human), -1, -1)
         robot = self._hoir.retarget_batched(pose, kps, cloud)
+        if self.cfg.settle:
+            from dexgys.synthesis.settle import ContactSettler
+
+            if self._settler is None:
+                self._settler = ContactSettler(self._hoir.robot)
+            robot = self._settler.settle(robot, obj, seed=record_seed(self.cfg.seed, obj.obj_id, "settle") % (2**31))
         atomic_write_json(path, [[round(float(v), 7) for v in r] for r in robot.tolist()])
 
     def _stage_sim(self, obj) -> None:
@@ -188,6 +199,13 @@ class DatasetBuilder:
             return LLMClient.from_env()
         raise BuildError(f"guidance must be 'offline' or 'llm', got {self.cfg.guidance!r}")
 
+    def _passes(self, s: dict[str, Any]) -> bool:
+        """The quality filter of one simulated grasp."""
+        if self.cfg.quality not in QUALITY:
+            raise BuildError(f"quality must be one of {QUALITY}, got {self.cfg.quality!r}")
+        shallow = s["max_penetration"] is not None and s["max_penetration"] <= MAX_PENETRATION
+        return shallow and (bool(s["success"]) or self.cfg.quality == "penetration")
+
     def assemble(self, objs: list) -> dict[str, Any]:
         """Quality filter, contact information, guidance, split; writes train/test JSON and extras."""
         from dexgys.data.words import contact_description
@@ -205,8 +223,7 @@ class DatasetBuilder:
             sim = _read(_work(self.cfg, "sim", obj.obj_id))
             counts["human"] += len(human)
             counts["robot"] += len(robot)
-            keep = [i for i, s in enumerate(sim)
-                    if s["success"] and s["max_penetration"] is not None and s["max_penetration"] <= MAX_PENETRATION]
+            keep = [i for i, s in enumerate(sim) if self._passes(s)]
             counts["passed_quality"] += len(keep)
             if not keep:
                 continue

@@ -1,0 +1,258 @@
+"""Contact settling: puts a retargeted robot grasp onto the object's surface so that it can hold it.
+
+HOIR (paper §3.2) keeps the human's intent but leaves millimetres of penetration and fingers hovering near
+their parts; in a physics test a free object is then knocked away while the hand closes. This stage, which
+the paper does not have (DexGYSNet filters instead), moves the grasp the last few millimetres: every robot
+finger that touches a part in the retargeted grasp is pulled onto that part's surface, nothing of the hand
+may be inside the object, the normals of the contacts should cancel (force closure), and the pose stays
+close to HOIR's. Adam over (t, r, q), batched; the object's signed distance field gives the distances.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from dexgys.synthesis.energy import joint_limit_energy
+from dexgys.synthesis.geometry import RoundedBoxSDF, link_points
+
+
+@dataclass
+class SettleConfig:
+    """Weights and sizes of contact settling (SI units)."""
+
+    iterations: int = 200
+    lr_t: float = 2.5e-4            # m per step (Adam)
+    lr_r: float = 1e-3              # rad per step, axis-angle
+    lr_q: float = 5e-3              # rad per step, joints
+    object_points: int = 4096       # object surface samples checked against the hand's collision geometry
+    near_points: int = 384          # of which the nearest to the hand enter the penetration loss
+    refresh_every: int = 40         # re-pick the near points as the hand moves
+    collision_points: int = 2048    # samples on the hand's collision geoms checked against the object's pieces
+    contact_threshold: float = 0.02  # m: a finger within this of a part at the start is put onto it
+    thumb_threshold: float = 0.02   # m: the thumb joins from this far (raise it to force opposition)
+    clearance: float = 0.0          # m: object samples should stay this far outside the hand
+    lambda_pen: float = 300.0
+    lambda_contact: float = 30.0
+    lambda_part: float = 3.0        # keeps a contact on its part (distance to the part's samples)
+    part_slack: float = 0.005       # m: the part term only acts beyond this (samples lie on the mesh, not the hulls)
+    lambda_spen: float = 10.0
+    lambda_fc: float = 0.3
+    lambda_joint: float = 10.0
+    lambda_reg_t: float = 1.0       # per cm^2 of root displacement
+    lambda_reg_r: float = 1.0       # per rad^2 of axis-angle change
+    lambda_reg_q: float = 0.1       # per rad^2 of joint change
+    part_points: int = 2048
+
+
+def collision_surface_points(hand, n: int, seed: int = 0):  # type: ignore[no-untyped-def]
+    """`LinkPoints` spread over the surfaces of the hand's collision geoms (capsules, spheres, boxes) by area."""
+    sdf = RoundedBoxSDF(hand)
+    half = sdf.half_ext.double().cpu().numpy()
+    rad = sdf.radius_.double().cpu().numpy()
+    # Rounded-box area: box faces + quarter-cylinder edges + sphere corners (exact for all three shapes).
+    e = 2.0 * half
+    area = (2 * (e[:, 0] * e[:, 1] + e[:, 1] * e[:, 2] + e[:, 0] * e[:, 2]) + np.pi * rad * e.sum(1)
+            + 4 * np.pi * rad ** 2)
+    rng = np.random.default_rng(seed)
+    counts = rng.multinomial(n, area / area.sum())
+    links, local = [], []
+    for g, c in enumerate(counts):
+        if c == 0:
+            continue
+        # Points of the inner box pushed out along a random direction by the radius and projected onto the
+        # rounded box's surface: not exactly uniform, but on the surface, which is what a penetration check needs.
+        u = rng.uniform(-1.0, 1.0, (c, 3)) * half[g]
+        d = rng.normal(size=(c, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        if rad[g] > 0:
+            x = u + rad[g] * d
+            q = np.clip(x, -half[g], half[g])
+            v = x - q
+            n = np.linalg.norm(v, axis=1, keepdims=True)
+            v = np.where(n > 1e-12, v / np.maximum(n, 1e-12), d)
+            pts = q + rad[g] * v
+        else:
+            ax = np.abs(d / np.maximum(half[g], 1e-9)).argmax(1)
+            pts = u.copy()
+            pts[np.arange(c), ax] = np.sign(d[np.arange(c), ax]) * half[g][ax]
+        rot = sdf.rot[g].double().cpu().numpy()
+        local.append(pts @ rot.T + sdf.pos[g].double().cpu().numpy())
+        links.append(np.full(c, int(sdf.link[g])))
+    link = torch.as_tensor(np.concatenate(links), dtype=torch.long)
+    off = torch.as_tensor(np.concatenate(local), dtype=hand.dtype)
+    return link_points(hand, link, off)
+
+
+class ConvexUnion:
+    """Signed distance to a union of convex pieces (the simulator's collision shape of an object).
+
+    Inside a piece the largest face-plane distance is exact; outside it is a lower bound that is exact
+    wherever the nearest feature is a face, which is what contacts and shallow penetrations need.
+    """
+
+    def __init__(self, pieces, dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu") -> None:  # type: ignore[no-untyped-def]
+        normals, offsets, owner = [], [], []
+        for k, piece in enumerate(pieces):
+            hull = piece.convex_hull
+            n = np.asarray(hull.face_normals, dtype=np.float64)
+            o = np.einsum("ij,ij->i", n, np.asarray(hull.triangles_center, dtype=np.float64))
+            # Coplanar triangles give duplicate planes; one of each is enough.
+            key = np.round(np.concatenate([n, o[:, None]], 1), 6)
+            _, keep = np.unique(key, axis=0, return_index=True)
+            normals.append(n[keep])
+            offsets.append(o[keep])
+            owner.append(np.full(len(keep), k))
+        self.n_pieces = len(pieces)
+        self.normals = torch.as_tensor(np.concatenate(normals), dtype=dtype, device=device)
+        self.offsets = torch.as_tensor(np.concatenate(offsets), dtype=dtype, device=device)
+        self.owner = torch.as_tensor(np.concatenate(owner), dtype=torch.long, device=device)
+
+    def signed_distance(self, points: Tensor) -> Tensor:
+        """d[...] (m, negative inside) of points[..., 3]."""
+        flat = points.reshape(-1, 3)
+        plane = flat @ self.normals.T - self.offsets                                   # [P, K]
+        per = torch.full((flat.shape[0], self.n_pieces), -float("inf"), dtype=plane.dtype, device=plane.device)
+        per = per.scatter_reduce(1, self.owner[None].expand(flat.shape[0], -1), plane, reduce="amax")
+        return per.min(1).values.reshape(points.shape[:-1])
+
+    def surface_samples(self, pieces, n: int, seed: int = 0) -> np.ndarray:  # type: ignore[no-untyped-def]
+        """Points on the union's boundary: hull surface samples not inside another piece [<= n, 3]."""
+        import trimesh
+
+        hulls = [p.convex_hull for p in pieces]
+        area = np.array([h.area for h in hulls])
+        counts = np.random.default_rng(seed).multinomial(n, area / area.sum())
+        pts = []
+        for k, (h, c) in enumerate(zip(hulls, counts)):
+            if c == 0:
+                continue
+            p, _ = trimesh.sample.sample_surface(h, int(c), seed=seed + k)
+            pts.append(np.asarray(p))
+        allp = np.concatenate(pts)
+        d = self.signed_distance(torch.as_tensor(allp, dtype=self.normals.dtype)).numpy()
+        return allp[d > -1e-4]
+
+
+class ContactSettler:
+    """Settles batches of grasps of one hand on one object (see the module docstring)."""
+
+    def __init__(self, hand, config: SettleConfig | None = None) -> None:  # type: ignore[no-untyped-def]
+        self.hand = hand
+        self.cfg = config or SettleConfig()
+        fingers = [f for f in dict.fromkeys(hand.anchor_fingers) if f != "palm"]
+        self.fingers = fingers
+        self._collision = collision_surface_points(hand, self.cfg.collision_points)
+        self.trace: list[dict[str, float]] | None = None   # set to [] to record the loss terms per iteration
+        groups = np.asarray(hand.anchor_fingers)
+        self._finger_anchor = torch.zeros(len(fingers), len(groups), dtype=torch.bool, device=hand.device)
+        for i, f in enumerate(fingers):
+            self._finger_anchor[i] = torch.as_tensor(groups == f, device=hand.device)
+
+    def _anchor_part_distance(self, anchors: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int) -> Tensor:
+        """Distance from every anchor to every part's samples [B, A, n_parts]."""
+        d = torch.cdist(anchors, part_pts[None].expand(anchors.shape[0], -1, -1))
+        out = torch.full((*anchors.shape[:2], n_parts), float("inf"), dtype=anchors.dtype, device=anchors.device)
+        for p in range(n_parts):
+            sel = part_ids == p
+            if bool(sel.any()):
+                out[:, :, p] = d[:, :, sel].min(-1).values
+        return out
+
+    def _near(self, pose: Tensor, cloud: Tensor) -> Tensor:
+        """Per grasp, the object samples nearest the hand [B, K, 3]."""
+        with torch.no_grad():
+            pts = cloud[None].expand(pose.shape[0], -1, -1)
+            d = self.hand.signed_distance(pts, pose)
+            k = min(self.cfg.near_points, cloud.shape[0])
+            idx = d.topk(k, dim=1, largest=False).indices
+        return torch.gather(pts, 1, idx[..., None].expand(-1, -1, 3)).contiguous()
+
+    def targets(self, pose: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int
+                ) -> tuple[Tensor, Tensor, Tensor]:
+        """Per finger: the anchor to settle [B, F], its part [B, F] and whether the finger has one [B, F]."""
+        with torch.no_grad():
+            anchors = self.hand.contact_anchors(pose)
+            d = self._anchor_part_distance(anchors, part_pts, part_ids, n_parts)       # [B, A, P]
+            dmin, part = d.min(-1)                                                       # [B, A]
+            big = torch.finfo(d.dtype).max
+            per = torch.where(self._finger_anchor[None], dmin[:, None, :], torch.full_like(dmin[:, None, :], big))
+            best, anchor = per.min(-1)                                                   # [B, F]
+            fpart = torch.gather(part, 1, anchor)
+            active = best <= self.cfg.contact_threshold
+            # A free object needs an opposing contact: the thumb is brought in from further away.
+            if "thumb" in self.fingers:
+                ti = self.fingers.index("thumb")
+                active[:, ti] |= best[:, ti] <= self.cfg.thumb_threshold
+        return anchor, fpart, active
+
+    def settle(self, pose: Tensor, obj, seed: int = 0) -> Tensor:  # type: ignore[no-untyped-def]
+        """Settled poses [B, 6 + J] for grasps `pose` [B, 6 + J] of `obj` (an ObjectAsset)."""
+        cfg, hand = self.cfg, self.hand
+        if pose.shape[0] == 0:
+            return pose.clone()
+        pose0 = pose.detach().to(hand.device, hand.dtype)
+        pts, _, ids = obj.sample_points(cfg.part_points, seed)
+        part_pts = torch.as_tensor(np.asarray(pts), dtype=hand.dtype, device=hand.device)
+        part_ids = torch.as_tensor(np.asarray(ids), dtype=torch.long, device=hand.device)
+        n_parts = len(obj.part_names)
+        anchor, fpart, active = self.targets(pose0, part_pts, part_ids, n_parts)
+        part_masks = torch.stack([part_ids == p for p in range(n_parts)])               # [P, N]
+        lo, hi = (v.to(hand.dtype) for v in hand.joint_limits)
+        t = pose0[:, :3].clone().requires_grad_()
+        r = pose0[:, 3:6].clone().requires_grad_()
+        q = pose0[:, 6:].clone().requires_grad_()
+        # Adam steps are about lr per iteration: millimetres for the root, a few milliradians for the joints.
+        opt = torch.optim.Adam([{"params": [t], "lr": cfg.lr_t}, {"params": [r], "lr": cfg.lr_r},
+                                {"params": [q], "lr": cfg.lr_q}])
+        w = active.to(hand.dtype)
+        # The simulator collides the convex pieces, which bulge past the mesh over concavities: the grasp is
+        # settled on them, or the test would start with fingers inside the object and knock it away.
+        pieces = obj.convex_parts()
+        union = ConvexUnion(pieces, dtype=hand.dtype, device=hand.device)
+        cloud = union.surface_samples(pieces, cfg.object_points, seed + 1)
+        cloud_t = torch.as_tensor(cloud, dtype=hand.dtype, device=hand.device)
+        for it in range(cfg.iterations):
+            x = torch.cat([t, r, q], 1)
+            if it % cfg.refresh_every == 0:
+                near = self._near(x.detach(), cloud_t)
+            # The hand's exact collision geometry (what the simulator and the penetration metric use).
+            d_h = hand.signed_distance(near, x)
+            l_pen = torch.relu(cfg.clearance - d_h).sum(1)
+            # ... and the hand's collision surface against the pieces: the samples above miss a fingertip
+            # poking into a piece's edge between them.
+            pos, rot = hand.forward_kinematics(x)
+            d_c = union.signed_distance(self._collision.transform(pos, rot))
+            l_pen = l_pen + torch.relu(cfg.clearance - d_c).sum(1)
+            anchors = hand.contact_anchors(x)
+            a = torch.gather(anchors, 1, anchor[..., None].expand(-1, -1, 3))          # [B, F, 3]
+            _, n_a = obj.signed_distance(a)
+            d_a = union.signed_distance(a)
+            l_contact = (w * d_a ** 2).sum(1) / 1e-4
+            # Distance to the target part's samples stops a contact from sliding onto a neighbouring part.
+            dp = torch.cdist(a, part_pts[None].expand(a.shape[0], -1, -1))            # [B, F, N]
+            mask = part_masks[fpart]                                                     # [B, F, N]
+            dpart = torch.where(mask, dp, torch.full_like(dp, 1.0)).min(-1).values
+            l_part = (w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
+            f = (n_a * w[..., None]).sum(1)
+            tau = (torch.cross(a - a.mean(1, keepdim=True), n_a, dim=-1) * w[..., None]).sum(1) / 0.05
+            l_fc = (f ** 2).sum(-1) + (tau ** 2).sum(-1)
+            l_joint = joint_limit_energy(x[:, 6:], lo, hi)
+            l_spen = hand.self_penetration(x)
+            l_reg = (cfg.lambda_reg_t * ((x[:, :3] - pose0[:, :3]) ** 2).sum(-1) / 1e-4
+                     + cfg.lambda_reg_r * ((x[:, 3:6] - pose0[:, 3:6]) ** 2).sum(-1)
+                     + cfg.lambda_reg_q * ((x[:, 6:] - pose0[:, 6:]) ** 2).sum(-1))
+            loss = (cfg.lambda_pen * l_pen + cfg.lambda_contact * l_contact + cfg.lambda_part * l_part
+                    + cfg.lambda_fc * l_fc + cfg.lambda_joint * l_joint + cfg.lambda_spen * l_spen + l_reg)
+            if self.trace is not None:
+                self.trace.append({k: float(v.detach().sum()) for k, v in dict(
+                    pen=l_pen, contact=l_contact, part=l_part, fc=l_fc, joint=l_joint, spen=l_spen, reg=l_reg).items()})
+            opt.zero_grad(set_to_none=True)
+            loss.sum().backward()
+            opt.step()
+            with torch.no_grad():
+                q[:] = hand.clamp_joints(q)
+        return torch.cat([t, r, q], 1).detach()

@@ -1,0 +1,82 @@
+"""Contact settling: the convex-union distance, collision-surface samples, and what settling does to a grasp."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from dexgys.hands import load_hand
+from dexgys.objects.asset import ObjectAsset
+from dexgys.synthesis.settle import ContactSettler, ConvexUnion, SettleConfig, collision_surface_points
+
+
+def _box(extents=(0.04, 0.04, 0.04), centre=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:
+    return trimesh.creation.box(extents=extents, transform=trimesh.transformations.translation_matrix(centre))
+
+
+def test_convex_union_distance_of_boxes():
+    a, b = _box(), _box(centre=(0.03, 0.0, 0.0))
+    u = ConvexUnion([a, b], dtype=torch.float64)
+    pts = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.03], [-0.025, 0.0, 0.0], [0.015, 0.0, 0.019]],
+                       dtype=torch.float64)
+    d = u.signed_distance(pts)
+    # Centre of a: 2 cm from its faces; above a by 1 cm; left of a by 5 mm; inside both, 1 mm under the top.
+    assert torch.allclose(d, torch.tensor([-0.02, 0.01, 0.005, -0.001], dtype=torch.float64), atol=1e-12)
+    s = u.surface_samples([a, b], 2000, seed=0)
+    assert len(s) < 2000  # samples inside the other box are dropped
+    assert np.abs(u.signed_distance(torch.as_tensor(s)).numpy()).max() <= 1e-4  # the kept band
+
+
+def test_collision_surface_points_lie_on_the_collision_geometry():
+    hand = load_hand("shadow", dtype=torch.float64)
+    pts = collision_surface_points(hand, 3000, seed=0)
+    pose = hand.random_pose(2, generator=torch.Generator().manual_seed(0))
+    pos, rot = hand.forward_kinematics(pose)
+    world = pts.transform(pos, rot)
+    d = hand.signed_distance(world, pose)
+    # On the surface of its own geom; where geoms overlap a point can lie inside a neighbour.
+    assert d.max() < 1e-9
+    assert (d.abs() < 1e-6).float().mean() > 0.8
+
+
+def _cube_at_index(hand, gap: float) -> tuple[ObjectAsset, torch.Tensor]:
+    """A 2 cm cube on the palm side of the open hand's index fingertip, `gap` from its nearest anchor."""
+    pose = hand.open_pose(1)
+    n = torch.tensor(hand.config.palm_normal, dtype=torch.float32)
+    n = n / n.norm()
+    anchors = hand.contact_anchors(pose)[0]
+    sel = torch.tensor([f == "index" for f in hand.anchor_fingers])
+    tip = anchors[sel][(anchors[sel] @ n).argmax()]
+    centre = tip + (gap + 0.01) * n
+    mesh = _box((0.02, 0.02, 0.02), centre=tuple(float(c) for c in centre))
+    # Axis-aligned cube: the palm normal must be an axis for "gap" to be the face distance.
+    assert float(n.abs().max()) > 0.999
+    return ObjectAsset("cube", "cube", mesh, ["body"], np.zeros(len(mesh.faces), dtype=np.int64)), pose
+
+
+@pytest.mark.parametrize("gap", [0.006, -0.003])
+def test_settling_puts_a_finger_on_the_surface_without_penetration(gap):
+    hand = load_hand("shadow")
+    obj, pose = _cube_at_index(hand, gap)
+    pieces = obj.convex_parts()
+    union = ConvexUnion(pieces)
+    surf = collision_surface_points(hand, 4000, seed=3)
+
+    def depth(p):
+        return float(torch.relu(-union.signed_distance(surf.transform(*hand.forward_kinematics(p)))).max())
+
+    settler = ContactSettler(hand, SettleConfig(iterations=150))
+    anchor, _, active = settler.targets(pose, torch.as_tensor(obj.sample_points(2048, 0)[0], dtype=torch.float32),
+                                        torch.zeros(2048, dtype=torch.long), 1)
+    out = settler.settle(pose, obj)
+    index = settler.fingers.index("index")
+    assert bool(active[0, index])
+    a = hand.contact_anchors(out)[0, anchor[0, index]]
+    # From outside the finger lands on the face; from inside it is pushed out and stays near it.
+    assert abs(float(union.signed_distance(a))) < (1e-3 if gap > 0 else 3e-3)
+    assert depth(out) < 1e-3
+    if gap < 0:
+        assert depth(pose) > 2e-3  # it did start inside
+    assert torch.isfinite(out).all() and out.shape == pose.shape

@@ -16,7 +16,8 @@ os.environ.setdefault("DEXGYS_OFFLINE", "1")
 
 import dexgys  # noqa: E402,F401  (chooses the GL backend before mujoco loads)
 
-torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+# OMP_NUM_THREADS wins when set (a busy machine runs faster on one thread per process).
+torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS") or max(1, min(2, os.cpu_count() or 1))))
 
 
 @pytest.fixture

@@ -1,0 +1,151 @@
+"""QGC, DexGYSGrasp's quality grasp component: one regression pass that refines a coarse IDGC grasp.
+
+Query = the normalised coarse pose; context = PointNet++ tokens of the object cloud and of the coarse hand's
+surface cloud (two encoders, 16 tokens each with the "official_qgc" preset); output = a residual added to the
+normalised coarse pose. Loss (release): 1 chamfer + 10 para + 100 object penetration + 10 self-penetration
++ 10 contact map, all against the matched ground-truth grasp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING, Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from dexgys.models.blocks import PoseDecoder
+from dexgys.models.losses import chamfer_loss, contact_map_loss, object_penetration, self_penetration
+from dexgys.models.pose import PoseCodec
+from dexgys.models.pointnet2 import PointNet2Encoder, encoder_preset
+
+if TYPE_CHECKING:
+    from dexgys.hands import HandModel
+
+
+@dataclass
+class QGCConfig:
+    """Everything that defines a QGC; defaults are the release's."""
+
+    hand: str = "shadow"
+    width: int = 512
+    depth: int = 4
+    heads: int = 8
+    dim_head: int = 64
+    dropout: float = 0.1
+    resblock_dropout: float = 0.0
+    ff_mult: float = 2.0
+    object_encoder: str = "official_qgc"
+    hand_encoder: str = "official_qgc"
+    rotation: str = "euler"
+    t_scale: float = 0.22
+    hand_points: int = 1024
+    hand_points_seed: int = 0
+    w_chamfer: float = 1.0
+    w_para: float = 10.0
+    w_obj_pen: float = 100.0
+    w_self_pen: float = 10.0
+    w_cmap: float = 10.0
+    pen_reduction: str = "sum"    # over object points, then the batch mean (release)
+    cmap_reduction: str = "mean"  # over object points (release: F.mse_loss); the paper's formula sums
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> QGCConfig:
+        """Build from a dict, refusing unknown keys."""
+        extra = sorted(set(d) - {f.name for f in fields(cls)})
+        if extra:
+            raise ValueError(f"unknown QGCConfig keys: {extra}")
+        return cls(**d)
+
+
+def qgc_preset(name: str) -> QGCConfig:
+    """Named configurations: "official" and "cpu" (see `idgc_preset`)."""
+    if name == "official":
+        return QGCConfig()
+    if name == "cpu":
+        return QGCConfig(width=256, depth=4, heads=4, dim_head=64, object_encoder="light_qgc", hand_encoder="light_qgc")
+    raise ValueError(f"unknown QGC preset {name!r}; known: official, cpu")
+
+
+class QGC(nn.Module):
+    """Refines coarse grasps [B, 6+J] on object clouds [B, N, 3] with one decoder pass (no time input).
+
+    As for IDGC, the hand model is not a submodule: load it on the device the model runs on.
+    """
+
+    def __init__(self, cfg: QGCConfig, hand: HandModel) -> None:
+        super().__init__()
+        if hand.name != cfg.hand:
+            raise ValueError(f"config is for hand {cfg.hand!r}, got {hand.name!r}")
+        self.cfg = cfg
+        self.hand = hand
+        self.codec = PoseCodec(hand, cfg.rotation, cfg.t_scale)
+        self.object_encoder = PointNet2Encoder(encoder_preset(cfg.object_encoder))
+        self.hand_encoder = PointNet2Encoder(encoder_preset(cfg.hand_encoder))
+        context = self.object_encoder.out_channels
+        hand_c = self.hand_encoder.out_channels
+        self.hand_proj = nn.Identity() if hand_c == context else nn.Linear(hand_c, context)
+        self.decoder = PoseDecoder(self.codec.dim, context, cfg.width, cfg.depth, cfg.heads, cfg.dim_head,
+                                   cfg.dropout, cfg.resblock_dropout, cfg.ff_mult, time=False)
+        # Zero residual at initialisation: an untrained QGC returns the coarse grasp unchanged, so training
+        # starts from the IDGC's intent-aligned pose and only learns corrections (and a QGC that is skipped
+        # or barely trained can never make a grasp worse than the IDGC's).
+        nn.init.zeros_(self.decoder.out_layer.weight)
+        nn.init.zeros_(self.decoder.out_layer.bias)
+
+    def refine(self, coarse: Tensor, points: Tensor) -> Tensor:
+        """Normalised refined pose x [B, D] = encode(coarse) + decoder residual."""
+        if points.ndim != 3 or points.shape[-1] != 3 or points.shape[0] != coarse.shape[0]:
+            raise ValueError(f"points must be [B, N, 3] with B = {coarse.shape[0]}, got {tuple(points.shape)}")
+        coarse = coarse.detach()  # the coarse grasp is an input, not something to train through
+        x = self.codec.encode(coarse)
+        hand_pts = self.hand.surface_points(coarse, n=self.cfg.hand_points, seed=self.cfg.hand_points_seed)
+        _, obj = self.object_encoder(points)
+        _, hnd = self.hand_encoder(hand_pts.to(points))
+        context = torch.cat([obj, self.hand_proj(hnd)], dim=1)
+        return x + self.decoder(x, None, context)
+
+    def forward(self, coarse_dex_grasp: Tensor, points: Tensor) -> Tensor:
+        """Refined dex_grasp [B, 6+J] from coarse dex_grasp [B, 6+J] and object clouds [B, N, 3]."""
+        return self.codec.decode(self.refine(coarse_dex_grasp, points))
+
+    def loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
+        """Weighted loss of a batch (`coarse` [B, 6+J], `pose` matched ground truth [B, 6+J], `points` [B, N, 3]).
+
+        Returns `loss` and the batch-averaged terms `para` (MSE, normalised), `chamfer` (m^2, summed),
+        `obj_pen` (m, `pen_reduction` over object points), `self_pen` (m, ordered pairs), `cmap` (unitless).
+        """
+        cfg = self.cfg
+        points, target = batch["points"], batch["pose"]
+        x = self.refine(batch["coarse"], points)
+        pred = self.codec.decode(x)
+        n, seed = cfg.hand_points, cfg.hand_points_seed
+        pred_pts = self.hand.surface_points(pred, n=n, seed=seed)
+        with torch.no_grad():
+            target_pts = self.hand.surface_points(target, n=n, seed=seed)
+        terms = {
+            "para": F.mse_loss(x, self.codec.encode(target)),
+            "chamfer": chamfer_loss(pred_pts, target_pts).mean(),
+            "obj_pen": object_penetration(self.hand, pred, points, cfg.pen_reduction).mean(),
+            "self_pen": self_penetration(self.hand, pred).mean(),
+            "cmap": contact_map_loss(points, pred_pts, target_pts, cfg.cmap_reduction).mean(),
+        }
+        weights = {"para": cfg.w_para, "chamfer": cfg.w_chamfer, "obj_pen": cfg.w_obj_pen,
+                   "self_pen": cfg.w_self_pen, "cmap": cfg.w_cmap}
+        terms["loss"] = sum(weights[k] * terms[k] for k in weights)
+        return terms
+
+    def config_dict(self) -> dict[str, Any]:
+        """Plain-data configuration that `from_config_dict` rebuilds the model from."""
+        return asdict(self.cfg)
+
+    @classmethod
+    def from_config_dict(cls, d: dict[str, Any], hand: HandModel | None = None) -> QGC:
+        """Rebuild an (untrained, identity) QGC from `config_dict()`; load the state_dict afterwards."""
+        cfg = QGCConfig.from_dict(d)
+        if hand is None:
+            from dexgys.hands import load_hand
+
+            hand = load_hand(cfg.hand)
+        return cls(cfg, hand)

@@ -1,0 +1,121 @@
+"""QGC: identity at initialisation, loss terms, learning to remove penetration, determinism, float64."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dexgys.hands import load_hand
+from dexgys.models.qgc import QGC, QGCConfig, qgc_preset
+from dexgys.objects import make_object
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One intra-op thread: these ops are tiny, and two spinning OpenMP threads on a loaded 2-core machine run
+    them ~30x slower than one (conftest asks for two)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+SMALL = dict(width=64, depth=1, heads=2, dim_head=32, dropout=0.0, object_encoder="light_qgc", hand_encoder="light_qgc",
+             hand_points=256)
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return load_hand("shadow")
+
+
+@pytest.fixture(scope="module")
+def cloud() -> torch.Tensor:
+    pts, _, _ = make_object("mug", 0).sample_points(512, seed=0)
+    return torch.as_tensor(pts)
+
+
+def _model(hand, seed: int = 0, **kw) -> QGC:
+    torch.manual_seed(seed)
+    return QGC(QGCConfig(**{**SMALL, **kw}), hand)
+
+
+def _batch(hand, cloud, b: int = 2) -> dict:
+    g = torch.Generator().manual_seed(0)
+    target = hand.random_pose(b, g)
+    coarse = target.clone()
+    coarse[:, :3] += 0.01 * torch.randn(b, 3, generator=g)
+    coarse[:, 6:] = hand.clamp_joints(coarse[:, 6:] + 0.1 * torch.randn(b, hand.dof, generator=g))
+    return {"coarse": coarse, "pose": target, "points": cloud.expand(b, -1, -1).clone()}
+
+
+def test_untrained_qgc_is_the_identity(hand, cloud) -> None:
+    model = _model(hand)
+    batch = _batch(hand, cloud, 3)
+    out = model(batch["coarse"], batch["points"])
+    assert out.shape == batch["coarse"].shape
+    assert torch.allclose(model.codec.encode(out), model.codec.encode(batch["coarse"]), atol=1e-5)
+    assert torch.allclose(hand.surface_points(out, 128), hand.surface_points(batch["coarse"], 128), atol=1e-5)
+
+
+def test_loss_terms_and_gradients(hand, cloud) -> None:
+    model = _model(hand)
+    out = model.loss(_batch(hand, cloud))
+    assert set(out) == {"loss", "para", "chamfer", "obj_pen", "self_pen", "cmap"}
+    cfg = model.cfg
+    total = (cfg.w_para * out["para"] + cfg.w_chamfer * out["chamfer"] + cfg.w_obj_pen * out["obj_pen"]
+             + cfg.w_self_pen * out["self_pen"] + cfg.w_cmap * out["cmap"])
+    assert torch.allclose(out["loss"], total)
+    out["loss"].backward()
+    # With a zero output layer only that layer gets a gradient on the first step; it must get one.
+    assert model.decoder.out_layer.weight.grad.abs().sum() > 0
+
+
+def test_penetration_falls_with_training(hand, cloud) -> None:
+    """A coarse grasp pushed into the mug: a few Adam steps on the penetration-heavy loss pull it out."""
+    model = _model(hand, 1, w_chamfer=0.0, w_para=0.0, w_cmap=0.0, w_self_pen=0.0)
+    pose = hand.open_pose(1)
+    # The palm at the mug's side, 1 cm deep in the wall.
+    near = cloud[cloud[:, 0].argmax()]
+    pose[0, :3] = near - torch.tensor([0.0, 0.0, 0.04])
+    batch = {"coarse": pose, "pose": pose.clone(), "points": cloud[None]}
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    start = model.loss(batch)["obj_pen"].item()
+    assert start > 0
+    for _ in range(15):
+        opt.zero_grad()
+        model.loss(batch)["loss"].backward()
+        opt.step()
+    assert model.loss(batch)["obj_pen"].item() < 0.5 * start
+
+
+def test_seeded_models_agree_and_float64_works(hand, cloud) -> None:
+    batch = _batch(hand, cloud)
+    a, b = _model(hand, 3), _model(hand, 3)
+    for m in (a, b):  # move off the identity so the decoder output matters
+        torch.manual_seed(5)
+        torch.nn.init.normal_(m.decoder.out_layer.weight, std=0.01)
+    torch.manual_seed(0)
+    la = a.loss(batch)["loss"]
+    torch.manual_seed(0)
+    lb = b.loss(batch)["loss"]
+    assert torch.equal(la, lb)
+    hand64 = load_hand("shadow", dtype=torch.float64)
+    m64 = QGC(QGCConfig(**SMALL), hand64).double()
+    b64 = {k: v.double() for k, v in batch.items()}
+    out = m64.loss(b64)
+    assert out["loss"].dtype == torch.float64 and torch.isfinite(out["loss"])
+    assert m64(b64["coarse"], b64["points"]).dtype == torch.float64
+
+
+def test_config_round_trip_and_presets(hand) -> None:
+    model = _model(hand)
+    again = QGC.from_config_dict(model.config_dict(), hand)
+    assert again.config_dict() == model.config_dict()
+    again.load_state_dict(model.state_dict())
+    assert qgc_preset("official") == QGCConfig()
+    assert qgc_preset("cpu").width == 256
+    with pytest.raises(ValueError):
+        QGCConfig.from_dict({"widht": 3})
+    with pytest.raises(ValueError):
+        qgc_preset("huge")

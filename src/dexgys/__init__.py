@@ -6,3 +6,12 @@ from dexgys._gl import choose_gl_backend
 choose_gl_backend()
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    """Lazy top-level names (`from dexgys import Generator`): torch loads only when they are used."""
+    if name in ("Generator", "GraspResult"):
+        from dexgys.inference import generator
+
+        return getattr(generator, name)
+    raise AttributeError(f"module 'dexgys' has no attribute {name!r}")

@@ -12,15 +12,19 @@ def _known_errors() -> tuple[type[BaseException], ...]:
     from dexgys.data.records import RecordError
     from dexgys.hands.builders.common import HandBuildError
     from dexgys.hands.config import HandConfigError
+    from dexgys.inference.generator import InferenceError
+    from dexgys.models.text import TextEncoderError
     from dexgys.objects import ObjectError
     from dexgys.sim.config import SimConfigError
     from dexgys.sim.scene import SceneError
     from dexgys.synthesis.hoir import MappingError
     from dexgys.synthesis.intents import IntentError
     from dexgys.synthesis.records import RecordError as HumanRecordError
+    from dexgys.training.errors import TrainConfigError, TrainError
     from dexgys.viz.render import RenderError
 
     return (AssetError, BuildError, GuidanceError, HandBuildError, HandConfigError, HumanRecordError, IntentError,
+            InferenceError, TextEncoderError, TrainConfigError, TrainError,
             MappingError, ObjectError, RecordError, RenderError, SceneError, SimConfigError)
 
 

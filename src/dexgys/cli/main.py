@@ -9,9 +9,11 @@ import click
 from dexgys.cli.data import data
 from dexgys.cli.errors import run_guarded
 from dexgys.cli.evaluate import evaluate_grasps
+from dexgys.cli.generate import generate
 from dexgys.cli.hands import hands
 from dexgys.cli.objects import objects
 from dexgys.cli.synth import retarget, synth
+from dexgys.cli.train import export, train
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -21,6 +23,8 @@ def cli() -> None:
 
 
 for command in (hands, objects, synth, retarget, evaluate_grasps, data):
+    cli.add_command(command)
+for command in (train, export, generate):
     cli.add_command(command)
 
 

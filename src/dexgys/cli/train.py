@@ -1,0 +1,131 @@
+"""`dexgys train idgc|qgc|all|export` and `dexgys export`: train DexGYSGrasp and export a model folder."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import click
+
+_DEVICE_HELP = "auto (CUDA when available), cpu, cuda or cuda:N [default: the config's]"
+
+
+def _is_main() -> bool:
+    """Only the first process under torchrun prints (every process trains)."""
+    return os.environ.get("RANK", "0") == "0"
+
+
+def _config(config: str | None, out: Path, resume: bool, data: Path | None, objects: Path | None,
+            device: str | None, max_steps: int | None, num_workers: int | None):
+    """The config to train with: --config, else (on --resume) the run's saved one, else cpu_small."""
+    from dexgys.training.config import from_dict, load_train_config
+    from dexgys.training.run import CONFIG_FILE
+
+    saved = out / CONFIG_FILE
+    if config is None and resume and saved.is_file():
+        cfg = from_dict(json.loads(saved.read_text()), source=str(saved))
+    else:
+        cfg = load_train_config(config or "cpu_small")
+    # Absolute paths: a resumed run may start from another working folder.
+    cfg = cfg.with_overrides(root=data.resolve() if data else None, objects=objects.resolve() if objects else None,
+                             device=device, max_steps=max_steps,
+                             num_workers=num_workers)
+    if _is_main():
+        click.echo(f"config {cfg.source}", err=True)
+    return cfg
+
+
+def _common(f):
+    f = click.option("--no-progress", is_flag=True, help="No progress bar.")(f)
+    f = click.option("--num-workers", type=click.IntRange(min=0), default=None,
+                     help="DataLoader workers [default: the config's].")(f)
+    f = click.option("--max-steps", type=click.IntRange(min=1), default=None,
+                     help="Train this many steps per stage (the cosine schedule spans them).")(f)
+    f = click.option("--device", default=None, help=_DEVICE_HELP)(f)
+    f = click.option("--resume", is_flag=True, help="Continue the run in --out from its latest checkpoint.")(f)
+    f = click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+                     help="Run folder (must be empty unless --resume).")(f)
+    f = click.option("--config", "config", default=None,
+                     help="Training config: a TOML file or a preset (paper, cpu_small) [default: cpu_small; "
+                          "on --resume the run's own].")(f)
+    f = click.option("--objects", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+                     help="OakInk-style object folder [default: DATA/objects].")(f)
+    f = click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+                     help="DexGYSNet folder with train.json [default: the config's data.root].")(f)
+    return f
+
+
+def _report(name: str, s: dict) -> None:
+    if not _is_main():
+        return
+    state = "finished" if s["finished"] else "stopped"
+    best = f", best validation loss {s['best_val']:.5g}" if s.get("best_val") is not None else ""
+    click.echo(f"{name}: {state} at step {s['step']} of {s['total_steps']}{best}; checkpoint {s['checkpoint']}")
+
+
+@click.group("train")
+def train() -> None:
+    """Train DexGYSGrasp: IDGC (diffusion), then QGC (refinement) on IDGC's coarse grasps.
+
+    Runs are resumable (--resume). On several GPUs: torchrun --nproc_per_node N -m dexgys.cli.main train all ...
+    """
+
+
+@train.command("idgc")
+@_common
+def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress) -> None:
+    """Train IDGC into OUT."""
+    from dexgys.training.run import train_idgc
+
+    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers)
+    _report("idgc", train_idgc(cfg, out, resume=resume, progress=not no_progress))
+
+
+@train.command("qgc")
+@_common
+@click.option("--idgc", "idgc", type=click.Path(exists=True, path_type=Path), required=True,
+              help="Trained IDGC: a checkpoint file or its run folder (best.pt is used when present).")
+def train_qgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, idgc) -> None:
+    """Make QGC's training pairs with a trained IDGC, then train QGC into OUT."""
+    from dexgys.training.run import train_qgc
+
+    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers)
+    _report("qgc", train_qgc(cfg, out, idgc, resume=resume, progress=not no_progress))
+
+
+@train.command("all")
+@_common
+def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress) -> None:
+    """IDGC, QGC pairs, QGC: into OUT/idgc, OUT/qgc_pairs.pt, OUT/qgc."""
+    from dexgys.training.run import train_all
+
+    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers)
+    s = train_all(cfg, out, resume=resume, progress=not no_progress)
+    _report("idgc", s["idgc"])
+    if s["qgc"] is not None:
+        _report("qgc", s["qgc"])
+    if s["finished"] and _is_main():
+        click.echo(f"export it with: dexgys export {out} --out MODEL_DIR")
+
+
+@click.command("export")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Model folder to write.")
+@click.option("--dtype", type=click.Choice(["auto", "float16", "float32"]), default="auto", show_default=True,
+              help="Weight precision; auto = float32 unless that exceeds --max-mb.")
+@click.option("--which", type=click.Choice(["best", "last"]), default="best", show_default=True,
+              help="best = lowest validation loss (best.pt), last = the latest checkpoint.")
+@click.option("--max-mb", type=click.FloatRange(min=0.1), default=50.0, show_default=True)
+def export(run_dir: Path, out: Path, dtype: str, which: str, max_mb: float) -> None:
+    """Export RUN_DIR (from `dexgys train all`) into a compact model folder for `dexgys generate --model`."""
+    from dexgys.training.export import export_model
+
+    doc = export_model(run_dir, out, dtype=dtype, which=which, max_mb=max_mb)
+    stages = "IDGC + QGC" if doc.get("qgc") else "IDGC only"
+    click.echo(f"wrote {out} ({stages}, {doc['dtype']}, {doc['weights_bytes'] / 1e6:.1f} MB of weights)")
+    if "warning" in doc:
+        click.echo(f"warning: {doc['warning']}", err=True)
+
+
+train.add_command(export)

@@ -1,0 +1,234 @@
+"""Generator: grasps from an object and a sentence with a trained DexGYSGrasp (IDGC, then QGC refinement).
+
+    from dexgys import Generator
+    gen = Generator.from_pretrained("path/to/model")            # a folder made by `dexgys export`
+    res = gen.generate("mug", "To use the mug, hold its handle with the thumb and index finger.", n=8)
+    res.poses          # [8, 6 + J] dex_grasp (t m, axis-angle rad, q rad), the object's frame
+    res.to_records()   # DexGYSNet records, ready for `dexgys evaluate-grasps`
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained" / "shadow"
+
+
+class InferenceError(RuntimeError):
+    """A model cannot be loaded or asked (missing model folder, bad object or text input)."""
+
+
+@dataclass
+class GraspResult:
+    """Generated grasps of one object: refined `poses` and IDGC's `coarse` ones, [M, 6 + J] each."""
+
+    poses: Tensor
+    coarse: Tensor
+    guidance: list[str]
+    joint_names: list[str]
+    joint_values: list[dict[str, float]]
+    hand_points: Tensor
+    points: Tensor
+    object: Any = None
+    hand_name: str = "shadow"
+    refined: bool = True
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def to_records(self, cate_id: str | None = None, obj_id: str | None = None, action_id: str = "0001",
+                   guidance: str | Sequence[str] | None = None) -> list[dict[str, Any]]:
+        """DexGYSNet record dicts (validated); ids default to the object's, guidance to the sentences used."""
+        from dexgys.data.records import validate_record
+
+        if (cate_id is None or obj_id is None) and self.object is None:
+            raise InferenceError("the grasps were made for a bare point cloud: pass cate_id and obj_id")
+        cate_id = cate_id if cate_id is not None else self.object.category
+        obj_id = obj_id if obj_id is not None else self.object.obj_id
+        if guidance is None:
+            texts = list(self.guidance)
+        elif isinstance(guidance, str):
+            texts = [guidance] * len(self)
+        else:
+            texts = list(guidance)
+        if len(texts) != len(self):
+            raise InferenceError(f"{len(texts)} guidance sentences for {len(self)} grasps")
+        out = []
+        for i, (pose, text) in enumerate(zip(self.poses, texts)):
+            raw = {"cate_id": cate_id, "obj_id": obj_id, "action_id": action_id, "guidance": text,
+                   "dex_grasp": [float(x) for x in pose.tolist()]}
+            out.append(validate_record(raw, i, dof=len(self.joint_names)).to_dict())
+        return out
+
+    def render(self, path: str | Path, columns: int = 4, size: int = 320) -> Path:
+        """A PNG sheet: one picture per grasp (object grey, hand blue), `columns` a row."""
+        from dexgys.hands import load_hand
+        from dexgys.viz.render import hand_meshes, render_meshes, save_png, tile
+
+        hand = load_hand(self.hand_name)
+        images = []
+        for pose in self.poses:
+            meshes = hand_meshes(hand, pose[None].cpu())
+            colors = [(0.35, 0.55, 0.9, 1.0)] * len(meshes)
+            if self.object is not None:
+                meshes = [self.object.mesh, *meshes]
+                colors = [(0.75, 0.75, 0.72, 1.0), *colors]
+            images.append(render_meshes(meshes, colors, width=size, height=size))
+        return save_png(tile(images, min(columns, len(images))), path)
+
+
+class Generator:
+    """A trained IDGC (and optional QGC) on one device, with the settings it was exported with."""
+
+    def __init__(self, idgc: nn.Module, qgc: nn.Module | None, meta: dict[str, Any],
+                 device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        self.idgc = idgc.to(self.device).eval()
+        self.qgc = qgc.to(self.device).eval() if qgc is not None else None
+        self.meta = meta
+        self.hand = idgc.hand
+        self.n_points = int(meta.get("n_points", 4096))
+        self.sampler_defaults = dict(meta.get("sampler") or {"sampler": "ddim", "steps": 10, "eta": 0.0})
+
+    # ----- loading ---------------------------------------------------------------------------------------------
+    @classmethod
+    def from_pretrained(cls, path: str | Path | None = None, device: str | torch.device = "cpu") -> Generator:
+        """Load a model folder made by `dexgys export` (None: the model shipped in dexgys/pretrained/shadow)."""
+        from dexgys.hands import load_hand
+        from dexgys.models.idgc import IDGC
+        from dexgys.models.qgc import QGC
+        from dexgys.training.export import MODEL_FILE, read_model_folder
+        from dexgys.training.trainer import load_trainable_state_dict, resolve_device
+
+        folder = Path(path) if path is not None else PRETRAINED_DIR
+        if not (folder / MODEL_FILE).is_file():
+            if path is None:
+                raise InferenceError(
+                    f"no pretrained model is shipped yet ({folder} has no {MODEL_FILE}). Train and export one: "
+                    "`dexgys train all --data DATA --config cpu_small --out RUN` then "
+                    "`dexgys export RUN --out MODEL_DIR`, and load it with Generator.from_pretrained(MODEL_DIR) "
+                    "(CLI: --model MODEL_DIR)")
+            raise InferenceError(f"{folder}: no {MODEL_FILE}; not a model folder (make one with `dexgys export`)")
+        dev = resolve_device(device)
+        doc, states = read_model_folder(folder)
+        hand = load_hand(doc["hand"], device=dev)
+        idgc = IDGC.from_config_dict(doc["idgc"]["config"], hand)
+        load_trainable_state_dict(idgc, states["idgc"], str(folder / doc["idgc"]["weights"]))
+        qgc = None
+        if doc.get("qgc") is not None:
+            qgc = QGC.from_config_dict(doc["qgc"]["config"], hand)
+            load_trainable_state_dict(qgc, states["qgc"], str(folder / doc["qgc"]["weights"]))
+        return cls(idgc, qgc, doc, dev)
+
+    @classmethod
+    def from_run(cls, run_dir: str | Path, device: str | torch.device = "cpu", which: str = "best") -> Generator:
+        """Load straight from a training run folder (RUN_DIR/idgc and, when present, RUN_DIR/qgc)."""
+        from dexgys.training.export import DEFAULT_SAMPLER
+        from dexgys.training.run import load_stage_model, pick_checkpoint
+        from dexgys.training.trainer import resolve_device
+
+        run_dir = Path(run_dir)
+        if not (run_dir / "idgc").is_dir():
+            raise InferenceError(f"{run_dir}: no idgc/ folder; not a `dexgys train all` run folder")
+        dev = resolve_device(device)
+        idgc, ck = load_stage_model(pick_checkpoint(run_dir / "idgc", which), dev)
+        qgc = None
+        if (run_dir / "qgc").is_dir():
+            qgc, _ = load_stage_model(pick_checkpoint(run_dir / "qgc", which), dev)
+        data = ck["meta"].get("train_config", {}).get("data", {})
+        meta = {"hand": ck["meta"].get("hand"), "n_points": data.get("n_points", 4096),
+                "sampler": dict(DEFAULT_SAMPLER), "source": str(run_dir)}
+        return cls(idgc, qgc, meta, dev)
+
+    # ----- inputs ----------------------------------------------------------------------------------------------
+    def object_points(self, obj: Any, seed: int = 0, n_points: int | None = None, scale: float | None = None
+                      ) -> tuple[Any, Tensor, Tensor]:
+        """(asset or None, points [N, 3] float32 around the origin, offset [3] added back to the grasps).
+
+        `obj`: an ObjectAsset; a mesh file (metres unless `scale`); a category name (make_object(category, seed));
+        a procedural id ("mug_0003"); or points [N, 3] (array or tensor), bbox-centred here and offset back.
+        """
+        from dexgys.objects import ObjectAsset, ObjectError, categories, load_object, make_object
+
+        n = n_points or self.n_points
+        if isinstance(obj, (np.ndarray, Tensor)):
+            pts = torch.as_tensor(np.asarray(obj.detach().cpu() if isinstance(obj, Tensor) else obj),
+                                  dtype=torch.float32)
+            if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 16:
+                raise InferenceError(f"a point cloud must be [N, 3] with N >= 16, got {tuple(pts.shape)}")
+            if not torch.isfinite(pts).all():
+                raise InferenceError("the point cloud holds non-finite values")
+            # The networks learnt on bbox-centred objects; the grasps are shifted back afterwards.
+            centre = (pts.min(0).values + pts.max(0).values) / 2
+            g = torch.Generator().manual_seed(seed)
+            idx = torch.randint(len(pts), (n,), generator=g) if len(pts) != n else torch.arange(n)
+            return None, pts[idx] - centre, centre
+        if isinstance(obj, ObjectAsset):
+            asset = obj
+        elif isinstance(obj, (str, Path)):
+            key = str(obj)
+            if Path(key).exists():
+                asset = load_object(key, scale=scale)
+            elif key in categories():
+                asset = make_object(key, seed)
+            else:
+                try:
+                    asset = load_object(key)
+                except ObjectError:
+                    raise InferenceError(f"{key!r} is neither a mesh file, a category ({', '.join(categories())}) "
+                                         "nor a procedural object id") from None
+        else:
+            raise InferenceError(f"cannot make an object of {type(obj).__name__}; pass a mesh path, an "
+                                 "ObjectAsset, a category name or points [N, 3]")
+        pts, _, _ = asset.sample_points(n, seed)
+        return asset, torch.as_tensor(np.asarray(pts), dtype=torch.float32), torch.zeros(3)
+
+    # ----- generation ------------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def generate(self, object: Any, text: str | Sequence[str], n: int = 8, seed: int = 0, sampler: str = "ddim",
+                 steps: int | None = None, refine: bool = True, n_points: int | None = None,
+                 scale: float | None = None, batch_size: int = 64) -> GraspResult:
+        """n grasps per sentence (sentence-major order); every random step seeded by `seed`."""
+        sentences = [text] if isinstance(text, str) else list(text)
+        if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
+            raise InferenceError("text must be a non-empty sentence or a list of them")
+        if n < 1:
+            raise InferenceError(f"n must be >= 1, got {n}")
+        if refine and self.qgc is None:
+            raise InferenceError("this model has no QGC (refinement); pass refine=False (CLI --no-refine)")
+        if sampler not in ("ddpm", "ddim"):
+            raise InferenceError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
+        if steps is None and sampler == self.sampler_defaults.get("sampler"):
+            steps = self.sampler_defaults.get("steps")
+        asset, pts, offset = self.object_points(object, seed, n_points, scale)
+        pts = pts.to(self.device)
+        cloud = pts[None].expand(len(sentences), -1, -1)
+        # A CPU generator: the diffusion draws its noise there, so a seed gives the same grasps on any device.
+        g = torch.Generator().manual_seed(int(seed))
+        coarse = self.idgc.sample(cloud, sentences, n=n, sampler=sampler, steps=steps, generator=g)
+        coarse = coarse.reshape(len(sentences) * n, -1)
+        poses = coarse
+        if refine:
+            assert self.qgc is not None
+            poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1))
+                               for c in coarse.split(batch_size)])
+        offset = offset.to(poses)
+        coarse, poses = coarse.clone(), poses.clone()
+        coarse[:, :3] += offset
+        poses[:, :3] += offset
+        hand_pts = torch.cat([self.hand.surface_points(p, n=1024) for p in poses.split(batch_size)])
+        names = list(self.hand.joint_names)
+        poses_cpu = poses.float().cpu()
+        joints = [dict(zip(names, (float(v) for v in p[6:].tolist()))) for p in poses_cpu]
+        return GraspResult(poses=poses_cpu, coarse=coarse.float().cpu(),
+                           guidance=[s for s in sentences for _ in range(n)], joint_names=names,
+                           joint_values=joints, hand_points=hand_pts.float().cpu(), points=(pts.cpu() + offset.cpu()),
+                           object=asset, hand_name=self.hand.name, refined=refine,
+                           extra={"seed": seed, "sampler": sampler, "steps": steps})

@@ -1,0 +1,220 @@
+"""The training pipeline: IDGC, then QGC's pairs, then QGC; each step resumable.
+
+Layout of a `train_all` run folder::
+
+    RUN_DIR/train_config.json   the config the run was started with (a resume must agree with it)
+    RUN_DIR/idgc/               IDGC's trainer folder (step_*.pt, best.pt, metrics.csv, tb/)
+    RUN_DIR/qgc_pairs.pt        IDGC's coarse grasps of every training record, matched to ground truth
+    RUN_DIR/qgc/                QGC's trainer folder
+    RUN_DIR/summary.json        written when both stages are done
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from dexgys.atomic import write_json_atomic
+from dexgys.training.config import RESUME_FREE_KEYS, TrainConfig, from_dict
+from dexgys.training.errors import TrainConfigError, TrainError
+from dexgys.training.split import IndexSubset, ObjectSplit, split_objects
+from dexgys.training.trainer import (
+    Trainer,
+    dist_info,
+    init_process_group,
+    latest_checkpoint,
+    load_checkpoint,
+    load_trainable_state_dict,
+    mix_seed,
+    resolve_device,
+)
+
+CONFIG_FILE = "train_config.json"
+_STAGE_TAG = {"idgc": 0x1D6C, "qgc": 0x06C}
+
+
+# ----- building blocks -----------------------------------------------------------------------------------------
+def model_table(cfg: TrainConfig, stage: str) -> dict[str, Any]:
+    """The stage's model table with the data's hand filled in."""
+    table = cfg.stage(stage).model_dict()
+    table.setdefault("hand", cfg.data.hand)
+    return table
+
+
+def build_model(stage: str, table: dict[str, Any], hand: Any) -> nn.Module:
+    """An untrained IDGC or QGC from its config table."""
+    from dexgys.models.idgc import IDGC, IDGCConfig
+    from dexgys.models.qgc import QGC, QGCConfig
+
+    cls, cfg_cls = {"idgc": (IDGC, IDGCConfig), "qgc": (QGC, QGCConfig)}[stage]
+    try:
+        return cls(cfg_cls.from_dict(dict(table)), hand)
+    except (TypeError, ValueError) as exc:
+        raise TrainConfigError(f"[{stage}.model]: {exc}") from exc
+
+
+def load_stage_model(checkpoint: str | Path, device: str | torch.device = "cpu") -> tuple[nn.Module, dict[str, Any]]:
+    """Rebuild a trained IDGC or QGC from one of this package's checkpoints; returns (model in eval mode, ckpt)."""
+    from dexgys.hands import load_hand
+
+    ck = load_checkpoint(checkpoint)
+    meta = ck.get("meta") or {}
+    if meta.get("stage") not in _STAGE_TAG or "model_config" not in meta:
+        raise TrainError(f"{checkpoint}: checkpoint does not say which model it holds (no meta.stage)")
+    device = torch.device(device)
+    hand = load_hand(meta["model_config"].get("hand", "shadow"), device=device)
+    model = build_model(meta["stage"], meta["model_config"], hand)
+    load_trainable_state_dict(model, ck["model"], str(checkpoint))
+    return model.to(device).eval(), ck
+
+
+def pick_checkpoint(path: str | Path, which: str = "best") -> Path:
+    """A checkpoint file itself, or in a trainer folder `best.pt` (which="best", when present) or the latest."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise TrainError(f"{path}: no such checkpoint or run folder")
+    if which not in ("best", "last"):
+        raise TrainError(f"which must be 'best' or 'last', got {which!r}")
+    if which == "best" and (path / "best.pt").is_file():
+        return path / "best.pt"
+    latest = latest_checkpoint(path)
+    if latest is None:
+        raise TrainError(f"{path}: no checkpoint (step_*.pt or best.pt) in this folder")
+    return latest
+
+
+def _datasets(cfg: TrainConfig) -> tuple[Any, Any, ObjectSplit]:
+    """The training file twice (train and validation views keep separate epochs) and the object split."""
+    from dexgys.data.dataset import DexGYSDataset
+
+    d = cfg.data
+    if not d.root:
+        raise TrainConfigError(f"{cfg.source or 'config'}: no data folder: set `data.root` or pass --data DIR")
+    objects = d.objects_dir()
+    if objects is not None and not objects.is_dir():
+        if d.objects:
+            raise TrainConfigError(f"{cfg.source or 'config'}: key `data.objects` = {d.objects!r}: no such folder")
+        objects = None  # procedural obj_ids (P...) are rebuilt from their id
+    make = lambda: DexGYSDataset(d.root, "train", objects=objects, n_points=d.n_points, hand=d.hand,  # noqa: E731
+                                 seed=cfg.run.seed)
+    train, val = make(), make()
+    return train, val, split_objects(train.records, d.val_fraction, cfg.run.seed)
+
+
+def _prepare_dir(out: Path, cfg: TrainConfig, resume: bool) -> None:
+    """Refuse a fresh start in a used folder; on resume, refuse a config that changes the training."""
+    if dist_info().is_main:
+        used = out.is_dir() and any(out.iterdir())
+        if used and not resume:
+            raise TrainError(f"{out} is not empty; pass --resume to continue the run there, or choose another --out")
+        saved = out / CONFIG_FILE
+        if saved.is_file():
+            old = from_dict(json.loads(saved.read_text()), source=str(saved))
+            diff = old.differences(cfg, ignore=RESUME_FREE_KEYS)
+            if diff:
+                raise TrainError(f"{out}: the config differs from the run's ({saved}) in {', '.join(diff)}; "
+                                 "resume with the same config or start a new run")
+        write_json_atomic(saved, cfg.to_dict(), indent=1)
+
+
+def _meta(cfg: TrainConfig, stage: str, model: nn.Module, split: ObjectSplit, **extra: Any) -> dict[str, Any]:
+    return {"stage": stage, "model_config": model.config_dict(), "hand": cfg.data.hand,
+            "train_config": cfg.to_dict(), "split": split.summary(), **extra}
+
+
+def _build(cfg: TrainConfig, stage: str, device: torch.device) -> nn.Module:
+    from dexgys.hands import load_hand
+
+    # Seeded construction: the same config gives the same initial weights on every process and rerun.
+    torch.manual_seed(mix_seed(cfg.run.seed, _STAGE_TAG[stage]))
+    return build_model(stage, model_table(cfg, stage), load_hand(cfg.data.hand, device=device))
+
+
+# ----- stages --------------------------------------------------------------------------------------------------
+def train_idgc(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
+               stop_after: int | None = None) -> dict[str, Any]:
+    """Train IDGC into `out` (a trainer folder); returns the trainer's summary."""
+    out = Path(out)
+    _prepare_dir(out, cfg, resume)
+    device = resolve_device(cfg.run.device, dist_info().local_rank)
+    train, val, split = _datasets(cfg)
+    model = _build(cfg, "idgc", device)
+    trainer = Trainer(model, IndexSubset(train, split.train), out, cfg.idgc.optim, cfg.run,
+                      IndexSubset(val, split.val), name="idgc", num_workers=cfg.data.num_workers, resume=True,
+                      device=device, stop_after=stop_after, progress=progress,
+                      meta=_meta(cfg, "idgc", model, split))
+    return trainer.fit()
+
+
+def _wait_for_pairs(path: Path, identity: dict[str, Any], poll: float = 5.0) -> None:
+    from dexgys.training.pairs import pairs_ready
+
+    while not pairs_ready(path, identity):
+        time.sleep(poll)
+
+
+def train_qgc(cfg: TrainConfig, out: str | Path, idgc_checkpoint: str | Path, pairs: str | Path | None = None,
+              resume: bool = False, progress: bool = True, stop_after: int | None = None) -> dict[str, Any]:
+    """Make QGC's pairs with a trained IDGC (checkpoint or trainer folder), then train QGC into `out`."""
+    from dexgys.training.pairs import QGCPairDataset, load_pairs, make_pairs, pairs_identity, weights_digest
+
+    out = Path(out)
+    _prepare_dir(out, cfg, resume)
+    info = dist_info()
+    device = resolve_device(cfg.run.device, info.local_rank)
+    train, val, split = _datasets(cfg)
+    pairs_path = Path(pairs) if pairs is not None else out / "qgc_pairs.pt"
+    idgc_file = pick_checkpoint(idgc_checkpoint, "best")
+    idgc, ck = load_stage_model(idgc_file, device)
+    identity = {"idgc": weights_digest(ck["model"]), "idgc_step": ck["step"], "data": str(train.path),
+                "n_points": cfg.data.n_points, "seed": cfg.run.seed}
+    previous = latest_checkpoint(out)
+    if previous is not None:
+        made_with = (load_checkpoint(previous).get("meta") or {}).get("idgc_digest")
+        if made_with != identity["idgc"]:
+            raise TrainError(f"{out}: this QGC run was trained on pairs of another IDGC ({made_with}, now "
+                             f"{identity['idgc']}, from {idgc_file}); remove {out} to retrain QGC on the new IDGC")
+    if info.is_main:
+        make_pairs(idgc, train, pairs_path, cfg.pairs, device, identity, progress=progress)
+    else:  # rank 0 makes the pairs once; the others wait for its file (an older one does not count)
+        _wait_for_pairs(pairs_path, pairs_identity(identity, cfg.pairs, len(train)))
+    del idgc
+    doc = load_pairs(pairs_path)
+    model = _build(cfg, "qgc", device)
+    trainer = Trainer(model, QGCPairDataset(train, doc, split.train), out, cfg.qgc.optim, cfg.run,
+                      QGCPairDataset(val, doc, split.val), name="qgc", num_workers=cfg.data.num_workers,
+                      resume=True, device=device, stop_after=stop_after, progress=progress,
+                      meta=_meta(cfg, "qgc", model, split, idgc_checkpoint=str(idgc_file),
+                                 idgc_digest=identity["idgc"], pairs=str(pairs_path)))
+    return trainer.fit()
+
+
+def train_all(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
+              stop_after: int | None = None) -> dict[str, Any]:
+    """IDGC, then pairs, then QGC, in RUN_DIR/idgc, RUN_DIR/qgc_pairs.pt, RUN_DIR/qgc; resumable at every step."""
+    run_dir = Path(run_dir)
+    _prepare_dir(run_dir, cfg, resume)
+    joined = init_process_group(resolve_device(cfg.run.device, dist_info().local_rank))
+    try:
+        idgc = train_idgc(cfg, run_dir / "idgc", resume=True, progress=progress, stop_after=stop_after)
+        if not idgc["finished"]:
+            return {"idgc": idgc, "qgc": None, "finished": False}
+        qgc = train_qgc(cfg, run_dir / "qgc", run_dir / "idgc", pairs=run_dir / "qgc_pairs.pt", resume=True,
+                        progress=progress, stop_after=stop_after)
+    finally:
+        if joined and torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
+    summary = {"idgc": idgc, "qgc": qgc, "finished": bool(qgc["finished"])}
+    if qgc["finished"] and dist_info().is_main:
+        write_json_atomic(run_dir / "summary.json", summary, indent=1)
+    if progress and dist_info().is_main:
+        print(f"trained {run_dir}: IDGC {idgc['step']} steps, QGC {qgc['step']} steps", file=sys.stderr)
+    return summary

@@ -1,0 +1,76 @@
+"""`dexgys train`, `dexgys export`, `dexgys generate` -> `dexgys evaluate-grasps`, through the real entry point."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from dexgys.cli.main import main
+from dexgys.data.records import read_records
+
+TEXT = "To use the mug, pinch its handle with the thumb and index finger."
+
+
+@pytest.fixture(scope="module")
+def toy_data(tmp_path_factory):
+    from dexgys.training.toy import write_toy_dataset
+
+    return write_toy_dataset(tmp_path_factory.mktemp("cli") / "data", records_per_object=2)
+
+
+def test_bad_config_and_missing_model(tmp_path, capsys, monkeypatch):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[idgc.optim]\nlr = -1\n")
+    assert main(["train", "idgc", "--data", str(tmp_path), "--config", str(bad), "--out", str(tmp_path / "r")]) == 2
+    assert f"error: {bad}: key `idgc.optim.lr` = -1.0: must be > 0" in capsys.readouterr().err
+    from dexgys.inference import generator
+
+    monkeypatch.setattr(generator, "PRETRAINED_DIR", tmp_path / "absent")
+    assert main(["generate", "--object", "mug", "--text", TEXT, "--out", str(tmp_path / "g.json")]) == 2
+    assert "no pretrained model is shipped yet" in capsys.readouterr().err
+
+
+def test_train_resume_guard(toy_data, tmp_path, capsys):
+    pytest.importorskip("dexgys.models.text")
+    run = tmp_path / "run"
+    args = ["train", "idgc", "--data", str(toy_data), "--config", "toy", "--out", str(run), "--no-progress"]
+    assert main(args + ["--max-steps", "2"]) == 0
+    assert "idgc: finished at step 2 of 2" in capsys.readouterr().out
+    assert main(args + ["--max-steps", "2"]) == 2
+    assert "is not empty; pass --resume" in capsys.readouterr().err
+    assert main(args + ["--max-steps", "3", "--resume"]) == 0  # a longer schedule: continues from step 2
+    assert "finished at step 3 of 3" in capsys.readouterr().out
+    with open(run / "metrics.csv", newline="") as f:
+        assert [r["step"] for r in csv.DictReader(f)] == ["1", "2", "3"]
+    other = tmp_path / "other.toml"
+    other.write_text("[data]\nn_points = 32\n")
+    assert main(args + ["--resume", "--config", str(other)]) == 2
+    assert "config differs from the run's" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
+    pytest.importorskip("dexgys.models.text")
+    run, model = tmp_path / "run", tmp_path / "model"
+    assert main(["train", "all", "--data", str(toy_data), "--config", "toy", "--out", str(run), "--no-progress",
+                 "--max-steps", "2"]) == 0
+    assert (run / "qgc_pairs.pt").is_file() and (run / "summary.json").is_file()
+    assert main(["export", str(run), "--out", str(model)]) == 0
+    assert "IDGC + QGC, float32" in capsys.readouterr().out
+    out = tmp_path / "grasps.json"
+    assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(out), "--model", str(model),
+                 "--render", str(tmp_path / "grasps.png"), "--seed", "3"]) == 0
+    printed = capsys.readouterr().out
+    recs = read_records(out, dof=22)
+    assert len(recs) == 2 and recs[0].cate_id == "mug" and recs[0].guidance == TEXT
+    objects = tmp_path / "grasps_objects"
+    assert (objects / "metaV2" / "object_id.json").is_file() and f"--objects {objects}" in printed
+    assert (tmp_path / "grasps.png").stat().st_size > 1000
+    assert main(["evaluate-grasps", str(out), "--hand", "shadow", "--objects", str(objects), "--workers", "1",
+                 "--decomposition", "hull"]) == 0
+    rows = json.loads(out.with_suffix(".eval.json").read_text())
+    # The pair works: every grasp was simulated (whatever the untrained model's grasps achieve).
+    assert len(rows) == 2
+    assert all(r["failure_reason"] not in ("invalid_record", "missing_object", "object_error", "error") for r in rows)

@@ -1,0 +1,140 @@
+"""Generator on a tiny model trained for a few steps and exported: shapes, names, seeds, inputs, records."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dexgys.data.records import validate_record
+from dexgys.hands import load_hand
+from dexgys.objects import make_object
+from dexgys.objects.io import obj_bytes
+
+TEXT = "To use the mug, pinch its handle with the thumb and index finger."
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    pytest.importorskip("dexgys.models.text")
+    from dexgys.training.config import load_train_config
+    from dexgys.training.export import export_model
+    from dexgys.training.run import train_all
+    from dexgys.training.toy import write_toy_dataset
+
+    tmp = tmp_path_factory.mktemp("gen")
+    data = write_toy_dataset(tmp / "data", records_per_object=2)
+    cfg = load_train_config("toy").with_overrides(root=data, max_steps=2)
+    summary = train_all(cfg, tmp / "run", progress=False)
+    assert summary["finished"]
+    doc = export_model(tmp / "run", tmp / "model")
+    return tmp, doc
+
+
+@pytest.fixture(scope="module")
+def gen(trained):
+    from dexgys.inference import Generator
+
+    return Generator.from_pretrained(trained[0] / "model")
+
+
+def test_export_folder(trained):
+    tmp, doc = trained
+    meta = json.loads((tmp / "model" / "model.json").read_text())
+    assert meta == doc and meta["dtype"] == "float32" and meta["hand"] == "shadow"
+    assert meta["idgc"]["weights"] == "idgc.safetensors" and meta["qgc"]["weights"] == "qgc.safetensors"
+    assert meta["codec"]["rotation"] == meta["idgc"]["config"]["rotation"]
+    size = sum((tmp / "model" / f).stat().st_size for f in ("idgc.safetensors", "qgc.safetensors"))
+    assert size < 50e6 and meta["weights_bytes"] <= size
+    from safetensors.torch import load_file
+
+    keys = load_file(str(tmp / "model" / "idgc.safetensors")).keys()
+    assert not any("encoder.layer." in k for k in keys)  # the frozen text backbone is not stored
+
+
+def test_shapes_names_and_seeds(gen):
+    res = gen.generate("mug", TEXT, n=3, seed=1)
+    hand = load_hand("shadow")
+    assert res.poses.shape == (3, 28) and res.coarse.shape == (3, 28) and res.poses.dtype == torch.float32
+    assert res.hand_points.shape == (3, 1024, 3)
+    assert list(res.joint_values[0]) == hand.joint_names and len(res.joint_values) == 3
+    assert res.joint_values[2][hand.joint_names[4]] == pytest.approx(float(res.poses[2, 10]))
+    assert not torch.equal(res.poses, res.coarse)  # QGC moved them (its output layer trained for 2 steps)
+    again = gen.generate("mug", TEXT, n=3, seed=1)
+    assert torch.equal(again.poses, res.poses) and torch.equal(again.coarse, res.coarse)
+    other = gen.generate("mug", TEXT, n=3, seed=2)
+    assert not torch.equal(other.coarse, res.coarse)
+    coarse_only = gen.generate("mug", TEXT, n=3, seed=1, refine=False)
+    assert torch.equal(coarse_only.poses, coarse_only.coarse) and torch.equal(coarse_only.coarse, res.coarse)
+
+
+def test_object_inputs(gen, tmp_path):
+    asset = make_object("mug", 4)
+    by_asset = gen.generate(asset, TEXT, n=2, seed=4)
+    by_name = gen.generate("mug", TEXT, n=2, seed=4)  # make_object("mug", seed)
+    assert torch.equal(by_asset.poses, by_name.poses) and by_name.object.obj_id == asset.obj_id
+    mesh = tmp_path / "cup.obj"
+    mesh.write_bytes(obj_bytes(asset.mesh.vertices * 1000.0, asset.mesh.faces))  # millimetres
+    by_file = gen.generate(mesh, TEXT, n=2, seed=4, scale=0.001)
+    assert by_file.object.obj_id == "cup" and by_file.poses.shape == (2, 28)
+    assert by_file.object.bbox_diagonal == pytest.approx(asset.bbox_diagonal, rel=1e-6)
+    pts = np.asarray(asset.sample_points(500, 0)[0])
+    shift = np.array([0.1, -0.2, 0.3])
+    a = gen.generate(pts, TEXT, n=2, seed=0, refine=False)
+    b = gen.generate(pts + shift, TEXT, n=2, seed=0, refine=False)
+    # Clouds are bbox-centred for the networks; grasps come back in the caller's frame.
+    assert torch.allclose(b.poses[:, :3], a.poses[:, :3] + torch.tensor(shift, dtype=torch.float32), atol=1e-4)
+    assert torch.allclose(b.poses[:, 3:], a.poses[:, 3:], atol=1e-4)
+    two = gen.generate("mug", [TEXT, "To hold the mug, wrap the hand around its body."], n=2)
+    assert two.poses.shape == (4, 28) and two.guidance[1] == TEXT and two.guidance[2].startswith("To hold")
+
+
+def test_records_validate(gen):
+    from dexgys.inference import InferenceError
+
+    res = gen.generate("mug", TEXT, n=2, seed=0)
+    recs = res.to_records(action_id="0001")
+    assert len(recs) == 2 and recs[0]["obj_id"] == res.object.obj_id and recs[0]["cate_id"] == "mug"
+    for i, r in enumerate(recs):
+        validate_record(r, i, dof=22)
+    bare = gen.generate(np.asarray(make_object("mug", 0).sample_points(200, 0)[0]), TEXT, n=1)
+    with pytest.raises(InferenceError, match="pass cate_id and obj_id"):
+        bare.to_records()
+    assert bare.to_records(cate_id="mug", obj_id="m1", action_id="0002")[0]["action_id"] == "0002"
+
+
+def test_bad_inputs(gen):
+    from dexgys.inference import InferenceError
+
+    with pytest.raises(InferenceError, match="neither a mesh file, a category"):
+        gen.generate("spaceship", TEXT)
+    with pytest.raises(InferenceError, match="non-empty sentence"):
+        gen.generate("mug", "  ")
+    with pytest.raises(InferenceError, match=r"\[N, 3\]"):
+        gen.generate(np.zeros((10, 2)), TEXT)
+
+
+def test_from_run_matches_export(trained, gen):
+    from dexgys.inference import Generator
+
+    run = Generator.from_run(trained[0] / "run")
+    a = run.generate("mug", TEXT, n=2, seed=3)
+    b = gen.generate("mug", TEXT, n=2, seed=3)
+    assert torch.allclose(a.poses, b.poses, atol=1e-6)  # float32 export: the same weights
+
+
+def test_no_shipped_model_is_explained(monkeypatch, tmp_path):
+    from dexgys.inference import Generator, InferenceError, generator
+
+    monkeypatch.setattr(generator, "PRETRAINED_DIR", tmp_path / "absent")
+    with pytest.raises(InferenceError, match="no pretrained model is shipped yet .*dexgys train all.*dexgys export"):
+        Generator.from_pretrained()
+
+
+def test_lazy_top_level_name():
+    import dexgys
+    from dexgys.inference import Generator
+
+    assert dexgys.Generator is Generator

@@ -47,7 +47,7 @@ def test_build_resume_and_shards(tmp_path):
             assert e["metrics"]["success"] and e["metrics"]["max_penetration"] <= 0.005 and e["hand"] == "shadow"
     # Interrupted after some objects' stages: drop work files and rebuild -> identical files.
     work = next((tmp_path / "a" / ".work").iterdir())
-    for stage in ("robot", "sim"):
+    for stage in ("robot", "sim-gravity6"):
         for p in sorted((work / stage).glob("*.json"))[:1]:
             p.unlink()
     _build(tmp_path / "a")

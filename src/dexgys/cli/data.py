@@ -46,7 +46,8 @@ def _parse_shard(value: str) -> tuple[int, int]:
 @click.option("--shard", default="0/1", show_default=True, help="do the i-th of n shares of the objects")
 @click.option("--guidance", type=click.Choice(["offline", "llm"]), default="offline", show_default=True)
 @click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
-@click.option("--protocol", type=click.Choice(["fc", "gravity6"]), default="fc", show_default=True)
+@click.option("--protocol", type=click.Choice(["fc", "gravity6"]), default="gravity6", show_default=True,
+              help="simulated success test: the paper's gravity6 (any of six directions) or DexGraspBench's fc")
 @click.option("--quality", type=click.Choice(["sim", "penetration"]), default="sim", show_default=True,
               help="keep grasps that pass the simulation and the penetration bound, or the bound only")
 @click.option("--no-settle", is_flag=True, help="skip contact settling after HOIR")

@@ -57,7 +57,7 @@ class BuildConfig:
     hand: str = "shadow"
     preset: str = "small"
     seed: int = 0
-    protocol: str = "fc"
+    protocol: str = "gravity6"         # the paper's success test (any of six gravity directions); or "fc"
     quality: str = "sim"               # "sim": success and penetration; "penetration": penetration only
     settle: bool = True                # contact settling after HOIR (dexgys.synthesis.settle)
     test_fraction: float = 0.2
@@ -88,7 +88,9 @@ def plan_objects(cfg: BuildConfig) -> list[tuple[str, int]]:
 
 def _work(cfg: BuildConfig, stage: str, obj_id: str) -> Path:
     tag = f"{cfg.hand}-{cfg.preset}-{cfg.seed}" + ("" if cfg.settle else "-nosettle")
-    return cfg.out / ".work" / tag / stage / f"{obj_id}.json"
+    # Verdicts depend on the protocol: each has its own folder, so switching protocols never mixes them.
+    folder = f"sim-{cfg.protocol}" if stage == "sim" else stage
+    return cfg.out / ".work" / tag / folder / f"{obj_id}.json"
 
 
 def _read(path: Path) -> Any:

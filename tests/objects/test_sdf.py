@@ -89,8 +89,20 @@ def test_face_kernel_float32_on_thin_faces():
     assert (region == region_ref)[530:].float().mean() > 0.999
 
 
-def test_candidate_lists_hold_the_closest_face():
-    o = make_object("knife", 1)   # a thin blade: long thin faces, creases on both sides
+def _brute_distance(mesh, pts):
+    t = torch.from_numpy(np.array(mesh.triangles))
+    best = torch.full((len(pts),), np.inf, dtype=torch.float64)
+    for f in range(0, len(t), 128):
+        tt = t[f:f + 128]
+        q, _ = closest_point_on_triangle(pts[:, None], tt[None, :, 0], tt[None, :, 1], tt[None, :, 2])
+        best = torch.minimum(best, (pts[:, None] - q).norm(dim=2).min(1).values)
+    return best
+
+
+# A thin blade (long thin faces, creases on both sides), small dense parts, a revolved part (axis cells).
+@pytest.mark.parametrize("cat,seed", [("knife", 1), ("scissors", 2), ("screwdriver", 3)])
+def test_candidate_lists_hold_the_closest_face(cat, seed):
+    o = make_object(cat, seed)
     sdf = SignedDistanceField(o.mesh)
     cs = [s - 1 for s in sdf.shape]
     cells = np.nonzero(sdf._slot.numpy() >= 0)[0]
@@ -100,14 +112,55 @@ def test_candidate_lists_hold_the_closest_face():
     # Corners and random points of refined cells, including the far corner (the worst case).
     frac = rng.random((len(pick), 3))
     frac[:300] = 1.0
+    frac[300:400] = 0.0
     pts = torch.from_numpy(sdf.origin + (ijk + frac) * sdf.h)
-    t = torch.from_numpy(np.asarray(o.mesh.triangles))
-    best = torch.full((len(pts),), np.inf, dtype=torch.float64)
-    for f in range(0, len(t), 128):
-        tt = t[f:f + 128]
-        q, _ = closest_point_on_triangle(pts[:, None], tt[None, :, 0], tt[None, :, 1], tt[None, :, 2])
-        best = torch.minimum(best, (pts[:, None] - q).norm(dim=2).min(1).values)
+    best = _brute_distance(o.mesh, pts)
     slot = sdf._slot[torch.from_numpy(pick)]
-    d, _ = sdf._refine(pts, slot, sdf._tensors(pts.device, torch.float64))
-    np.testing.assert_allclose(d.abs().numpy(), best.numpy(), atol=1e-9)
+    for dtype, tol in ((torch.float64, 1e-9), (torch.float32, 2e-6)):
+        d, _ = sdf._refine(pts.to(dtype), slot, torch.from_numpy(ijk), sdf._tensors(pts.device, dtype))
+        np.testing.assert_allclose(d.abs().double().numpy(), best.numpy(), atol=tol)
     assert sdf.candidates_max >= sdf.candidates_mean > 1
+    # Lists are sorted by distance from the cell centre, the first face is the centre's closest.
+    keys, offs = sdf._keys.numpy(), sdf._offs.numpy()
+    assert (np.diff(keys) >= 0).all() and (keys[offs[:-1]] >> 32 == np.arange(len(offs) - 1)).all()
+    assert (sdf._cface.numpy() == sdf._cand.numpy()[offs[:-1]]).all()
+
+
+def test_same_object_same_answer():
+    o = make_object("scissors", 0)
+    a, b = SignedDistanceField(o.mesh), SignedDistanceField(o.mesh)
+    for name in ("_coef64", "_slot", "_offs", "_cand", "_keys", "_cface"):
+        assert torch.equal(getattr(a, name), getattr(b, name)), name
+    pts = torch.from_numpy(accuracy_queries(o, 4000))
+    d, n = a(pts)
+    d2, n2 = b(pts)
+    assert torch.equal(d, d2) and torch.equal(n, n2)
+    # A point's answer does not depend on the batch it comes in.
+    sub = torch.arange(0, 4000, 7)
+    d3, n3 = a(pts[sub])
+    assert torch.equal(d3, d[sub]) and torch.equal(n3, n[sub])
+
+
+def test_gradcheck_float64():
+    o = make_object("mug", 0)
+    sdf = o.sdf
+    p, nn, _ = o.sample_points(40, 0)
+    rng = np.random.default_rng(1)
+    # Near the surface (exact refinement) and a few cells out (trilinear), off the medial axis.
+    near = p + nn * rng.uniform(0.0005, 0.003, (40, 1))
+    far = p + nn * rng.uniform(0.012, 0.018, (40, 1))
+    pts = torch.from_numpy(np.concatenate([near, far]).astype(np.float64)).requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda x: sdf(x)[0], (pts,), eps=1e-7, atol=1e-5)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_matches_cpu():
+    o = make_object("scissors", 0)
+    pts = torch.from_numpy(accuracy_queries(o, 20000))
+    d, n = o.signed_distance(pts)
+    x = pts.cuda().requires_grad_(True)
+    dc, nc = o.signed_distance(x)
+    dc.sum().backward()
+    assert (dc.cpu() - d).abs().max() < 1e-5
+    assert ((nc.cpu() * n).sum(-1) > 0.99).float().mean() > 0.999
+    assert torch.isfinite(x.grad).all()

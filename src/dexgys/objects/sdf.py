@@ -7,10 +7,13 @@ closest-face propagation between grid neighbours), read by trilinear
 interpolation. Cells where trilinear interpolation misses the exact value at
 the cell centre, and their neighbours, and cells at the surface, carry the list
 of every face that can be closest to any point of the cell (all faces within
-d(centre) + 2 half-diagonals of the centre); there the query is exact. d has a
-hand-written first derivative (the unit vector to the closest point, or the
-gradient of the trilinear cell); normals carry no gradient. Points outside the
-grid get the grid value at the clamped point plus the distance to the grid.
+d(centre) + 2 half-diagonals of the centre, found block -> brick -> cell with
+exact distances), sorted by distance from the centre; there the query is exact
+and reads only the prefix that can hold its closest face (the faces within
+u + |p - centre| of the centre, u the distance to the centre's closest face).
+d has a hand-written first derivative (the unit vector to the closest point, or
+the gradient of the trilinear cell); normals carry no gradient. Points outside
+the grid get the grid value at the clamped point plus the distance to the grid.
 Sign convention: negative inside, positive outside.
 """
 
@@ -158,6 +161,10 @@ def robust_inside(tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[i
 
 
 _BRICK = 2  # cells per brick edge in the candidate broad phase
+_BLOCK = 8  # cells per block edge (the first level of the broad phase)
+_KEY_QUANTUM = 2.0 ** -26  # m; the distance unit of the candidate sort keys (15 nm; 32 bits reach 64 m)
+_CHUNK = 1 << 16  # face-point pairs per block on the CPU (the block's temporaries stay in cache)
+_WIDTHS = (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)  # list-length classes
 
 
 def triangle_table(tris: np.ndarray) -> np.ndarray:
@@ -195,23 +202,43 @@ def triangle_table(tris: np.ndarray) -> np.ndarray:
                            np.stack([L, ux, uy, lac, wx, wy, lbc, ok.astype(np.float64)])])
 
 
+def pair_table(table: np.ndarray) -> np.ndarray:
+    """The distance kernel's per-face constants, [20, F], from `triangle_table`'s.
+
+    Rows: frame axes e1, e2, n; minus the frame coordinates of vertex a (so that a point's frame
+    coordinates are three fused multiply-adds); the in-plane edge data L, ux, uy, lac, wx, wy, lbc;
+    0 for a proper face and -1e30 for a degenerate one (whose inside never counts).
+    """
+    a, frame = table[0:3], table[3:12].reshape(3, 3, -1)
+    offset = -(frame * a[None]).sum(1)
+    return np.concatenate([table[3:12], offset, table[12:19], np.where(table[19] > 0, 0.0, -1e30)[None]])
+
+
 def _pair_dist2(px: torch.Tensor, py: torch.Tensor, pz: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """Squared distance of points (px, py, pz)[P] to the faces whose table columns are t[20, P]."""
-    ax, ay, az, e1x, e1y, e1z, e2x, e2y, e2z, nx, ny, nz, L, ux, uy, lac, wx, wy, lbc, ok = t
-    apx, apy, apz = px - ax, py - ay, pz - az
-    # In the face's frame: a = (0, 0), b = (L, 0), c = lac (ux, uy); z is the height above the plane.
-    x = e1x * apx + e1y * apy + e1z * apz
-    y = e2x * apx + e2y * apy + e2z * apz
-    z = nx * apx + ny * apy + nz * apz
-    e_ab = (x - torch.minimum(x.clamp(min=0), L)) ** 2 + y * y
-    s = torch.minimum((x * ux + y * uy).clamp(min=0), lac)
-    e_ac = (x - s * ux) ** 2 + (y - s * uy) ** 2
+    """Squared distance of points (px, py, pz) to the faces whose `pair_table` columns are t[20, ...].
+
+    In the face's frame a = (0, 0), b = (L, 0), c = lac (ux, uy); z is the height above the plane.
+    Rounding: a few float32 ulps of the coordinates, absolute (long thin faces lose nothing).
+    """
+    e1x, e1y, e1z, e2x, e2y, e2z, nx, ny, nz, o1, o2, o3, L, ux, uy, lac, wx, wy, lbc, degenerate = t
+    x = torch.addcmul(torch.addcmul(torch.addcmul(o1, e1x, px), e1y, py), e1z, pz)
+    y = torch.addcmul(torch.addcmul(torch.addcmul(o2, e2x, px), e2y, py), e2z, pz)
+    z = torch.addcmul(torch.addcmul(torch.addcmul(o3, nx, px), ny, py), nz, pz)
+    zero = x.new_zeros(())
+    dx = x - torch.clamp(x, zero, L)
+    e_ab = torch.addcmul(dx * dx, y, y)
+    s = torch.clamp(torch.addcmul(x * ux, y, uy), zero, lac)
+    sx, sy = torch.addcmul(x, s, ux, value=-1), torch.addcmul(y, s, uy, value=-1)
+    e_ac = torch.addcmul(sx * sx, sy, sy)
     xb = x - L
-    r = torch.minimum((xb * wx + y * wy).clamp(min=0), lbc)
-    e_bc = (xb - r * wx) ** 2 + (y - r * wy) ** 2
-    inside = (y >= 0) & (y * wx - xb * wy >= 0) & (x * uy - y * ux >= 0) & (ok > 0)
-    plane = torch.where(inside, torch.zeros_like(x), torch.minimum(torch.minimum(e_ab, e_ac), e_bc))
-    return z * z + plane
+    r = torch.clamp(torch.addcmul(xb * wx, y, wy), zero, lbc)
+    rx, ry = torch.addcmul(xb, r, wx, value=-1), torch.addcmul(y, r, wy, value=-1)
+    e_bc = torch.addcmul(rx * rx, ry, ry)
+    edge = torch.minimum(torch.minimum(e_ab, e_ac), e_bc)
+    # Inside the triangle (all three edge lines on the inner side) the in-plane distance is 0.
+    inner = torch.minimum(torch.minimum(y, torch.addcmul(x * uy, y, ux, value=-1)),
+                          torch.addcmul(y * wx, xb, wy, value=-1)) + degenerate
+    return torch.addcmul(torch.where(inner >= 0, zero, edge), z, z)
 
 
 def closest_on_faces(p: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -248,7 +275,7 @@ def _face_dist(pts: torch.Tensor, face: torch.Tensor, table: torch.Tensor) -> to
     """Exact distance of pts[P, 3] to faces face[P] (one face per point), in table's dtype, as float64."""
     # The face frames keep float32 within ~1e-7 m of exact, plenty for the build and twice as fast.
     pt = pts.to(table.dtype).T
-    return _pair_dist2(pt[0], pt[1], pt[2], table[:, face]).sqrt().double()
+    return _pair_dist2(pt[0], pt[1], pt[2], table.index_select(1, face)).sqrt().double()
 
 
 class _Evaluate(torch.autograd.Function):
@@ -276,14 +303,12 @@ class SignedDistanceField:
     keeps the grid under `max_points`; pad: grid margin around the bbox (m);
     tolerance: largest trilinear miss at a cell centre (m) before the cell is answered
     exactly; surface_cells: cells whose centre lies within this many half-diagonals of
-    the surface are answered exactly; sweeps: closest-face propagation passes;
-    brick_cap: longest brick list that is still filtered per cell (build time vs list length).
+    the surface are answered exactly; sweeps: closest-face propagation passes.
     """
 
     def __init__(self, mesh: trimesh.Trimesh, spacing: float | None = None, pad: float = 0.022,
                  max_points: int = 300_000, min_spacing: float = 0.002, sample_spacing: float = 0.002,
-                 tolerance: float = 1e-4, surface_cells: float = 1.0, sweeps: int = 6,
-                 brick_cap: int = 160) -> None:
+                 tolerance: float = 1e-4, surface_cells: float = 1.0, sweeps: int = 6) -> None:
         if len(mesh.faces) == 0:
             raise ObjectError("signed distance needs a mesh with faces; got an empty mesh")
         if not mesh.is_watertight:
@@ -303,13 +328,13 @@ class SignedDistanceField:
         shape = tuple(int(math.ceil(s / h)) + 2 for s in size)
         self.h, self.origin, self.shape, self.pad = h, origin, shape, pad
         self.band = pad - h
-        self.brick_cap = brick_cap
         half_diag = 0.5 * math.sqrt(3.0) * h
 
         self._tris64 = torch.from_numpy(tris)
         self._pn64 = torch.from_numpy(pseudo_normals(mesh))
         self._table64 = torch.from_numpy(triangle_table(tris))
-        self._table32 = self._table64.float().contiguous()
+        self._pair64 = torch.from_numpy(pair_table(self._table64.numpy()))
+        self._table32 = self._pair64.float().contiguous()   # the build's distance kernel (float32)
         samples, self._sample_face = _surface_samples(tris, np.asarray(mesh.area_faces), sample_spacing)
         self._kd = cKDTree(samples)
 
@@ -350,17 +375,27 @@ class SignedDistanceField:
         # Any point p of a cell lies within half_diag of its centre c, so its closest face is
         # within d(p) + half_diag <= d_c + 2 half_diag of c, with d_c the distance to a real face
         # (an upper bound on the exact one). All faces that close make a list that cannot miss.
-        reach = d_c[sub] + 2 * half_diag + 1e-6
-        offs, cand = self._candidates(np.stack(np.unravel_index(cells, cshape), 1), centres[sub], reach)
+        # Float32 rounding of the distances that build and read the lists (a few 1e-8 m) is covered by slack.
+        self._slack = 1e-6 + 1e-5 * float(np.abs(verts).max())
+        reach = d_c[sub] + 2 * half_diag + self._slack
+        offs, cand, keys = self._candidates(np.stack(np.unravel_index(cells, cshape), 1), centres[sub], reach)
+        # A list's first face is the closest to the centre, at the exact d0 <= d_c: every point of the
+        # cell has its closest face within d0 + 2 half-diagonals, so the rest of the list can go.
+        offs, cand, keys = _truncate_lists(offs, cand, keys, 2 * half_diag + 2 * self._slack)
+        # That first face bounds each query's distance from above (lists hold at least the face of d_c).
+        counts = np.diff(offs)
+        cface = np.where(counts > 0, cand[np.minimum(offs[:-1], max(len(cand) - 1, 0))] if len(cand) else 0,
+                         f_c[sub])
         slot = np.full(int(np.prod(cshape)), -1, dtype=np.int64)
         slot[cells] = np.arange(len(cells))
 
         self._coef64 = torch.from_numpy(_trilinear_coefficients(d_grid))
         self._slot = torch.from_numpy(slot)
         self._offs = torch.from_numpy(offs)
-        self._cand = torch.from_numpy(cand)
+        self._cand = torch.from_numpy(cand.astype(np.int32))
+        self._keys = torch.from_numpy(keys)
+        self._cface = torch.from_numpy(cface.astype(np.int64))
         self.num_refine_cells = len(cells)
-        counts = np.diff(offs)
         self.candidates_mean = float(counts.mean()) if len(counts) else 0.0
         self.candidates_max = int(counts.max()) if len(counts) else 0
         self._cache: dict[tuple, dict[str, torch.Tensor]] = {}
@@ -440,102 +475,98 @@ class SignedDistanceField:
         return np.where(((p - q) * n).sum(1).numpy() < 0, -1.0, 1.0)
 
     def _candidates(self, cell3: np.ndarray, centres: np.ndarray, reach: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-        """All faces within reach[M] of centres[M, 3] (CSR offsets[M + 1], faces), by bricks then cells."""
-        tris = self._tris64.numpy()
-        mid = tris.mean(1)
-        rho = np.linalg.norm(tris - mid[:, None], axis=2).max(1)   # bounding sphere radius per face
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All faces within reach[M] of centres[M, 3]: blocks of 8^3 cells, then bricks of 2^3, then cells.
+
+        Returns CSR offsets[M + 1], faces and sort keys (cell << 32 | distance from the centre in
+        key quanta, rounded down); every cell's faces are in increasing distance.
+        """
         h = self.h
-        bkey = cell3 // _BRICK
-        ub, inv = np.unique(bkey, axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
-        bc = self.origin + (ub * _BRICK + _BRICK / 2) * h
-        # A face within reach of a cell centre is within reach + |centre - brick centre| of the brick centre.
-        need = np.zeros(len(ub))
-        np.maximum.at(need, inv, reach + np.linalg.norm(centres - bc[inv], axis=1))
-        mid_t, rho_t = torch.from_numpy(mid), torch.from_numpy(rho)
-        tris_t = self._tris64
-        lo_t, hi_t = tris_t.min(1).values, tris_t.max(1).values
-        nrm_t = self._table64[9:12].T.contiguous()
-        b_rows, b_faces = [], []
-        for s in range(0, len(ub), 256):
-            c = torch.from_numpy(bc[s:s + 256])
-            lim = torch.from_numpy(need[s:s + 256])[:, None] + 1e-9
-            gap = ((lo_t[None] - c[:, None]).clamp(min=0) + (c[:, None] - hi_t[None]).clamp(min=0)).norm(dim=2)
-            plane = ((c[:, None] - tris_t[None, :, 0]) * nrm_t[None]).sum(2).abs()
-            keep = (torch.cdist(c, mid_t) - rho_t <= lim) & (gap <= lim) & (plane <= lim)
-            r, f = torch.nonzero(keep, as_tuple=True)
-            b_rows.append(r.numpy() + s)
-            b_faces.append(f.numpy())
-        b_rows_a, b_faces_a = np.concatenate(b_rows), np.concatenate(b_faces)
-        b_cnt = np.bincount(b_rows_a, minlength=len(ub))
-        b_off = np.concatenate([[0], np.cumsum(b_cnt)])
-        # Each brick's (up to 8) cells are tested against its list at once: the face data is
-        # gathered per brick, not per cell. Bricks of similar list length go together (little padding).
-        local = ((cell3 % _BRICK) * np.array([_BRICK * _BRICK, _BRICK, 1])).sum(1)
-        slots = _BRICK ** 3
-        members = np.full((len(ub), slots), -1, dtype=np.int64)
-        members[inv, local] = np.arange(len(centres))
-        cen_t, reach_t = torch.from_numpy(centres), torch.from_numpy(reach)
-        order = np.argsort(b_cnt, kind="stable")
-        owners, faces = [], []
-        # Bricks with very long lists (on the axis of a revolved part every ring face is nearly
-        # equidistant) skip the per-cell filter: their cells share the brick list, still a superset.
-        big = order[b_cnt[order] > self.brick_cap]
-        order = order[b_cnt[order] <= self.brick_cap]
-        if len(big):
-            mem = members[big]
-            bi, si = np.nonzero(mem >= 0)
-            cnt = b_cnt[big[bi]]
-            owner = np.repeat(mem[bi, si], cnt)
-            start = np.repeat(np.cumsum(cnt) - cnt, cnt)
-            owners.append(owner)
-            faces.append(b_faces_a[np.repeat(b_off[big[bi]], cnt) + np.arange(cnt.sum()) - start])
-        budget = 1 << 21
+        # A face within reach of a cell centre c is within reach + |c - b| of the centre b of any box
+        # holding c; each level keeps the faces within its own such bound (exact distances), and the
+        # next level only looks at its parent's list.
+        brick = cell3 // _BRICK
+        ub, b_of = np.unique(brick, axis=0, return_inverse=True)
+        b_of = b_of.reshape(-1)
+        b_cen = self.origin + (ub * _BRICK + _BRICK / 2) * h
+        b_need = np.zeros(len(ub))
+        np.maximum.at(b_need, b_of, reach + np.linalg.norm(centres - b_cen[b_of], axis=1))
+        block = ub // (_BLOCK // _BRICK)
+        uk, k_of = np.unique(block, axis=0, return_inverse=True)
+        k_of = k_of.reshape(-1)
+        k_cen = self.origin + (uk * _BLOCK + _BLOCK / 2) * h
+        k_need = np.zeros(len(uk))
+        np.maximum.at(k_need, k_of, b_need + np.linalg.norm(b_cen - k_cen[k_of], axis=1))
+        n_faces = len(self._tris64)
+        root = (np.array([0, n_faces]), np.arange(n_faces))
+        k_off, k_faces, _ = self._within(root, np.zeros(len(uk), np.int64), k_cen, k_need)
+        b_off, b_faces, _ = self._within((k_off, k_faces), k_of, b_cen, b_need)
+        return self._within((b_off, b_faces), b_of, centres, reach, sort=True)
+
+    def _within(self, parent: tuple[np.ndarray, np.ndarray], of: np.ndarray, pts: np.ndarray, lim: np.ndarray,
+                sort: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Faces of the parent list (CSR offsets, faces) of each point's parent `of` within lim of the point.
+
+        Returns CSR offsets, faces and, with sort, the lists in increasing distance and their sort keys.
+        """
+        p_off, p_faces = parent
+        width = (p_off[1:] - p_off[:-1])[of]
+        order = np.argsort(width, kind="stable")
+        pts_t = torch.from_numpy(pts).float()
+        lim2 = torch.from_numpy((lim + self._slack) ** 2).float()
+        faces_t = torch.from_numpy(np.concatenate([p_faces, np.zeros(int(width.max(initial=0)), np.int64)]))
+        start_t = torch.from_numpy(p_off[:-1][of])
+        width_t = torch.from_numpy(width)
+        w_sorted = np.maximum(width[order], 1)
+        owners, faces, dists = [], [], []
         i = 0
         while i < len(order):
-            width = max(int(b_cnt[order[min(len(order) - 1, i + 63)]]), 1)
-            take = max(1, min(len(order) - i, budget // (width * slots)))
-            chunk = order[i:i + take]
-            width = max(int(b_cnt[chunk].max()), 1)
+            # The most points (ascending widths) whose block [points, widest] stays within _CHUNK.
+            k = np.arange(1, min(len(order) - i, _CHUNK) + 1)
+            take = max(1, int((k * w_sorted[i:i + len(k)] <= _CHUNK).sum()))
+            w = int(w_sorted[i + take - 1])
+            idx = torch.from_numpy(order[i:i + take])
             i += take
-            col = np.arange(width)
-            valid = col[None, :] < b_cnt[chunk][:, None]
-            fidx = torch.from_numpy(b_faces_a[np.where(valid, b_off[chunk][:, None] + col[None, :], 0)])
-            mem = torch.from_numpy(members[chunk])
-            has = mem >= 0
-            c = cen_t[mem.clamp(min=0)][:, :, None]                       # [nb, 8, 1, 3]
-            r = torch.where(has, reach_t[mem.clamp(min=0)], torch.full_like(reach_t[:1], -1.0))[:, :, None]
-            ok = torch.from_numpy(valid)[:, None, :] & (r >= 0)
-            ok &= (c - mid_t[fidx][:, None]).norm(dim=3) - rho_t[fidx][:, None] <= r
-            gap = (lo_t[fidx][:, None] - c).clamp(min=0) + (c - hi_t[fidx][:, None]).clamp(min=0)
-            ok &= gap.norm(dim=3) <= r
-            ok &= ((c - tris_t[fidx, 0][:, None]) * nrm_t[fidx][:, None]).sum(3).abs() <= r
-            bi, si, li = torch.nonzero(ok, as_tuple=True)
-            owner, f = mem[bi, si], fidx[bi, li]
-            d = _face_dist(cen_t[owner], f, self._table32)
-            keep = d <= reach_t[owner]
-            owners.append(owner[keep].numpy())
-            faces.append(f[keep].numpy())
+            col = torch.arange(w)
+            f = faces_t[start_t[idx, None] + col]
+            q = pts_t[idx].T[:, :, None]
+            d2 = _pair_dist2(q[0], q[1], q[2], self._table32.index_select(1, f.reshape(-1)).view(-1, len(idx), w))
+            r, c = torch.nonzero((d2 <= lim2[idx, None]) & (col < width_t[idx, None]), as_tuple=True)
+            owners.append(idx[r].numpy())
+            faces.append(f[r, c].numpy())
+            if sort:
+                dists.append(d2[r, c].double().sqrt().numpy())
         owner_a = np.concatenate(owners) if owners else np.zeros(0, np.int64)
         face_a = np.concatenate(faces) if faces else np.zeros(0, np.int64)
-        srt = np.argsort(owner_a, kind="stable")
-        counts = np.bincount(owner_a, minlength=len(centres))
+        counts = np.bincount(owner_a, minlength=len(pts))
         offs = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        return offs, face_a[srt].astype(np.int64)
+        if not sort:
+            srt = np.argsort(owner_a, kind="stable")
+            return offs, face_a[srt], np.zeros(0, np.int64)
+        dist_a = np.concatenate(dists) if dists else np.zeros(0)
+        # Each list sorted by distance from its point (rounded down to the key quantum): a query
+        # then only reads the prefix that can hold its closest face.
+        key = (owner_a.astype(np.int64) << 32) | np.floor(dist_a / _KEY_QUANTUM).astype(np.int64)
+        srt = np.argsort(key, kind="stable")
+        return offs, face_a[srt].astype(np.int64), key[srt]
 
     # ------------------------------------------------------------------ queries
     def _tensors(self, device: torch.device, dtype: torch.dtype) -> dict[str, torch.Tensor]:
         key = (device, dtype)
         if key not in self._cache:
             self._cache[key] = {
-                "coef": self._coef64.to(device=device, dtype=dtype),
+                "coef": self._coef64.T.to(device=device, dtype=dtype).contiguous(),   # [8, cells]
                 "tris": self._tris64.to(device=device, dtype=dtype),
                 "pn": self._pn64.to(device=device, dtype=dtype),
                 "table": self._table64.to(device=device, dtype=dtype).contiguous(),
                 "slot": self._slot.to(device),
                 "offs": self._offs.to(device),
-                "cand": self._cand.to(device),
+                # Padded so that a block may read up to its width past any list's start.
+                "cand": torch.cat([self._cand, self._cand.new_zeros(max(_WIDTHS) + self.candidates_max)]
+                                  ).to(device),
+                "keys": self._keys.to(device),
+                "cface": self._cface.to(device),
+                "pair": self._pair64.to(device=device, dtype=dtype).contiguous(),
                 "origin": torch.as_tensor(self.origin, device=device, dtype=dtype),
                 "upper": torch.as_tensor([s - 1 for s in self.shape], device=device, dtype=dtype),
                 "cmax": torch.as_tensor([s - 2 for s in self.shape], device=device, dtype=torch.int64),
@@ -563,7 +594,7 @@ class SignedDistanceField:
         f = uc - cell
         cs = self.shape
         flat = (cell[:, 0] * (cs[1] - 1) + cell[:, 1]) * (cs[2] - 1) + cell[:, 2]
-        c0, c1, c2, c3, c4, c5, c6, c7 = T["coef"][flat].T
+        c0, c1, c2, c3, c4, c5, c6, c7 = T["coef"].index_select(1, flat)
         x, y, z = f.T
         d = c0 + x * (c1 + y * c4 + z * (c5 + y * c7)) + y * (c2 + z * c6) + z * c3
         g = torch.stack([c1 + y * c4 + z * (c5 + y * c7),
@@ -583,32 +614,29 @@ class SignedDistanceField:
         slot = T["slot"][flat]
         sel = torch.nonzero((slot >= 0) & ~outside).squeeze(1)
         if len(sel):
-            d_ref, n_ref = self._refine(p[sel], slot[sel], T)
+            d_ref, n_ref = self._refine(p[sel], slot[sel], cell[sel], T)
             d = d.index_put((sel,), d_ref)
             n = n.index_put((sel,), n_ref)
             g = g.index_put((sel,), n_ref)
         return d, n, g
 
-    def _refine(self, ps: torch.Tensor, slot: torch.Tensor, T: dict[str, torch.Tensor]
+    def _refine(self, ps: torch.Tensor, slot: torch.Tensor, cell: torch.Tensor, T: dict[str, torch.Tensor]
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """Exact signed distance and normal from each cell's candidate faces (a list that cannot miss)."""
-        offs, cand = T["offs"], T["cand"]
-        start = offs[slot]
-        cnt = offs[slot + 1] - start
+        offs, cand, keys, table = T["offs"], T["cand"], T["keys"], T["table"]
         m = len(ps)
-        owner = torch.repeat_interleave(torch.arange(m, device=ps.device), cnt)
-        first = torch.cumsum(cnt, 0) - cnt
-        pair = torch.arange(len(owner), device=ps.device)
-        face = cand[start[owner] + pair - first[owner]]
+        start = offs[slot]
+        # Upper bound u: the distance to the centre's closest face. The closest face f of p has
+        # |c - f| <= |p - f| + |p - c| <= u + |p - c|, so only that prefix of the sorted list is read.
+        fc = T["cface"][slot]
         pt = ps.T
-        d2 = _pair_dist2(pt[0][owner], pt[1][owner], pt[2][owner], T["table"][:, face])
-        dmin = torch.full((m,), float("inf"), device=ps.device, dtype=ps.dtype)
-        dmin = dmin.scatter_reduce(0, owner, d2, "amin")
-        win = d2 <= dmin[owner]
-        best = torch.full((m,), len(owner), device=ps.device, dtype=torch.int64)
-        best = best.scatter_reduce(0, owner[win], pair[win], "amin")
-        bface = face[best]
-        q, reg = closest_on_faces(ps, T["table"][:, bface])
+        u2 = _pair_dist2(pt[0], pt[1], pt[2], T["pair"].index_select(1, fc))
+        centre = T["origin"] + (cell.to(ps.dtype) + 0.5) * self.h
+        thr = u2.sqrt() + (ps - centre).norm(dim=1) + self._slack
+        tq = (thr / _KEY_QUANTUM).floor().clamp(max=2.0 ** 32 - 1).long()
+        cnt = torch.searchsorted(keys, (slot << 32) | tq, right=True) - start
+        bface = self._closest_listed(ps, start, cnt, fc, T)
+        q, reg = closest_on_faces(ps, table.index_select(1, bface))
         pn = T["pn"][bface, reg]
         diff = ps - q
         dist = diff.norm(dim=-1)
@@ -618,6 +646,48 @@ class SignedDistanceField:
         nrm = torch.where((dist > 1e-7)[:, None], sign[:, None] * unit, pn)
         # Envelope theorem: d's gradient is the unit vector to the closest point.
         return sign * dist, nrm
+
+    def _closest_listed(self, ps: torch.Tensor, start: torch.Tensor, cnt: torch.Tensor, fc: torch.Tensor,
+                        T: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Closest of the faces cand[start : start + cnt] to each point ps[M] (fc where the list is fc alone)."""
+        # Points go in blocks of similar prefix length, as dense [points, width] matrices; a row's
+        # entries past its prefix become fc, the list's first face, so that a point's answer does not
+        # depend on the batch it came in (ties go to the first listed face).
+        cand, pair = T["cand"], T["pair"]
+        bface = fc.clone()
+        fc32 = fc.to(cand.dtype)
+        order = torch.argsort(cnt, stable=True)
+        cs = cnt[order]
+        bounds = torch.searchsorted(cs, torch.tensor((1,) + _WIDTHS, device=cs.device), right=True).tolist()
+        bounds.append(len(cs))
+        chunk = _CHUNK if ps.device.type == "cpu" else _CHUNK * 16
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            if hi <= lo:
+                continue
+            w = int(cs[hi - 1])
+            step = max(1, chunk // w)
+            col = torch.arange(w, device=ps.device)
+            for a in range(lo, hi, step):
+                idx = order[a:min(hi, a + step)]
+                f = torch.where(col < cnt[idx, None], cand[start[idx, None] + col], fc32[idx, None])
+                t = pair.index_select(1, f.reshape(-1)).view(-1, len(idx), w)
+                q = ps[idx].T[:, :, None]
+                k = _pair_dist2(q[0], q[1], q[2], t).argmin(1, keepdim=True)
+                bface[idx] = f.gather(1, k).squeeze(1).long()
+        return bface
+
+
+def _truncate_lists(offs: np.ndarray, cand: np.ndarray, keys: np.ndarray, margin: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Drop the entries of sorted CSR lists that lie more than margin beyond their list's first entry."""
+    if len(cand) == 0:
+        return offs, cand, keys
+    counts = np.diff(offs)
+    owner = np.repeat(np.arange(len(counts)), counts)
+    first = keys[np.minimum(offs[:-1], len(keys) - 1)]
+    keep = (keys - first[owner]) * _KEY_QUANTUM <= margin
+    counts = np.bincount(owner[keep], minlength=len(counts))
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), cand[keep], keys[keep]
 
 
 def _trilinear_coefficients(d: np.ndarray) -> np.ndarray:

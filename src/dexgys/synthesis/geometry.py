@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 from dexgys.hands.collision import collision_geom_ids
@@ -156,35 +155,12 @@ class RoundedBoxSDF(torch.nn.Module):
 
 
 def coarse_object_sdf(obj):  # type: ignore[no-untyped-def]
-    """A differentiable signed-distance function of an object from its grid alone (trilinear, no refinement).
+    """The object's signed distance as a function of points (distances only), for optimisation loops.
 
-    Several times faster than `obj.signed_distance` near the surface; used inside optimisation loops, while
-    acceptance tests use the exact query. Falls back to the exact query if the field's layout is unknown.
+    It used to aim at a grid-only trilinear lookup but, reading a field the SDF never had, always answered
+    with the exact query; that query is now fast enough (docs/benchmarks.md), so it is what this returns.
     """
-    sdf = obj.sdf
-    try:
-        tens = sdf._tensors(torch.device("cpu"), torch.float32)
-        h = float(sdf.h)
-        _ = tens["field"], tens["origin"], tens["upper"]
-    except (AttributeError, KeyError, TypeError):
-        return lambda p: obj.signed_distance(p)[0]
-    cache: dict = {}
-
-    def query(points: Tensor) -> Tensor:
-        key = (points.device, points.dtype)
-        if key not in cache:
-            t = sdf._tensors(points.device, points.dtype)
-            cache[key] = (t["field"][:, :1].contiguous(), t["origin"], t["upper"])
-        field, origin, upper = cache[key]
-        lead = points.shape[:-1]
-        u = (points.reshape(-1, 3) - origin) / h
-        uc = torch.minimum(torch.maximum(u, torch.zeros_like(u)), upper)
-        out = ((u - uc) * h).norm(dim=-1)
-        g = (uc / upper * 2 - 1).reshape(1, -1, 1, 1, 3)
-        v = F.grid_sample(field, g, mode="bilinear", padding_mode="border", align_corners=True).reshape(-1)
-        return (v + out).reshape(lead)
-
-    return query
+    return lambda points: obj.signed_distance(points)[0]
 
 
 def link_points(hand, link: Tensor, local: Tensor) -> LinkPoints:  # type: ignore[no-untyped-def]

@@ -97,3 +97,14 @@ def test_bad_meshes(tmp_path):
         load_mesh_file(tmp_path / "x.txt")
     with pytest.raises(ObjectError, match="neither"):
         load_object("not_a_thing_42x")
+
+
+def test_closed_mesh_with_near_duplicate_vertices_loads_unchanged(tmp_path):
+    """A watertight mesh whose distinct vertices lie closer than trimesh's merge tolerance stays closed."""
+    from dexgys.objects import load_object, make_object
+    from dexgys.objects.io import write_dataset
+
+    obj = make_object("bottle", 2)  # has vertices within 1e-8 m of each other
+    write_dataset([obj], tmp_path)
+    back = load_object(obj.obj_id, root=tmp_path)
+    assert back.mesh.is_watertight and len(back.mesh.faces) == len(obj.mesh.faces)

@@ -67,7 +67,10 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
     if f.min() < 0 or f.max() >= len(v):
         raise ObjectError(f"{source}: faces index vertices that do not exist")
     m = trimesh.Trimesh(v, f, process=False)
-    m.merge_vertices()
+    if not m.is_watertight:
+        # Only an open mesh is merged (STL and friends repeat vertices per face): merging a closed one can
+        # fuse distinct vertices closer than trimesh's tolerance and open it (a generated bottle did).
+        m.merge_vertices()
     area = m.area_faces
     good = area > 1e-14
     same = (m.faces[:, 0] == m.faces[:, 1]) | (m.faces[:, 1] == m.faces[:, 2]) | (m.faces[:, 0] == m.faces[:, 2])

@@ -104,7 +104,8 @@ def test_closed_mesh_with_near_duplicate_vertices_loads_unchanged(tmp_path):
     from dexgys.objects import load_object, make_object
     from dexgys.objects.io import write_dataset
 
-    obj = make_object("bottle", 2)  # has vertices within 1e-8 m of each other
-    write_dataset([obj], tmp_path)
-    back = load_object(obj.obj_id, root=tmp_path)
-    assert back.mesh.is_watertight and len(back.mesh.faces) == len(obj.mesh.faces)
+    objs = [make_object("bottle", 2), make_object("bottle", 0)]  # near-duplicate vertices; sliver faces
+    write_dataset(objs, tmp_path)
+    for obj in objs:
+        back = load_object(obj.obj_id, root=tmp_path)
+        assert back.mesh.is_watertight and len(back.mesh.faces) == len(obj.mesh.faces)

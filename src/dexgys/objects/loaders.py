@@ -52,8 +52,8 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
     """Check a mesh and apply the documented repairs; returns (mesh, labels, repairs done).
 
     Errors: no faces, non-finite vertices, faces indexing missing vertices, not
-    closed after repair, zero volume. Repairs: merge duplicate vertices, drop
-    zero-area faces, fill small holes (new faces take the nearest face's label),
+    closed after repair, zero volume. Repairs (open meshes only, but for faces that
+    repeat a vertex): merge duplicate vertices, drop zero-area faces, fill small holes (new faces take the nearest face's label),
     fix inconsistent winding/inverted orientation.
     """
     repairs: list[str] = []
@@ -71,10 +71,12 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
         # Only an open mesh is merged (STL and friends repeat vertices per face): merging a closed one can
         # fuse distinct vertices closer than trimesh's tolerance and open it (a generated bottle did).
         m.merge_vertices()
-    area = m.area_faces
-    good = area > 1e-14
     same = (m.faces[:, 0] == m.faces[:, 1]) | (m.faces[:, 1] == m.faces[:, 2]) | (m.faces[:, 0] == m.faces[:, 2])
-    good &= ~same
+    good = ~same
+    if not m.is_watertight:
+        # Slivers of a closed mesh are part of its closed surface (dropping one opens it); only an open
+        # mesh loses its zero-area faces before hole filling.
+        good &= m.area_faces > 1e-14
     if not good.all():
         repairs.append(f"dropped {int((~good).sum())} degenerate faces")
         m = trimesh.Trimesh(m.vertices, m.faces[good], process=False)

@@ -8,14 +8,6 @@ import torch
 from dexgys.models.diffusion import GaussianDiffusion
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One intra-op thread: these ops are tiny, and two spinning OpenMP threads on a loaded 2-core machine run
-    them ~30x slower than one (conftest asks for two)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 ATOMS = torch.tensor([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]], dtype=torch.float64)

@@ -10,14 +10,6 @@ from dexgys.models.idgc import IDGC, Condition, IDGCConfig, idgc_preset
 from dexgys.objects import make_object
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One intra-op thread: these ops are tiny, and two spinning OpenMP threads on a loaded 2-core machine run
-    them ~30x slower than one (conftest asks for two)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 SMALL = dict(width=64, depth=1, heads=2, dim_head=32, dropout=0.0, object_encoder="light_qgc", hand_points=128)

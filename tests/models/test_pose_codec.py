@@ -12,14 +12,6 @@ from dexgys.hands import load_hand
 from dexgys.models.pose import PoseCodec
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One intra-op thread: these ops are tiny, and two spinning OpenMP threads on a loaded 2-core machine run
-    them ~30x slower than one (conftest asks for two)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 @pytest.fixture(scope="module")

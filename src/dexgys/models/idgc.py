@@ -7,13 +7,14 @@ the normalised pose x0 from x_t (the release's `pred_x0`). Loss (release): 10 MS
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, Sequence
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dexgys.models._config import strict_from_dict
 from dexgys.models.blocks import PoseDecoder
 from dexgys.models.diffusion import GaussianDiffusion, randn
 from dexgys.models.losses import chamfer_loss, object_penetration, self_penetration
@@ -57,12 +58,8 @@ class IDGCConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> IDGCConfig:
-        """Build from a dict, refusing unknown keys (a typo must not silently fall back to a default)."""
-        known = {f.name for f in fields(cls)}
-        extra = sorted(set(d) - known)
-        if extra:
-            raise ValueError(f"unknown IDGCConfig keys: {extra}")
-        return cls(**d)
+        """Build from a dict, refusing unknown keys."""
+        return strict_from_dict(cls, d)
 
 
 def idgc_preset(name: str) -> IDGCConfig:

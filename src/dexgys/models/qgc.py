@@ -8,13 +8,14 @@ normalised coarse pose. Loss (release): 1 chamfer + 10 para + 100 object penetra
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dexgys.models._config import strict_from_dict
 from dexgys.models.blocks import PoseDecoder
 from dexgys.models.losses import chamfer_loss, contact_map_loss, object_penetration, self_penetration
 from dexgys.models.pose import PoseCodec
@@ -53,10 +54,7 @@ class QGCConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> QGCConfig:
         """Build from a dict, refusing unknown keys."""
-        extra = sorted(set(d) - {f.name for f in fields(cls)})
-        if extra:
-            raise ValueError(f"unknown QGCConfig keys: {extra}")
-        return cls(**d)
+        return strict_from_dict(cls, d)
 
 
 def qgc_preset(name: str) -> QGCConfig:

@@ -30,8 +30,9 @@ class SettleConfig:
     lr_q: float = 5e-3              # rad per step, joints
     object_points: int = 4096       # object surface samples checked against the hand's collision geometry
     near_points: int = 384          # of which the nearest to the hand enter the penetration loss
-    refresh_every: int = 40         # re-pick the near points as the hand moves
+    refresh_every: int = 20         # re-pick the near points as the hand moves
     collision_points: int = 2048    # samples on the hand's collision geoms checked against the object's pieces
+    near_collision_points: int = 384  # of which the nearest to the pieces enter the penetration loss
     contact_threshold: float = 0.02  # m: a finger within this of a part at the start is put onto it
     thumb_threshold: float = 0.02   # m: the thumb joins from this far (raise it to force opposition)
     clearance: float = 0.0          # m: object samples should stay this far outside the hand
@@ -114,10 +115,17 @@ class ConvexUnion:
     def signed_distance(self, points: Tensor) -> Tensor:
         """d[...] (m, negative inside) of points[..., 3]."""
         flat = points.reshape(-1, 3)
-        plane = flat @ self.normals.T - self.offsets                                   # [P, K]
-        per = torch.full((flat.shape[0], self.n_pieces), -float("inf"), dtype=plane.dtype, device=plane.device)
-        per = per.scatter_reduce(1, self.owner[None].expand(flat.shape[0], -1), plane, reduce="amax")
-        return per.min(1).values.reshape(points.shape[:-1])
+        # The distance is piecewise linear: find the active plane without a graph, then evaluate only that
+        # plane with one. Same value and gradient as autograd through max/min, at a fraction of the backward.
+        with torch.no_grad():
+            plane = flat @ self.normals.T - self.offsets                               # [P, K]
+            per = torch.full((flat.shape[0], self.n_pieces), -float("inf"), dtype=plane.dtype, device=plane.device)
+            per = per.scatter_reduce(1, self.owner[None].expand(flat.shape[0], -1), plane, reduce="amax")
+            piece = per.argmin(1)                                                      # nearest piece
+            plane = plane.masked_fill(self.owner[None] != piece[:, None], -float("inf"))
+            k = plane.argmax(1)                                                        # its active face
+        d = (flat * self.normals[k]).sum(-1) - self.offsets[k]
+        return d.reshape(points.shape[:-1])
 
     def surface_samples(self, pieces, n: int, seed: int = 0) -> np.ndarray:  # type: ignore[no-untyped-def]
         """Points on the union's boundary: hull surface samples not inside another piece [<= n, 3]."""
@@ -171,6 +179,13 @@ class ContactSettler:
             idx = d.topk(k, dim=1, largest=False).indices
         return torch.gather(pts, 1, idx[..., None].expand(-1, -1, 3)).contiguous()
 
+    def _near_collision(self, surf: Tensor, union: ConvexUnion) -> Tensor:
+        """Per grasp, indices of the hand's collision samples nearest the pieces [B, K]."""
+        with torch.no_grad():
+            d = union.signed_distance(surf)
+            k = min(self.cfg.near_collision_points, surf.shape[1])
+            return d.topk(k, dim=1, largest=False).indices
+
     def targets(self, pose: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int
                 ) -> tuple[Tensor, Tensor, Tensor]:
         """Per finger: the anchor to settle [B, F], its part [B, F] and whether the finger has one [B, F]."""
@@ -217,15 +232,18 @@ class ContactSettler:
         cloud_t = torch.as_tensor(cloud, dtype=hand.dtype, device=hand.device)
         for it in range(cfg.iterations):
             x = torch.cat([t, r, q], 1)
+            pos, rot = hand.forward_kinematics(x)
+            surf = self._collision.transform(pos, rot)                                   # [B, C, 3]
             if it % cfg.refresh_every == 0:
                 near = self._near(x.detach(), cloud_t)
+                near_c = self._near_collision(surf.detach(), union)
             # The hand's exact collision geometry (what the simulator and the penetration metric use).
             d_h = hand.signed_distance(near, x)
             l_pen = torch.relu(cfg.clearance - d_h).sum(1)
             # ... and the hand's collision surface against the pieces: the samples above miss a fingertip
-            # poking into a piece's edge between them.
-            pos, rot = hand.forward_kinematics(x)
-            d_c = union.signed_distance(self._collision.transform(pos, rot))
+            # poking into a piece's edge between them. Only the samples nearest the pieces can reach them
+            # before the next refresh.
+            d_c = union.signed_distance(torch.gather(surf, 1, near_c[..., None].expand(-1, -1, 3)))
             l_pen = l_pen + torch.relu(cfg.clearance - d_c).sum(1)
             anchors = hand.contact_anchors(x)
             a = torch.gather(anchors, 1, anchor[..., None].expand(-1, -1, 3))          # [B, F, 3]
@@ -233,9 +251,12 @@ class ContactSettler:
             d_a = union.signed_distance(a)
             l_contact = (w * d_a ** 2).sum(1) / 1e-4
             # Distance to the target part's samples stops a contact from sliding onto a neighbouring part.
-            dp = torch.cdist(a, part_pts[None].expand(a.shape[0], -1, -1))            # [B, F, N]
-            mask = part_masks[fpart]                                                     # [B, F, N]
-            dpart = torch.where(mask, dp, torch.full_like(dp, 1.0)).min(-1).values
+            with torch.no_grad():
+                dp = torch.cdist(a, part_pts[None].expand(a.shape[0], -1, -1))        # [B, F, N]
+                mask = part_masks[fpart]                                                 # [B, F, N]
+                nearest = torch.where(mask, dp, torch.full_like(dp, 1.0)).argmin(-1)   # [B, F]
+            # Distance to the nearest sample of the part, with a graph only through that sample.
+            dpart = (a - part_pts[nearest]).norm(dim=-1)
             l_part = (w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
             f = (n_a * w[..., None]).sum(1)
             tau = (torch.cross(a - a.mean(1, keepdim=True), n_a, dim=-1) * w[..., None]).sum(1) / 0.05

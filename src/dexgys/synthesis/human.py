@@ -170,17 +170,32 @@ class HumanGraspSynthesizer:
     # ------------------------------------------------------------------ optimisation
     def optimise(self, obj, variant: IntentVariant, init: Tensor) -> Tensor:  # type: ignore[no-untyped-def]
         """Run the energy minimisation from initial poses [B, 6 + J]; returns the final poses."""
+        return self.optimise_many(obj, [(variant, init)])[0]
+
+    def optimise_many(self, obj, jobs: list[tuple[IntentVariant, Tensor]]) -> list[Tensor]:  # type: ignore[no-untyped-def]
+        """`optimise` for several (variant, initial poses) at once: one batch, one result per job.
+
+        Every term of the energy is per pose and Adam is per element, so each pose follows the same path as
+        it would alone; batching only shares the per-iteration cost (kinematics, penetration) between variants.
+        """
         cfg, hand = self.cfg, self.hand
         data = self._data(obj)
-        groups = self.anchor_groups(variant, per_link=cfg.energy_anchors_per_link)
-        part_pts = {p: data.part_samples(p, cfg.energy_part_points) for p in {g[1] for g in groups}}
+        sizes = [int(init.shape[0]) for _, init in jobs]
+        bounds = np.cumsum([0] + sizes)
+        init = torch.cat([i.to(self.device, self.dtype) for _, i in jobs])
+        specs = []
+        for (variant, _), s0, s1 in zip(jobs, bounds[:-1], bounds[1:]):
+            groups = self.anchor_groups(variant, per_link=cfg.energy_anchors_per_link)
+            pts = {p: data.part_samples(p, cfg.energy_part_points) for p in {g[1] for g in groups}}
+            fc = TEMPLATES[variant.grasp].force_closure and len(groups) >= 2
+            specs.append((slice(int(s0), int(s1)), groups, pts, fc))
         lo, hi = (x.to(self.dtype) for x in hand.joint_limits)
         span = (hi - lo).clamp_min(1e-6)
         frac = ((init[:, 6:] - lo) / span).clamp(0.02, 0.98)
         z = torch.logit(frac).clone().requires_grad_()
         t = init[:, :3].clone().requires_grad_()
         aa = init[:, 3:6].clone().requires_grad_()
-        q_prior = template_q(hand, TEMPLATES[variant.grasp])
+        q_prior = torch.cat([template_q(hand, TEMPLATES[v.grasp]).expand(n, -1) for (v, _), n in zip(jobs, sizes)])
         opt = torch.optim.Adam([{"params": [t], "lr": cfg.lr_translation},
                                 {"params": [aa], "lr": cfg.lr_rotation},
                                 {"params": [z], "lr": cfg.lr_joints}])
@@ -188,7 +203,6 @@ class HumanGraspSynthesizer:
         b = init.shape[0]
         op_all = data.opt.points[None].expand(b, -1, -1)
         op = op_all
-        fc = TEMPLATES[variant.grasp].force_closure and len(groups) >= 2
         for it in range(cfg.iterations):
             scale = 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * it / max(cfg.iterations - 1, 1)))
             for g, lr in zip(opt.param_groups, base):
@@ -203,31 +217,40 @@ class HumanGraspSynthesizer:
                     near = d_all.topk(cfg.near_points, dim=1, largest=False).indices
                     op = torch.gather(op_all, 1, near[..., None].expand(-1, -1, 3))
             anchors = self._anchors.transform(pos, rot)
-            e_contact = torch.zeros(b, dtype=self.dtype, device=self.device)
-            normals = []
-            for f, part, idx in groups:
-                pts, nrm = part_pts[part]
-                d = torch.cdist(anchors[:, idx], pts)                # [B, A, P]
-                dmin, arg = d.min(2)
-                e_contact = e_contact + soft_min(dmin, cfg.contact_tau)
+            per_job = []
+            for rows, groups, part_pts, fc in specs:
+                e_contact = torch.zeros(rows.stop - rows.start, dtype=self.dtype, device=self.device)
+                normals = []
+                for f, part, idx in groups:
+                    pts, nrm = part_pts[part]
+                    a = anchors[rows, idx]                             # [b, A, 3]
+                    # The nearest part sample is found without a graph; the distance to it carries the same
+                    # gradient as the min over all samples, without cdist's backward over [b, A, P].
+                    with torch.no_grad():
+                        arg = torch.cdist(a, pts).argmin(2)           # [b, A]
+                    dmin = (a - pts[arg]).norm(dim=-1)
+                    e_contact = e_contact + soft_min(dmin, cfg.contact_tau)
+                    if fc:
+                        best = dmin.argmin(1)
+                        normals.append(nrm[arg.gather(1, best[:, None]).squeeze(1)])
+                e = cfg.w_contact * e_contact
                 if fc:
-                    best = dmin.argmin(1)
-                    normals.append(nrm[arg.gather(1, best[:, None]).squeeze(1)])
+                    e = e + cfg.w_force_closure * normal_opposition(torch.stack(normals, 1))
+                per_job.append(e)
             hp = self._surface.transform(pos, rot)
             e_pen = torch.relu(-data.coarse_sdf(hp)).sum(1)
             e_pen = e_pen + torch.relu(-self.fast_sdf.signed_distance(op, pos, rot)).sum(1)
             ramp = cfg.pen_ramp_start + (1.0 - cfg.pen_ramp_start) * min(1.0, it / max(0.5 * cfg.iterations, 1))
-            energy = cfg.w_contact * e_contact + cfg.w_penetration * ramp * e_pen
+            energy = torch.cat(per_job) + cfg.w_penetration * ramp * e_pen
             energy = energy + cfg.w_self_penetration * self._pen_keypoints_energy(pos, rot)
             energy = energy + cfg.w_prior * ((q - q_prior) ** 2).sum(1)
-            if fc:
-                energy = energy + cfg.w_force_closure * normal_opposition(torch.stack(normals, 1))
             opt.zero_grad(set_to_none=True)
             energy.sum().backward()
             opt.step()
         with torch.no_grad():
             q = lo + span * torch.sigmoid(z)
-            return torch.cat([t, aa, q], 1).detach()
+            final = torch.cat([t, aa, q], 1).detach()
+        return [final[rows] for rows, *_ in specs]
 
     # ------------------------------------------------------------------ evaluation
     @torch.no_grad()
@@ -280,11 +303,8 @@ class HumanGraspSynthesizer:
         return out
 
     # ------------------------------------------------------------------ public API
-    def synthesize(self, obj, variant: IntentVariant, n: int | None = None, seed: int = 0,  # type: ignore[no-untyped-def]
-                   limit: int | None = None) -> list[HumanGrasp]:
-        """Optimise `n` candidates for one variant on one object; return the accepted, deduplicated grasps."""
-        cfg, hand = self.cfg, self.hand
-        n = n or cfg.candidates
+    def _initial(self, obj, variant: IntentVariant, n: int, seed: int) -> Tensor:  # type: ignore[no-untyped-def]
+        """Grasp-type templates placed around the variant's part: `n` initial poses [n, 6 + J]."""
         data = self._data(obj)
         pid = data.dense.part_index(variant.place)
         mask = data.np_parts == pid
@@ -292,10 +312,27 @@ class HumanGraspSynthesizer:
         if ok.sum() < 4:
             ok = mask
         rng = np.random.default_rng(_seed(obj.obj_id, variant.key, seed))
-        init = place_templates(hand, TEMPLATES[variant.grasp], data.np_points[ok], data.np_normals[ok],
+        return place_templates(self.hand, TEMPLATES[variant.grasp], data.np_points[ok], data.np_normals[ok],
                                data.np_points[mask], n, rng)
-        torch.manual_seed(_seed("torch", obj.obj_id, variant.key, seed))
-        poses = self.optimise(obj, variant, init)
+
+    def synthesize(self, obj, variant: IntentVariant, n: int | None = None, seed: int = 0,  # type: ignore[no-untyped-def]
+                   limit: int | None = None) -> list[HumanGrasp]:
+        """Optimise `n` candidates for one variant on one object; return the accepted, deduplicated grasps."""
+        return self.synthesize_many(obj, [(variant, n or self.cfg.candidates, seed, limit)])[0]
+
+    def synthesize_many(self, obj, jobs: list[tuple[IntentVariant, int, int, int | None]]  # type: ignore[no-untyped-def]
+                        ) -> list[list[HumanGrasp]]:
+        """`synthesize` for several (variant, n, seed, limit) of one object, optimised as one batch."""
+        inits = [self._initial(obj, v, n, seed) for v, n, seed, _ in jobs]
+        torch.manual_seed(_seed("torch", obj.obj_id, *[(v.key, seed) for v, _, seed, _ in jobs]))
+        finals = self.optimise_many(obj, [(v, init) for (v, *_), init in zip(jobs, inits)])
+        return [self._accepted(obj, v, poses, seed, limit) for (v, _, seed, limit), poses in zip(jobs, finals)]
+
+    def _accepted(self, obj, variant: IntentVariant, poses: Tensor, seed: int,  # type: ignore[no-untyped-def]
+                  limit: int | None) -> list[HumanGrasp]:
+        """The optimised poses that pass acceptance, best first, deduplicated, as HumanGrasps."""
+        cfg, hand = self.cfg, self.hand
+        data = self._data(obj)
         ev = self.evaluate(obj, variant, poses)
         accept = (ev["penetration"] <= cfg.accept_penetration) & (ev["contact"] <= cfg.accept_contact).all(1)
         idx = torch.nonzero(accept).squeeze(1)
@@ -340,14 +377,16 @@ class HumanGraspSynthesizer:
         out: list[HumanGrasp] = []
         quota = max(1, math.ceil(grasps / len(order)))
         for r in range(self.cfg.max_rounds):
-            for v in order:
-                need = grasps - len(out)
-                if need <= 0:
-                    return out
-                want = min(quota, need)
-                # About a third of the candidates pass; a small need gets a small batch, not a wasted 64.
-                n = int(min(self.cfg.candidates, max(self.cfg.min_candidates, 4 * want)))
-                got = self.synthesize(obj, v, n=n, seed=seed * 1000 + r, limit=want)
-                out.extend(got)
+            need = grasps - len(out)
+            if need <= 0:
+                break
+            # Every variant gets its quota in one batch; the results are taken in variant order up to the need,
+            # so a variant that fails leaves room for the next instead of waiting for another round.
+            want = min(quota, need)
+            # About a third of the candidates pass; a small need gets a small batch, not a wasted 64.
+            n = int(min(self.cfg.candidates, max(self.cfg.min_candidates, 4 * want)))
+            got = self.synthesize_many(obj, [(v, n, seed * 1000 + r, want) for v in order])
+            for g in got:
+                out.extend(g[: max(0, grasps - len(out))])
             quota = max(1, math.ceil((grasps - len(out)) / len(order)))
         return out

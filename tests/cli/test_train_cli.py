@@ -59,6 +59,13 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     assert (run / "qgc_pairs.pt").is_file() and (run / "summary.json").is_file()
     assert main(["export", str(run), "--out", str(model)]) == 0
     assert "IDGC + QGC, float32" in capsys.readouterr().out
+    scores = tmp_path / "scores.json"
+    assert main(["evaluate-model", "--data", str(toy_data), "--model", str(model), "-n", "2", "--max-queries", "1",
+                 "--out", str(scores)]) == 0
+    printed = capsys.readouterr().out
+    assert "$ dexgys evaluate-model --data" in printed and "| IDGC + QGC |" in printed
+    doc = json.loads(scores.read_text())
+    assert doc["grasps"] == 2 and 0.0 <= doc["stages"]["idgc+qgc"]["success"] <= 1.0
     out = tmp_path / "grasps.json"
     assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(out), "--model", str(model),
                  "--render", str(tmp_path / "grasps.png"), "--seed", "3"]) == 0

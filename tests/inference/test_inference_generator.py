@@ -138,3 +138,37 @@ def test_lazy_top_level_name():
     from dexgys.inference import Generator
 
     assert dexgys.Generator is Generator
+
+
+def test_evaluate_model_rows(trained, gen):
+    from dexgys.data.dataset import DexGYSDataset
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table, queries
+
+    data = trained[0] / "data"
+    ds = DexGYSDataset(data, "test", objects=data / "objects")
+    qs = queries(ds)
+    # One query per distinct sentence of a target group, every record in exactly one group.
+    assert len({(ds.records[i].obj_id, ds.records[i].action_id, t) for i, t, _ in qs}) == len(qs)
+    assert sorted(i for g in ds.target_groups().values() for i in g) == list(range(len(ds)))
+    res = evaluate_model(gen, data, "test", objects=data / "objects",
+                         cfg=EvalConfig(n=3, max_queries=2, simulate=False))
+    assert res["queries"] == 2 and res["grasps"] == 6
+    for stage in ("idgc", "idgc+qgc"):
+        row = res["stages"][stage]
+        assert row["cd_cm2"] > 0 and row["pen_cm"] >= 0 and 0 <= row["con"] <= 1
+        assert row["div_rotation_deg"] > 0  # three different samples
+    table = format_table(res)
+    assert "| IDGC + QGC |" in table and "2 queries x 3 grasps" in table
+
+
+def test_nearest_target_is_zero_on_a_target():
+    from dexgys.inference.evaluate import _nearest_target
+    from dexgys.metrics import hand_chamfer
+
+    hand = load_hand("shadow")
+    poses = hand.random_pose(3, generator=torch.Generator().manual_seed(0))
+    pts = hand.surface_points(poses, n=256)
+    d = _nearest_target(pts[[1, 2]], pts, lambda a, b: hand_chamfer(a, b, reduction="mean"))
+    assert torch.allclose(d, torch.zeros(2), atol=1e-8)  # cdist in float32: (3e-5 m)^2
+    d0 = _nearest_target(pts[[0]], pts[[1, 2]], lambda a, b: hand_chamfer(a, b, reduction="mean"))
+    assert float(d0) > 1e-6

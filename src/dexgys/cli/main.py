@@ -9,6 +9,7 @@ import click
 from dexgys.cli.data import data
 from dexgys.cli.errors import run_guarded
 from dexgys.cli.evaluate import evaluate_grasps
+from dexgys.cli.evaluate_model import evaluate_model
 from dexgys.cli.generate import generate
 from dexgys.cli.hands import hands
 from dexgys.cli.objects import objects
@@ -24,7 +25,7 @@ def cli() -> None:
 
 for command in (hands, objects, synth, retarget, evaluate_grasps, data):
     cli.add_command(command)
-for command in (train, export, generate):
+for command in (train, export, generate, evaluate_model):
     cli.add_command(command)
 
 

@@ -1,0 +1,72 @@
+"""``dexgys evaluate-model``: a trained model on a dataset split, IDGC alone against IDGC + QGC."""
+
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+import click
+
+
+def _command_line(ctx: click.Context) -> str:
+    """The command as given (options that differ from their defaults), to print with the table."""
+    parts = ["dexgys", "evaluate-model"]
+    for p in ctx.command.params:
+        v = ctx.params.get(p.name)
+        if v is None or v is False or v == p.default or not isinstance(p, click.Option):
+            continue
+        parts += [p.opts[-1]] if v is True else [p.opts[-1], shlex.quote(str(v))]
+    return " ".join(parts)
+
+
+@click.command("evaluate-model")
+@click.option("--data", "data_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
+              help="DexGYSNet-format dataset folder (train.json/test.json).")
+@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              default=None, help="OakInk-style object folder [default: DATA/objects].")
+@click.option("--model", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="Model folder from `dexgys export` [default: the shipped model].")
+@click.option("--run", "run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="Use a training run folder instead of an exported model.")
+@click.option("--split", type=click.Choice(["test", "train", "val"]), default="test", show_default=True)
+@click.option("-n", "n", type=click.IntRange(min=2), default=8, show_default=True, help="Grasps per query.")
+@click.option("--sampler", type=click.Choice(["ddim", "ddpm"]), default="ddim", show_default=True)
+@click.option("--steps", type=click.IntRange(min=1), default=None, help="Sampler steps [default: the model's].")
+@click.option("--protocol", type=click.Choice(["fc", "gravity6"]), default="fc", show_default=True)
+@click.option("--grouping", type=click.Choice(["official", "paper"]), default="official", show_default=True)
+@click.option("--max-queries", type=click.IntRange(min=1), default=None, help="Only the first queries.")
+@click.option("--no-sim", is_flag=True, help="Skip the simulated success test.")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Simulation processes.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the scores as JSON here.")
+def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
+                   n: int, sampler: str, steps: int | None, protocol: str, grouping: str, max_queries: int | None,
+                   no_sim: bool, workers: int, seed: int, out: Path | None) -> None:
+    """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
+    from tqdm import tqdm
+
+    from dexgys.atomic import write_json_atomic
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model as run_eval, format_table
+    from dexgys.inference.generator import Generator
+
+    if model is not None and run_dir is not None:
+        raise click.UsageError("give --model or --run, not both")
+    gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
+    cfg = EvalConfig(n=n, sampler=sampler, steps=steps, protocol=protocol, grouping=grouping, seed=seed,
+                     max_queries=max_queries, workers=workers, simulate=not no_sim)
+    objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"
+    bar = tqdm(total=None, desc="queries", unit="query", leave=False)
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    result = run_eval(gen, data_dir, split, objects=objects_dir, cfg=cfg, progress=progress)
+    bar.close()
+    result["command"] = _command_line(click.get_current_context())
+    click.echo(f"$ {result['command']}")
+    click.echo(format_table(result))
+    if out is not None:
+        write_json_atomic(out, result, indent=1)
+        click.echo(f"wrote {out}")

@@ -1,0 +1,154 @@
+"""A trained model on a dataset split: IDGC alone against IDGC + QGC, with the paper's metrics.
+
+For every (object, intent, guidance) of the split, `n` grasps are generated and scored against the target
+group of that query (the official grouping: same obj_id and action_id; or the paper's, which adds the contact
+parts). Per grasp: CD (hand chamfer to the nearest target), Con. (contact-map distance to the nearest target),
+max penetration, Q1 and the simulated success; per query: the diversity of its `n` grasps. The coarse grasps
+of IDGC and the refined ones of QGC come from the same samples, so the two rows differ only by QGC.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+STAGES = ("idgc", "idgc+qgc")
+
+
+@dataclass
+class EvalConfig:
+    """What to generate and how to score it."""
+
+    n: int = 8                        # grasps per query (the paper's 8 samples per object and guidance)
+    sampler: str = "ddim"
+    steps: int | None = None          # None: the model's default for the sampler
+    protocol: str = "fc"              # simulated success test (dexgys.sim)
+    grouping: str = "official"        # target groups: "official" or "paper"
+    seed: int = 0
+    max_queries: int | None = None    # evaluate only the first queries (sorted), for quick checks
+    hand_points: int = 1024           # hand surface samples for CD and contact maps
+    object_points: int = 2048         # object samples for contact maps
+    workers: int = 1                  # simulation processes
+    simulate: bool = True
+
+
+def queries(ds: Any, grouping: str = "official") -> list[tuple[int, str, list[int]]]:
+    """(first record index, guidance, target indices) of every distinct query of a DexGYSDataset, sorted."""
+    out = []
+    for _, idx in ds.target_groups(grouping).items():
+        first: dict[str, int] = {}
+        for i in idx:
+            first.setdefault(ds.records[i].guidance, i)
+        out += [(i, text, list(idx)) for text, i in first.items()]
+    out.sort(key=lambda q: (ds.records[q[0]].obj_id, ds.records[q[0]].action_id, q[1]))
+    return out
+
+
+def _nearest_target(pred: Tensor, targets: Tensor, fn: Callable[[Tensor, Tensor], Tensor]) -> Tensor:
+    """Per prediction [n, ...] the smallest fn over targets [T, ...]: [n]."""
+    n, t = pred.shape[0], targets.shape[0]
+    a = pred[:, None].expand(n, t, *pred.shape[1:]).reshape(n * t, *pred.shape[1:])
+    b = targets[None].expand(n, t, *targets.shape[1:]).reshape(n * t, *targets.shape[1:])
+    return fn(a, b).reshape(n, t).min(1).values
+
+
+def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str | Path | None = None,
+                   cfg: EvalConfig | None = None, progress: Callable[[int, int], None] | None = None
+                   ) -> dict[str, Any]:
+    """Scores of `gen` (a dexgys Generator) on a split: {"config", "queries", "grasps", "stages": {stage: {...}}}."""
+    from dexgys.data.dataset import DexGYSDataset
+    from dexgys.metrics import contact_distance, contact_map, diversity_std, grasp_q1, hand_chamfer, max_penetration
+    from dexgys.sim.runner import GraspTask, evaluate_tasks
+
+    from dexgys.inference.generator import InferenceError
+
+    cfg = cfg or EvalConfig()
+    if cfg.grouping not in ("official", "paper"):
+        raise InferenceError(f"grouping must be 'official' or 'paper', got {cfg.grouping!r}")
+    hand = gen.hand
+    ds = DexGYSDataset(root, split, objects=objects, hand=hand.name)
+    qs = queries(ds, cfg.grouping)
+    if cfg.max_queries is not None:
+        qs = qs[: cfg.max_queries]
+    if not qs:
+        raise InferenceError(f"{ds.path}: no records to evaluate")
+    per: dict[str, dict[str, list[float]]] = {s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": []} for s in STAGES}
+    div: dict[str, dict[str, list[float]]] = {s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []}
+                                              for s in STAGES}
+    tasks: dict[str, list] = {s: [] for s in STAGES}
+    assets: dict[str, Any] = {}
+    for k, (first, text, idx) in enumerate(qs):
+        rec = ds.records[first]
+        obj = ds.object(rec.obj_id)
+        assets[rec.obj_id] = obj
+        res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps)
+        with torch.no_grad():
+            targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
+            t_pts = hand.surface_points(targets, n=cfg.hand_points)
+            pts, _, _ = obj.sample_points(cfg.object_points, 0)
+            op = torch.as_tensor(np.asarray(pts), dtype=hand.dtype)
+            t_maps = contact_map(op[None].expand(len(idx), -1, -1), t_pts)
+            for stage, poses in zip(STAGES, (res.coarse, res.poses)):
+                poses = poses.to(hand.dtype)
+                h_pts = hand.surface_points(poses, n=cfg.hand_points)
+                # Mean-reduced chamfer (m^2, each side averaged) in cm^2: independent of the sample counts.
+                cd = _nearest_target(h_pts, t_pts, lambda a, b: hand_chamfer(a, b, reduction="mean")) * 1e4
+                maps = contact_map(op[None].expand(len(poses), -1, -1), h_pts)
+                con = _nearest_target(maps, t_maps, lambda a, b: contact_distance(a, b, reduction="mean"))
+                pen = max_penetration(hand, poses, obj)
+                q1 = grasp_q1(hand, poses, obj, penetration=pen)
+                per[stage]["cd_cm2"] += cd.tolist()
+                per[stage]["con"] += con.tolist()
+                per[stage]["pen_cm"] += (pen * 100).tolist()
+                per[stage]["q1"] += q1.tolist()
+                d = diversity_std(poses)
+                for key in div[stage]:
+                    div[stage][key].append(float(d[key]))
+                base = len(tasks[stage])
+                tasks[stage] += [GraspTask(base + j, rec.obj_id, [float(v) for v in p]) for j, p in enumerate(poses)]
+        if progress:
+            progress(k + 1, len(qs))
+    stages: dict[str, dict[str, float]] = {}
+    for stage in STAGES:
+        row = {m: float(np.mean(v)) for m, v in per[stage].items()}
+        row.update({f"div_{m}": float(np.mean(v)) for m, v in div[stage].items()})
+        if cfg.simulate:
+            sims = evaluate_tasks(hand.name, tasks[stage], assets, protocol=cfg.protocol, workers=cfg.workers,
+                                  metrics=False)
+            row["success"] = float(np.mean([bool(r["success"]) for r in sims]))
+        stages[stage] = row
+    return {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
+            "grasps": len(qs) * cfg.n, "stages": stages}
+
+
+def compare(result: dict[str, Any]) -> dict[str, float]:
+    """IDGC + QGC relative to IDGC alone: penetration change and CD change (fractions; -0.4 = 40 % lower)."""
+    a, b = result["stages"]["idgc"], result["stages"]["idgc+qgc"]
+
+    def rel(key: str) -> float:
+        return (b[key] - a[key]) / a[key] if a[key] else float("nan")
+
+    return {"pen_change": rel("pen_cm"), "cd_change": rel("cd_cm2")}
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The two rows (IDGC, IDGC + QGC) as a Markdown table, and the relative changes."""
+    cols = [("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), ("success", "Success", "{:.1%}"),
+            ("q1", "Q1", "{:.3f}"), ("pen_cm", "Pen. (cm)", "{:.3f}"), ("div_translation_cm", "dt (cm)", "{:.2f}"),
+            ("div_rotation_deg", "dr (deg)", "{:.2f}"), ("div_joints_deg", "dq (deg)", "{:.2f}")]
+    cols = [c for c in cols if c[0] in result["stages"]["idgc"]]
+    lines = ["| model | " + " | ".join(c[1] for c in cols) + " |", "| --- |" + " --- |" * len(cols)]
+    for stage, name in zip(STAGES, ("IDGC", "IDGC + QGC")):
+        row = result["stages"][stage]
+        lines.append(f"| {name} | " + " | ".join(fmt.format(row[k]) for k, _, fmt in cols) + " |")
+    c = compare(result)
+    lines.append("")
+    lines.append(f"{result['queries']} queries x {result['config']['n']} grasps ({result['split']} split); "
+                 f"QGC vs IDGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
+    return "\n".join(lines)

@@ -109,6 +109,19 @@ def test_sampling_shapes_seeds_and_mode(hand, clouds) -> None:
         model.sample(b["points"], b["guidance"], sampler="euler")
 
 
+def test_cached_context_keys_match_per_step_projection(hand, clouds) -> None:
+    model = _model(hand).eval()
+    b = _batch(hand, clouds, 2)
+    once = model.encode_condition(b["points"], b["guidance"])
+    cond = once.repeat(3)
+    kv = [(k.repeat_interleave(3, dim=0), v.repeat_interleave(3, dim=0)) for k, v in model.decoder.context_kv(once.tokens)]
+    x, t = torch.randn(6, model.codec.dim), torch.tensor([0, 5, 17, 40, 80, 99])
+    with torch.no_grad():
+        ref = model.denoise(x, t, cond)
+        cached = model.decoder(x, t, cond.tokens, cond.pad_mask, kv=kv)
+    assert torch.allclose(ref, cached, atol=1e-6)
+
+
 def test_config_round_trip_rebuilds_the_model(hand, clouds) -> None:
     model = _model(hand, 1).eval()
     again = IDGC.from_config_dict(model.config_dict(), hand).eval()

@@ -82,15 +82,19 @@ class Attention(nn.Module):
         self.to_v = nn.Linear(context_dim, inner, bias=False)
         self.to_out = nn.Sequential(nn.Linear(inner, query_dim), nn.Dropout(dropout))
 
-    def forward(self, x: Tensor, context: Tensor | None = None, pad_mask: Tensor | None = None) -> Tensor:
-        """x [B, Lq, Cq], context [B, Lk, Ck] (default x), pad_mask [B, Lk] bool -> [B, Lq, Cq]."""
-        ctx = x if context is None else context
+    def _heads(self, y: Tensor) -> Tensor:
+        return y.reshape(y.shape[0], y.shape[1], self.heads, self.dim_head).transpose(1, 2)
+
+    def project_context(self, context: Tensor) -> tuple[Tensor, Tensor]:
+        """Keys and values [B, heads, Lk, dim_head] of a context, to reuse over calls with the same context."""
+        return self._heads(self.to_k(context)), self._heads(self.to_v(context))
+
+    def forward(self, x: Tensor, context: Tensor | None = None, pad_mask: Tensor | None = None,
+                kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
+        """x [B, Lq, Cq], context [B, Lk, Ck] (default x) or its `project_context`, pad_mask [B, Lk] -> [B, Lq, Cq]."""
         b = x.shape[0]
-
-        def heads(y: Tensor) -> Tensor:
-            return y.reshape(b, y.shape[1], self.heads, self.dim_head).transpose(1, 2)
-
-        q, k, v = heads(self.to_q(x)), heads(self.to_k(ctx)), heads(self.to_v(ctx))
+        q = self._heads(self.to_q(x))
+        k, v = kv if kv is not None else self.project_context(x if context is None else context)
         mask = None if pad_mask is None else ~pad_mask.to(torch.bool)[:, None, None, :]
         out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         return self.to_out(out.transpose(1, 2).reshape(b, x.shape[1], -1))
@@ -131,10 +135,11 @@ class TransformerBlock(nn.Module):
         self.ff = FeedForward(dim, ff_mult, dropout)
         self.norm1, self.norm2, self.norm3 = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
 
-    def forward(self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None) -> Tensor:
-        """x [B, L, dim], context [B, Lk, context_dim], pad_mask [B, Lk] (True = padding)."""
+    def forward(self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None,
+                kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
+        """x [B, L, dim], context [B, Lk, context_dim] (or its keys/values `kv`), pad_mask [B, Lk] (True = padding)."""
         x = x + self.attn1(self.norm1(x))
-        x = x + self.attn2(self.norm2(x), context, pad_mask)
+        x = x + self.attn2(self.norm2(x), context, pad_mask, kv)
         return x + self.ff(self.norm3(x))
 
 
@@ -150,9 +155,10 @@ class ContextTransformer(nn.Module):
         self.block = TransformerBlock(inner, context_dim, heads, dim_head, dropout, ff_mult)
         self.proj_out = nn.Linear(inner, width)
 
-    def forward(self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None) -> Tensor:
+    def forward(self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None,
+                kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """x [B, L, width] -> [B, L, width]."""
-        return x + self.proj_out(self.block(self.proj_in(self.norm(x)), context, pad_mask))
+        return x + self.proj_out(self.block(self.proj_in(self.norm(x)), context, pad_mask, kv))
 
 
 class PoseDecoder(nn.Module):
@@ -183,8 +189,15 @@ class PoseDecoder(nn.Module):
         """The final Linear (QGC zero-initialises it)."""
         return self.out_layers[-1]
 
-    def forward(self, x: Tensor, t: Tensor | None, context: Tensor, pad_mask: Tensor | None = None) -> Tensor:
-        """x [B, D] or [B, L, D]; t [B] (long or float) or None; context [B, Lk, C]; pad_mask [B, Lk] -> like x."""
+    def context_kv(self, context: Tensor) -> list[tuple[Tensor, Tensor]]:
+        """Every block's cross-attention keys and values of `context` [B, Lk, C]: a sampler computes them once
+        per condition instead of once per denoising step."""
+        return [tr.block.attn2.project_context(context) for tr in self.transformers]
+
+    def forward(self, x: Tensor, t: Tensor | None, context: Tensor, pad_mask: Tensor | None = None,
+                kv: list[tuple[Tensor, Tensor]] | None = None) -> Tensor:
+        """x [B, D] or [B, L, D]; t [B] (long or float) or None; context [B, Lk, C] (or `kv` = context_kv(context));
+        pad_mask [B, Lk] -> like x."""
         single = x.ndim == 2
         h = self.in_layer(x[:, None] if single else x)
         emb = None
@@ -192,7 +205,7 @@ class PoseDecoder(nn.Module):
             if t is None:
                 raise ValueError("this decoder is time-conditioned: pass t")
             emb = self.time_embed(timestep_embedding(t, self.width).to(h.dtype))
-        for res, tr in zip(self.res_blocks, self.transformers):
-            h = tr(res(h, emb), context, pad_mask)
+        for k, (res, tr) in enumerate(zip(self.res_blocks, self.transformers)):
+            h = tr(res(h, emb), context, pad_mask, None if kv is None else kv[k])
         out = self.out_layers(h)
         return out[:, 0] if single else out

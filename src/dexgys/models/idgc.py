@@ -184,12 +184,18 @@ class IDGC(nn.Module):
         was_training = self.training
         self.eval()
         try:
-            cond = self.encode_condition(points, sentences).repeat(n)
+            once = self.encode_condition(points, sentences)
+            cond = once.repeat(n)
+            # The condition is the same at every step: its cross-attention keys and values are projected once,
+            # on one copy per condition, and repeated (b-major, like Condition.repeat).
+            kv = [(k.repeat_interleave(n, dim=0), v.repeat_interleave(n, dim=0))
+                  for k, v in self.decoder.context_kv(once.tokens)]
+            tokens, pad = cond.tokens, cond.pad_mask
             ref = cond.object_tokens
             shape = (ref.shape[0], self.codec.dim)
 
             def fn(x_t: Tensor, t: Tensor) -> Tensor:
-                return self.denoise(x_t, t, cond)
+                return self.decoder(x_t, t, tokens, pad, kv=kv)
 
             x_T = randn(shape, generator, ref)
             if sampler == "ddpm":

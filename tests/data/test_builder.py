@@ -81,3 +81,19 @@ def test_sigkill_and_resume_gives_identical_files(tmp_path):
     got = {k: v for k, v in _files(out).items() if k != "build_summary.json"}
     assert got == expected
     assert not list(out.rglob(".*.tmp")) and not list(out.rglob(".part-*"))
+
+
+@pytest.mark.slow
+def test_verify_recomputes_the_kept_records(tmp_path, capsys):
+    from dexgys.cli.main import main
+    from dexgys.data.verify import verify_dataset
+
+    # The penetration-only filter keeps records even where the tiny preset's grasps fail the simulation.
+    summary = _build(tmp_path / "v", quality="penetration")
+    kept = summary["train"] + summary["test"]
+    assert kept >= 1
+    rep = verify_dataset(tmp_path / "v")
+    assert rep.records == kept and not rep.mismatches
+    assert rep.stored_pass == rep.verdict_same == rep.contacts_same == kept
+    assert main(["data", "verify", str(tmp_path / "v"), "--no-sim"]) == 0
+    assert f"recomputed contact information agrees: {kept} (100.0%)" in capsys.readouterr().out

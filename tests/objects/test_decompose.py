@@ -29,3 +29,17 @@ def test_mug_handle_keeps_its_hole(tmp_path):
     again = make_object("mug", 0).convex_parts(cache_dir=tmp_path)
     assert len(list(tmp_path.glob("*.npz"))) == 1
     assert all(np.array_equal(a.vertices, b.vertices) for a, b in zip(hulls, again))
+
+
+def test_written_and_reloaded_object_gets_the_same_pieces(tmp_path):
+    from dexgys.objects import load_object
+    from dexgys.objects.io import as_written, write_dataset
+
+    o = make_object("bottle", 3)
+    write_dataset([o], tmp_path / "objs")
+    back = load_object(o.obj_id, root=tmp_path / "objs")
+    # The OBJ round trip moves vertices by ~1e-10 m; the decomposition sees both as the written values.
+    assert np.array_equal(as_written(o.mesh.vertices), np.asarray(back.mesh.vertices))
+    a = o.convex_parts(cache_dir=tmp_path / "a")
+    b = back.convex_parts(cache_dir=tmp_path / "b")  # separate caches: both computed, not shared
+    assert len(a) == len(b) and all(np.array_equal(x.vertices, y.vertices) for x, y in zip(a, b))

@@ -10,7 +10,7 @@ import click
 
 @click.group()
 def data() -> None:
-    """DexGYSNet-format datasets: build them, summarise them."""
+    """DexGYSNet-format datasets: build them, summarise them, verify them."""
 
 
 @data.command("stats")
@@ -26,6 +26,37 @@ def stats(root: Path, out: Path | None, as_json: bool) -> None:
     click.echo(json.dumps(s, indent=2) if as_json else format_stats(s))
     fig = plot_stats(s, out or root / "stats.png")
     click.echo(f"wrote {fig}")
+
+
+@data.command("verify")
+@click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--objects", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="Object folder [default: ROOT/objects].")
+@click.option("--limit", type=click.IntRange(min=1), default=None, help="Check only the first records.")
+@click.option("--no-sim", is_flag=True, help="Skip re-simulating (contact information only).")
+def verify(root: Path, objects: Path | None, limit: int | None, no_sim: bool) -> None:
+    """Recompute each kept record's verdict and contact information from the files, and compare."""
+    from tqdm import tqdm
+
+    from dexgys.data.verify import verify_dataset
+
+    bar = tqdm(desc="records", unit="rec", leave=False)
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    rep = verify_dataset(root, objects, limit=limit, simulate=not no_sim, progress=progress)
+    bar.close()
+    r = rep.rates()
+    click.echo(f"records {rep.records}: stored metrics pass {rep.stored_pass} ({r['stored_pass']:.1%})")
+    if not no_sim:
+        click.echo(f"  re-simulated verdict equals the stored one: {rep.verdict_same} ({r['verdict_same']:.1%})")
+    click.echo(f"  recomputed contact information agrees: {rep.contacts_same} ({r['contacts_same']:.1%})")
+    for split, i, what in rep.mismatches[:20]:
+        click.echo(f"  {split}[{i}]: {what}")
+    if len(rep.mismatches) > 20:
+        click.echo(f"  ... {len(rep.mismatches) - 20} more")
 
 
 def _parse_shard(value: str) -> tuple[int, int]:

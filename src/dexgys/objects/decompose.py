@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from .io import atomic_write_bytes
+from .io import as_written, atomic_write_bytes
 
 DEFAULTS = {"threshold": 0.05, "max_convex_hull": 24, "preprocess_mode": "off", "resolution": 2000,
             "mcts_iterations": 100, "mcts_nodes": 20, "mcts_max_depth": 3, "seed": 0}
@@ -23,9 +23,9 @@ def default_cache_dir() -> Path:
 
 
 def mesh_key(mesh: trimesh.Trimesh, settings: dict) -> str:
-    """Content hash of the mesh geometry and the CoACD settings."""
+    """Content hash of the mesh geometry (as written to OBJ) and the CoACD settings."""
     h = hashlib.sha256()
-    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(as_written(mesh.vertices)).tobytes())
     h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
     h.update(json.dumps(settings, sort_keys=True).encode())
     return h.hexdigest()[:32]
@@ -47,8 +47,9 @@ def convex_decomposition(mesh: trimesh.Trimesh, cache_dir: str | Path | None = N
             n = int(z["count"])
             return [trimesh.Trimesh(z[f"v{i}"], z[f"f{i}"], process=False) for i in range(n)]
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64),
-                                       np.asarray(mesh.faces, dtype=np.int64)), **cfg)
+    # CoACD's result depends on the last bits of its input: decompose the vertices as an OBJ file stores them,
+    # so that an object and the same object loaded back from its file get the same pieces (and verdicts).
+    parts = coacd.run_coacd(coacd.Mesh(as_written(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)), **cfg)
     hulls = [trimesh.Trimesh(np.asarray(v), np.asarray(f), process=False) for v, f in parts]
     # Order pieces deterministically (CoACD's output order is an implementation detail).
     hulls.sort(key=lambda m: tuple(np.round(m.centroid, 6)))

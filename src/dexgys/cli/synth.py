@@ -99,20 +99,41 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
 @click.option("--batch-size", type=click.IntRange(min=1), default=None)
 @click.option("--mapping", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="A custom joint-mapping TOML (default: dexgys/synthesis/configs/<hand>.toml).")
+@click.option("--mano-model", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Your MANO right-hand model (MANO_RIGHT.pkl or .npz): records with MANO parameters but no "
+                   "keypoints get keypoints and vertices from it.")
+@click.option("--mano-translation", type=click.Choice(["wrist", "raw"]), default="wrist", show_default=True,
+              help="MANO translation: the wrist's position (OakInk) or added to the model output (smplx).")
 def retarget(human_file: Path, hand: str, objects_dir: Path | None, out: Path, seed: int,
-             batch_size: int | None, mapping: Path | None) -> None:
+             batch_size: int | None, mapping: Path | None, mano_model: Path | None, mano_translation: str) -> None:
     """Retarget human grasps (HOIR, 3 steps) onto a robot hand; write DexGYSNet-format records."""
+    import tempfile
+
     from tqdm import tqdm
 
     from dexgys.synthesis.hoir import HOIR, JointMapping, MappingError
+    from dexgys.synthesis.mano import ManoError, has_mano_params, load_mano_model, mano_records
     from dexgys.synthesis.pipeline import ObjectStore, finger_contacts, retarget_batch
-    from dexgys.synthesis.records import RecordError, load_human_records, robot_record, write_json_atomic
+    from dexgys.synthesis.records import (RecordError, load_human_records, read_json_list, robot_record,
+                                          write_json_atomic)
 
-    try:
-        batch = load_human_records(human_file)
-        hoir = HOIR(hand, mapping=JointMapping.load(mapping) if mapping else None)
-    except (RecordError, MappingError) as exc:
-        raise click.ClickException(str(exc)) from exc
+    with tempfile.TemporaryDirectory(prefix="dexgys-mano-") as tmp:
+        src = human_file
+        try:
+            recs = read_json_list(human_file)
+            need = [i for i, r in enumerate(recs) if has_mano_params(r) and r.get("keypoints") is None]
+            if need and mano_model is None:
+                raise click.ClickException(
+                    f"{human_file}: {len(need)} record(s) (first: record {need[0]}) carry MANO parameters but no "
+                    "'keypoints'; pass --mano-model MANO_RIGHT.pkl (your MANO model, .pkl or .npz) to compute them")
+            if need:
+                model = load_mano_model(mano_model)  # type: ignore[arg-type]
+                recs = mano_records(recs, model, translation=mano_translation, only_missing=True, source=human_file)
+                src = write_json_atomic(Path(tmp) / human_file.name, recs)
+            batch = load_human_records(src)
+            hoir = HOIR(hand, mapping=JointMapping.load(mapping) if mapping else None)
+        except (RecordError, MappingError, ManoError) as exc:
+            raise click.ClickException(str(exc).replace(str(src), str(human_file))) from exc
     if batch_size:
         hoir.cfg.batch_size = batch_size
     store = ObjectStore(objects_dir)

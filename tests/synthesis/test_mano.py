@@ -3,6 +3,7 @@ reading a chumpy pickle without chumpy, clear errors, parameter records and the 
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import pickle
@@ -22,7 +23,7 @@ TIPS = [FINGERTIP_VERTICES[f] for f in ("thumb", "index", "middle", "ring", "lit
 # MANO's joint order: wrist, index 1-3, middle 1-3, little 1-3, ring 1-3, thumb 1-3; base (x along the palm).
 _BASES = {"index": (0.090, 0.0, 0.025), "middle": (0.095, 0.0, 0.005), "little": (0.080, 0.0, -0.033),
           "ring": (0.090, 0.0, -0.015), "thumb": (0.030, 0.0, 0.030)}
-_LENGTHS = (0.04, 0.025, 0.02, 0.02)        # three bones and the tip
+_LENGTHS = (0.04, 0.025, 0.02)
 
 
 def _skeleton() -> tuple[np.ndarray, np.ndarray]:
@@ -34,7 +35,7 @@ def _skeleton() -> tuple[np.ndarray, np.ndarray]:
         for k in range(3):
             joints.append(p.copy())
             p = p + _LENGTHS[k] * d
-        tips[f] = p + 0.0 * d
+        tips[f] = p
     return np.array(joints), np.array([tips[f] for f in ("thumb", "index", "middle", "ring", "little")])
 
 
@@ -90,12 +91,13 @@ def model(arrays) -> ManoModel:
     return ManoModel(arrays, dtype=torch.float64)
 
 
-def _write_chumpy_pickle(path, arrays) -> None:
-    """A latin1-readable protocol-2 pickle whose arrays are chumpy.ch.Ch-like objects (a fake module, removed
-    again before loading) and whose J_regressor is a scipy CSC matrix, as in the official MANO_RIGHT.pkl."""
+@contextlib.contextmanager
+def _fake_chumpy():
+    """A stand-in `chumpy.ch.Ch` in sys.modules just for pickling (chumpy's Ch pickles its __dict__ less its
+    caches; the array is 'x'); removed again on exit."""
     chumpy, ch = types.ModuleType("chumpy"), types.ModuleType("chumpy.ch")
 
-    class Ch:  # chumpy's Ch pickles its __dict__ (minus caches); the array is 'x'
+    class Ch:
         def __init__(self, x):
             self.x = x
             self._dirty_vars, self._itr, self._depends_on_deps = set(), None, {}
@@ -103,23 +105,30 @@ def _write_chumpy_pickle(path, arrays) -> None:
 
     Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
     ch.Ch, chumpy.ch = Ch, ch
-    doc = dict(arrays)
-    doc["shapedirs"] = Ch(arrays["shapedirs"])
-    doc["posedirs"] = Ch(Ch(arrays["posedirs"]))              # nested, defensively unwrapped
-    doc["weights"] = Ch(arrays["weights"])
-    doc["J_regressor"] = sp.csc_matrix(arrays["J_regressor"])
-    doc["bs_style"], doc["bs_type"] = "lbs", "lrotmin"
     old = {k: sys.modules.get(k) for k in ("chumpy", "chumpy.ch")}
     sys.modules["chumpy"], sys.modules["chumpy.ch"] = chumpy, ch
     try:
-        with open(path, "wb") as f:
-            pickle.dump(doc, f, protocol=2)
+        yield Ch
     finally:
         for k, m in old.items():
             if m is None:
                 sys.modules.pop(k, None)
             else:
                 sys.modules[k] = m
+
+
+def _write_chumpy_pickle(path, arrays) -> None:
+    """A latin1-readable protocol-2 pickle whose arrays are chumpy Ch objects and whose J_regressor is a scipy
+    CSC matrix, as in the official MANO_RIGHT.pkl."""
+    with _fake_chumpy() as Ch:
+        doc = dict(arrays)
+        doc["shapedirs"] = Ch(arrays["shapedirs"])
+        doc["posedirs"] = Ch(Ch(arrays["posedirs"]))              # nested, defensively unwrapped
+        doc["weights"] = Ch(arrays["weights"])
+        doc["J_regressor"] = sp.csc_matrix(arrays["J_regressor"])
+        doc["bs_style"], doc["bs_type"] = "lbs", "lrotmin"
+        with open(path, "wb") as f:
+            pickle.dump(doc, f, protocol=2)
 
 
 # ----- reading -------------------------------------------------------------------------------------------------
@@ -155,19 +164,17 @@ def test_model_errors_name_file_key_and_shape(tmp_path, arrays):
     with pytest.raises(ManoError, match="not MANO's hand tree"):
         load_mano_model(tmp_path / "c.npz")
     # a chumpy object whose state holds no array; a pickle that wants to import something else
-    chumpy_stub = pickle.dumps({"v_template": _Fake()}, protocol=2).replace(b"test_mano\n_Fake", b"chumpy.ch\nCh")
-    (tmp_path / "d.pkl").write_bytes(chumpy_stub)
+    with _fake_chumpy() as Ch:
+        obj = Ch(None)
+        del obj.x
+        obj.a, obj.idxs = 1, [0]                                   # like chumpy.reordering.Select
+        (tmp_path / "d.pkl").write_bytes(pickle.dumps({"v_template": obj}, protocol=2))
     with pytest.raises(ManoError, match=r"d\.pkl: key 'v_template': cannot recover an array from the pickled "
                                         r"chumpy\.ch\.Ch"):
         load_mano_model(tmp_path / "d.pkl")
     (tmp_path / "e.pkl").write_bytes(pickle.dumps({"v_template": sys.exit}, protocol=2))
     with pytest.raises(ManoError, match=r"e\.pkl: unexpected object sys\.exit"):
         load_mano_model(tmp_path / "e.pkl")
-
-
-class _Fake:
-    def __init__(self):
-        self.a, self.idxs = 1, [0]
 
 
 # ----- skinning ------------------------------------------------------------------------------------------------
@@ -299,10 +306,10 @@ def test_mano_records_load_as_captured_grasps(tmp_path, model):
     same = mano_records([_params_record(1, "oakink")], model)[0]
     np.testing.assert_allclose(same["keypoints"], out[1]["keypoints"], atol=1e-9)     # both namings agree
     raw = mano_records(recs[:1], model, translation="raw")[0]
-    np.testing.assert_allclose(np.array(raw["keypoints"]) - out[0]["keypoints"],
-                               np.broadcast_to(model.J_regressor.numpy() @ (model.v_template.numpy() +
-                                               model.shapedirs.numpy() @ np.array(recs[0]["hand_shape"]))[0],
-                                               (21, 3)), atol=3e-6)
+    shaped = model.v_template.numpy() + model.shapedirs.numpy() @ np.array(recs[0]["hand_shape"])
+    wrist = (model.J_regressor.numpy() @ shaped)[0]                 # "raw" - "wrist" = the rest wrist
+    np.testing.assert_allclose(np.array(raw["keypoints"]) - out[0]["keypoints"], np.broadcast_to(wrist, (21, 3)),
+                               atol=3e-6)
     path = tmp_path / "captured.json"
     path.write_text(json.dumps(out))
     batch = load_human_records(path, fit_iterations=3)
@@ -334,3 +341,18 @@ def test_retarget_needs_a_mano_model_for_parameter_records(tmp_path, capsys, arr
     assert main(args + ["--mano-model", str(tmp_path / "mano.npz")]) != 0
     err = capsys.readouterr().err
     assert f"{human}: record 0: missing field 'hand_tsl'" in err
+    # a complete record goes through the model and load_human_records (stopped before HOIR by a bad table)
+    human.write_text(json.dumps([_params_record(0)]))
+    bad_table = tmp_path / "bad.toml"
+    bad_table.write_text("hand = [")
+    assert main(args + ["--mano-model", str(tmp_path / "mano.npz"), "--mapping", str(bad_table)]) != 0
+    assert "bad.toml: not valid TOML" in capsys.readouterr().err
+
+
+def test_shared_inputs_broadcast_and_bad_shapes_fail(model):
+    be = torch.randn(10, dtype=torch.float64)
+    go = torch.randn(4, 3, dtype=torch.float64)
+    v, k = model(go, betas=be)
+    torch.testing.assert_close(v[2], model(go[2:3], betas=be[None])[0][0])
+    with pytest.raises(ValueError, match=r"hand_pose must be \[B, 45\]"):
+        model(go, torch.zeros(4, 44, dtype=torch.float64))

@@ -262,16 +262,15 @@ class ManoModel(torch.nn.Module):
             raise ValueError(f"at most 45 PCA coefficients, got {k}")
         return coeffs.to(self.dtype) @ self.hands_components[:k]
 
-    def _batch(self, x: Tensor | None, n: int, name: str, b: int | None) -> Tensor | None:
+    def _batch(self, x: Tensor | None, n: int, name: str, b: int) -> Tensor | None:
         if x is None:
             return None
         x = torch.as_tensor(x, dtype=self.dtype, device=self.device)
         if x.ndim == 1:
             x = x[None]
-        if x.ndim != 2 or x.shape[1] != n or (b is not None and x.shape[0] != b):
-            raise ValueError(f"{name} must be [B, {n}]" + (f" with B = {b}" if b else "") +
-                             f", got {tuple(x.shape)}")
-        return x
+        if x.ndim != 2 or x.shape[1] != n or x.shape[0] not in (1, b):
+            raise ValueError(f"{name} must be [B, {n}] (or [{n}]) with B = {b}, got {tuple(x.shape)}")
+        return x.expand(b, n)
 
     def forward(self, global_orient: Tensor | None = None, hand_pose: Tensor | None = None,
                 betas: Tensor | None = None, transl: Tensor | None = None,
@@ -281,11 +280,11 @@ class ManoModel(torch.nn.Module):
         global_orient [B, 3] and hand_pose [B, 45] are axis-angle (hand_pose relative to the flat hand, or to
         `hands_mean` when the model was made with flat_hand_mean=False); betas [B, 10]; transl [B, 3] is added
         to the model's output (smplx / manopth ``center_idx=None``), or, with ``wrist_at_transl`` (OakInk,
-        manotorch ``center_idx=0``), is where the wrist joint ends up. Missing inputs are zeros.
+        manotorch ``center_idx=0``), is where the wrist joint ends up. Missing inputs are zeros; [n] or [1, n]
+        inputs are shared by the batch.
         """
-        first = next((torch.as_tensor(x) for x in (global_orient, hand_pose, betas, transl) if x is not None),
-                     None)
-        b = 1 if first is None or first.ndim < 2 else first.shape[0]
+        b = max((torch.as_tensor(x).shape[0] for x in (global_orient, hand_pose, betas, transl)
+                 if x is not None and torch.as_tensor(x).ndim > 1), default=1)
         go = self._batch(global_orient, 3, "global_orient", b)
         hp = self._batch(hand_pose, 45, "hand_pose", b)
         be = self._batch(betas, N_BETAS, "betas", b)
@@ -318,8 +317,8 @@ class ManoModel(torch.nn.Module):
         r_world = torch.stack(g_rot, 1)                                             # [B, 16, 3, 3]
         j_world = torch.stack(g_pos, 1)                                             # [B, 16, 3]
         t_skin = j_world - (r_world @ joints[..., None])[..., 0]                    # x -> R x + t per joint
-        r_v = torch.einsum("vj,bjab->bvab", self.weights, r_world)
-        t_v = torch.einsum("vj,bja->bva", self.weights, t_skin)
+        r_v = torch.einsum("vj,bjxy->bvxy", self.weights, r_world)
+        t_v = torch.einsum("vj,bjx->bvx", self.weights, t_skin)
         verts = (r_v @ v[..., None])[..., 0] + t_v
 
         kp = torch.cat([j_world, verts[:, self.tip_ids]], 1)[:, self.order]

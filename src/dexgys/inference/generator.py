@@ -221,6 +221,9 @@ class Generator:
                                for c in coarse.split(batch_size)])
         offset = offset.to(poses)
         coarse, poses = coarse.clone(), poses.clone()
+        # The networks do not bound joint angles; a robot (and the simulator) cannot go past the limits.
+        coarse[:, 6:] = self.hand.clamp_joints(coarse[:, 6:])
+        poses[:, 6:] = self.hand.clamp_joints(poses[:, 6:])
         coarse[:, :3] += offset
         poses[:, :3] += offset
         hand_pts = torch.cat([self.hand.surface_points(p, n=1024) for p in poses.split(batch_size)])

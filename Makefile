@@ -5,12 +5,18 @@ PYTEST_ARGS ?=
 # CI sizes for the slow end-to-end tests (smaller than the acceptance sweeps; raise them locally).
 export DEXGYS_OBJECT_SEEDS ?= 8
 
-.PHONY: setup demo test test-fast bench clean
+.PHONY: setup demo gallery test test-fast bench clean
 
 setup:
 	@./scripts/setup.sh
 
+DEMO_TEXT ?= To use a mug, wrap around the handle with your forefinger, middle finger and thumb.
+
 demo: setup
+	@source scripts/env.sh && .venv/bin/dexgys generate --object mug --text "$(DEMO_TEXT)" -n 8 --seed 0 \
+		--out out/demo/grasps.json --render out/demo/grasps.png
+
+gallery: setup
 	@source scripts/env.sh && .venv/bin/dexgys hands gallery --out out/gallery
 
 test: setup

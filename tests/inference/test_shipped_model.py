@@ -1,0 +1,43 @@
+"""The model shipped in dexgys/pretrained/shadow: it loads, is within the size budget, documents itself, and
+generates seeded, finite grasps within the joint limits."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from dexgys.inference.generator import PRETRAINED_DIR
+
+TEXT = "To use a mug, wrap around the handle with your forefinger, middle finger and thumb."
+
+
+def test_folder_is_complete_and_small():
+    doc = json.loads((PRETRAINED_DIR / "model.json").read_text())
+    assert doc["hand"] == "shadow" and doc.get("qgc") is not None
+    files = [p for p in PRETRAINED_DIR.iterdir() if p.is_file()]
+    assert sum(p.stat().st_size for p in files) <= 50e6
+    card = (PRETRAINED_DIR / "MODEL_CARD.md").read_text()
+    for needed in ("cpu_small", "dexgys data build", "Test metrics", "dexgys evaluate-model"):
+        assert needed in card
+
+
+@pytest.fixture(scope="module")
+def gen():
+    pytest.importorskip("dexgys.models.text")
+    from dexgys import Generator
+
+    return Generator.from_pretrained()
+
+
+def test_generates_seeded_grasps_within_limits(gen):
+    a = gen.generate("mug", TEXT, n=3, seed=7)
+    b = gen.generate("mug", TEXT, n=3, seed=7)
+    assert a.poses.shape == (3, 6 + gen.hand.dof) and torch.isfinite(a.poses).all()
+    assert torch.equal(a.poses, b.poses)
+    lo, hi = (x.cpu() for x in gen.hand.joint_limits)
+    q = a.poses[:, 6:]
+    assert bool(((q >= lo - 1e-3) & (q <= hi + 1e-3)).all())
+    # The palm is near the object (the model learnt grasps, not noise): within 20 cm of its centre.
+    assert float(a.poses[:, :3].norm(dim=1).max()) < 0.2

@@ -38,8 +38,9 @@ def test_written_and_reloaded_object_gets_the_same_pieces(tmp_path):
     o = make_object("bottle", 3)
     write_dataset([o], tmp_path / "objs")
     back = load_object(o.obj_id, root=tmp_path / "objs")
-    # The OBJ round trip moves vertices by ~1e-10 m; the decomposition sees both as the written values.
-    assert np.array_equal(as_written(o.mesh.vertices), np.asarray(back.mesh.vertices))
+    # Generated vertices are already the written values: the round trip changes nothing.
+    assert np.array_equal(o.mesh.vertices, np.asarray(back.mesh.vertices))
+    assert np.array_equal(as_written(o.mesh.vertices), o.mesh.vertices)
     a = o.convex_parts(cache_dir=tmp_path / "a")
     b = back.convex_parts(cache_dir=tmp_path / "b")  # separate caches: both computed, not shared
     assert len(a) == len(b) and all(np.array_equal(x.vertices, y.vertices) for x, y in zip(a, b))

@@ -13,6 +13,7 @@ import trimesh
 from .asset import ObjectAsset
 from .categories import BUILDERS
 from .errors import ObjectError
+from .io import as_written
 
 
 @lru_cache(maxsize=1)
@@ -73,7 +74,9 @@ def make_object(category: str, seed: int = 0) -> ObjectAsset:
     params = sample_params(category, seed)
     mesh, names, labels = BUILDERS[category](params).to_mesh()
     lo, hi = mesh.bounds
-    verts = mesh.vertices - (lo + hi) / 2.0
+    # Vertices exactly as an OBJ file stores them: a generated object and its written copy are then the same
+    # object bit for bit (signed distances, samples, convex pieces and simulations agree).
+    verts = as_written(mesh.vertices - (lo + hi) / 2.0)
     mesh = trimesh.Trimesh(verts, mesh.faces, process=False)
     if not (mesh.is_watertight and mesh.is_volume):
         raise RuntimeError(f"{category} seed {seed}: builder produced a non-watertight mesh")

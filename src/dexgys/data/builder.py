@@ -32,6 +32,15 @@ class BuildError(RuntimeError):
     """The dataset could not be built (bad arguments, inconsistent work folder)."""
 
 
+def passes_quality(metrics: dict[str, Any], quality: str = "sim") -> bool:
+    """The quality filter on one grasp's stored metrics: penetration within the bound, and (for "sim") success."""
+    if quality not in QUALITY:
+        raise BuildError(f"quality must be one of {QUALITY}, got {quality!r}")
+    pen = metrics.get("max_penetration")
+    shallow = pen is not None and pen <= MAX_PENETRATION
+    return shallow and (bool(metrics.get("success")) or quality == "penetration")
+
+
 @dataclass(frozen=True)
 class Preset:
     """Sizes of a build."""
@@ -203,10 +212,7 @@ class DatasetBuilder:
 
     def _passes(self, s: dict[str, Any]) -> bool:
         """The quality filter of one simulated grasp."""
-        if self.cfg.quality not in QUALITY:
-            raise BuildError(f"quality must be one of {QUALITY}, got {self.cfg.quality!r}")
-        shallow = s["max_penetration"] is not None and s["max_penetration"] <= MAX_PENETRATION
-        return shallow and (bool(s["success"]) or self.cfg.quality == "penetration")
+        return passes_quality(s, self.cfg.quality)
 
     def assemble(self, objs: list) -> dict[str, Any]:
         """Quality filter, contact information, guidance, split; writes train/test JSON and extras."""

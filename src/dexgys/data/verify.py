@@ -15,7 +15,7 @@ from typing import Any
 
 import torch
 
-from dexgys.data.builder import MAX_PENETRATION
+from dexgys.data.builder import MAX_PENETRATION, passes_quality
 from dexgys.data.dataset import EXTRAS_FILE, record_key, split_path
 from dexgys.data.records import RecordError, read_records
 
@@ -74,8 +74,8 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
             cache[rec.obj_id] = load_object(rec.obj_id, root=objects)
         obj = cache[rec.obj_id]
         m = extra.get("metrics") or {}
-        shallow = m.get("max_penetration") is not None and m["max_penetration"] <= MAX_PENETRATION
-        stored = shallow and (bool(m.get("success")) or quality == "penetration")
+        shallow = passes_quality(m, "penetration")
+        stored = passes_quality(m, quality)
         report.records += 1
         report.stored_pass += stored
         if not stored:

@@ -22,11 +22,11 @@ def default_cache_dir() -> Path:
     return Path(platformdirs.user_cache_dir("dexgys")) / "coacd"
 
 
-def mesh_key(mesh: trimesh.Trimesh, settings: dict) -> str:
-    """Content hash of the mesh geometry (as written to OBJ) and the CoACD settings."""
+def mesh_key(vertices: np.ndarray, faces: np.ndarray, settings: dict) -> str:
+    """Content hash of the mesh geometry and the CoACD settings."""
     h = hashlib.sha256()
-    h.update(np.ascontiguousarray(as_written(mesh.vertices)).tobytes())
-    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    h.update(np.ascontiguousarray(vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
     h.update(json.dumps(settings, sort_keys=True).encode())
     return h.hexdigest()[:32]
 
@@ -41,15 +41,16 @@ def convex_decomposition(mesh: trimesh.Trimesh, cache_dir: str | Path | None = N
     if unknown:
         raise TypeError(f"unknown CoACD settings: {sorted(unknown)}")
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = cache / f"{mesh_key(mesh, cfg)}.npz"
+    # CoACD's result depends on the last bits of its input: key and decompose the vertices as an OBJ file stores
+    # them, so that an object and the same object loaded back from its file get the same pieces (and verdicts).
+    verts, faces = as_written(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)
+    path = cache / f"{mesh_key(verts, faces, cfg)}.npz"
     if path.exists():
         with np.load(path) as z:
             n = int(z["count"])
             return [trimesh.Trimesh(z[f"v{i}"], z[f"f{i}"], process=False) for i in range(n)]
     coacd.set_log_level("error")
-    # CoACD's result depends on the last bits of its input: decompose the vertices as an OBJ file stores them,
-    # so that an object and the same object loaded back from its file get the same pieces (and verdicts).
-    parts = coacd.run_coacd(coacd.Mesh(as_written(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)), **cfg)
+    parts = coacd.run_coacd(coacd.Mesh(verts, faces), **cfg)
     hulls = [trimesh.Trimesh(np.asarray(v), np.asarray(f), process=False) for v, f in parts]
     # Order pieces deterministically (CoACD's output order is an implementation detail).
     hulls.sort(key=lambda m: tuple(np.round(m.centroid, 6)))

@@ -1,7 +1,7 @@
 """HOIR benchmark in the form of DexGYS Table 4, on synthesised human grasps, for Shadow, Allegro and LEAP.
 
 Run: .venv/bin/python benchmarks/bench_hoir.py [--per-category 2] [--grasps-per-object 14] [--hands shadow,allegro,leap]
-     [--human benchmarks/out/hoir_human.json] [--threads 1] [--out benchmarks/out/hoir.json]
+     [--workers 2] [--human benchmarks/out/hoir_human.json] [--threads 1] [--out benchmarks/out/hoir.json]
 
 Synthesises (or reuses, when --human exists with the same settings) a fixed set of human grasps on procedural
 objects of every category (seeds 0..per-category-1), then retargets them with each ablation of HOIR:
@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -23,7 +24,8 @@ import torch
 from dexgys.metrics import contact_distance, contact_map, grasp_q1, max_penetration
 from dexgys.objects import categories, make_object
 from dexgys.synthesis.hoir import HOIR
-from dexgys.synthesis.human import HumanGraspSynthesizer, SynthesisConfig
+from dexgys.synthesis.human import SynthesisConfig
+from dexgys.synthesis.parallel import ObjectSpec, synthesize_objects
 from dexgys.synthesis.pipeline import ObjectStore, finger_part_distance_list, object_points
 from dexgys.synthesis.records import load_human_records, write_json_atomic
 
@@ -34,23 +36,26 @@ CMAP_POINTS, CMAP_SEED = 2048, 5
 
 
 def synthesise(args: argparse.Namespace, path: Path) -> tuple[list[dict], float]:
-    """The human grasp set (cached in `path`) and the synthesis rate in accepted grasps/s (nan if cached)."""
-    settings = {"per_category": args.per_category, "grasps_per_object": args.grasps_per_object, "seed": args.seed}
+    """The human grasp set (cached in `path`) and the synthesis rate in accepted grasps/s (nan if cached).
+
+    `--workers` processes (one thread each) share the objects; the set is the same for any number of them.
+    """
+    settings = {"per_category": args.per_category, "grasps_per_object": args.grasps_per_object, "seed": args.seed,
+                "config": asdict(SynthesisConfig())}
     if path.is_file():
         doc = json.loads(path.read_text())
         if doc.get("settings") == settings:
             return doc["grasps"], float(doc.get("rate", "nan"))
-    synth = HumanGraspSynthesizer(SynthesisConfig())
-    recs: list[dict] = []
+    specs = [ObjectSpec(cat, seed=s) for cat in categories() for s in range(args.per_category)]
+
+    def done(i: int, got: list[dict]) -> None:
+        print(f"  {specs[i].category:16s} seed {specs[i].seed}: {len(got):3d} grasps", flush=True)
+
     t0 = time.perf_counter()
-    for cat in categories():
-        for s in range(args.per_category):
-            obj = make_object(cat, s)
-            got = synth.synthesize_object(obj, args.grasps_per_object, seed=args.seed)
-            recs += [g.to_record() for g in got]
-            print(f"  {obj.obj_id} {cat:16s} {len(got):3d} grasps, total {len(recs)}", flush=True)
+    per_obj = synthesize_objects(specs, args.grasps_per_object, seed=args.seed, workers=args.workers, on_done=done)
+    recs = [g for got in per_obj for g in got]
     rate = len(recs) / (time.perf_counter() - t0)
-    write_json_atomic(path, {"settings": settings, "rate": rate, "grasps": recs})
+    write_json_atomic(path, {"settings": settings, "rate": rate, "workers": args.workers, "grasps": recs})
     return recs, rate
 
 
@@ -104,6 +109,7 @@ def main() -> None:
     ap.add_argument("--hands", default="shadow,allegro,leap")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=int(os.environ.get("OMP_NUM_THREADS", "1")))
+    ap.add_argument("--workers", type=int, default=2, help="synthesis processes (one thread each)")
     ap.add_argument("--human", default="benchmarks/out/hoir_human.json")
     ap.add_argument("--out", default="benchmarks/out/hoir.json")
     ap.add_argument("--sheet", default="benchmarks/out/hoir_sheet.png", help="picture of a few grasps ('' = none)")
@@ -111,7 +117,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads, load {os.getloadavg()[0]:.2f}")
     recs, rate = synthesise(args, Path(args.human))
-    print(f"human grasps: {len(recs)} on {len({r['obj_id'] for r in recs})} objects; synthesis {rate:.2f} accepted/s")
+    print(f"human grasps: {len(recs)} on {len({r['obj_id'] for r in recs})} objects; synthesis {rate:.2f} accepted/s "
+          f"({args.workers} processes)")
     batch = load_human_records(args.human)
     store = ObjectStore(None)
     ids = [r["obj_id"] for r in recs]
@@ -122,7 +129,8 @@ def main() -> None:
     human_maps = contact_map(op, hpts)
     sheet_rows = sorted({r["obj_id"]: i for i, r in enumerate(recs)}.values())[:: max(1, len(recs) // 300)][:6]
     sheet_poses = []
-    summary: dict = {"grasps": len(recs), "synthesis_rate": rate, "threads": args.threads, "hands": {}}
+    summary: dict = {"grasps": len(recs), "synthesis_rate": rate, "synthesis_workers": args.workers,
+                     "threads": args.threads, "hands": {}}
     for hand in args.hands.split(","):
         hoir = HOIR(hand)
         obj_pts = object_points(ids, store, hoir.cfg.object_points, 0)

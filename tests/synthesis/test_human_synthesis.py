@@ -48,3 +48,31 @@ def test_same_seed_same_grasps(sprayer):
     c = HumanGraspSynthesizer(cfg).synthesize(sprayer, v, n=4, seed=4)
     assert [g.pose for g in a] == [g.pose for g in b]
     assert [g.pose for g in a] != [g.pose for g in c]
+
+
+def test_synthesize_object_deals_the_need_over_variants(sprayer, monkeypatch):
+    """Every variant is asked once before any twice; a failed variant's share goes to another's surplus."""
+    syn = HumanGraspSynthesizer(SynthesisConfig(candidates_per_grasp=4.0, min_candidates=4))
+    variants = variants_for("trigger_sprayer", parts=list(sprayer.part_names))
+    failing = variants[0].key
+    calls: list[list[tuple[str, int, int]]] = []
+
+    def fake_many(obj, jobs):  # type: ignore[no-untyped-def]
+        calls.append([(v.key, n, limit) for v, n, _, limit in jobs])
+        # A variant returns `limit` grasps (its share and as much surplus), except the failing one.
+        return [[] if v.key == failing else [f"{v.key}#{k}" for k in range(limit)] for v, _, _, limit in jobs]
+
+    monkeypatch.setattr(syn, "synthesize_many", fake_many)
+    need = len(variants) - 1
+    got = syn.synthesize_object(sprayer, need, seed=0)
+    assert len(got) == need and len(calls) == 1
+    asked = [k for k, _, _ in calls[0]]
+    assert len(asked) == len(set(asked)) == need          # one grasp from each of `need` distinct variants
+    assert all(n == 4 for _, n, _ in calls[0])
+    if failing in asked:                                  # its grasp came from another variant's surplus
+        assert sum(g.endswith("#1") for g in got) == 1
+    # Twice as many grasps as variants: every variant is asked for two, in one round.
+    calls.clear()
+    got = syn.synthesize_object(sprayer, 2 * len(variants), seed=0)
+    assert {k for k, _, _ in calls[0]} == {v.key for v in variants}
+    assert all(n == 8 for _, n, _ in calls[0])

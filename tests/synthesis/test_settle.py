@@ -80,3 +80,18 @@ def test_settling_puts_a_finger_on_the_surface_without_penetration(gap):
     if gap < 0:
         assert depth(pose) > 2e-3  # it did start inside
     assert torch.isfinite(out).all() and out.shape == pose.shape
+
+
+def test_convex_union_matches_brute_force_on_pieces_of_different_sizes():
+    pieces = [_box(), trimesh.creation.icosphere(subdivisions=2, radius=0.02).apply_translation((0.03, 0, 0)),
+              trimesh.creation.cylinder(radius=0.01, height=0.05, sections=7).apply_translation((0, 0.03, 0))]
+    u = ConvexUnion(pieces, dtype=torch.float64)
+    pts = torch.as_tensor(np.random.default_rng(0).uniform(-0.06, 0.06, (3000, 3)))
+    # Per piece the max over its face planes, then the min over pieces.
+    per = [(pts @ torch.as_tensor(p.convex_hull.face_normals).T
+            - torch.as_tensor(np.einsum("ij,ij->i", p.convex_hull.face_normals, p.convex_hull.triangles_center))
+            ).amax(1) for p in pieces]
+    ref = torch.stack(per, 1).amin(1)
+    assert torch.allclose(u.signed_distance(pts), ref, atol=1e-12)
+    k = u.active_planes(pts)
+    assert torch.allclose(u.plane_distance(pts, k), ref, atol=1e-12)

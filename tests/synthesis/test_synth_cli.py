@@ -33,3 +33,16 @@ def test_retarget_reports_bad_input(tmp_path, capsys):
     bad.write_text(json.dumps([{"obj_id": "P040000"}]))
     assert main(["retarget", str(bad), "--hand", "leap", "--out", str(tmp_path / "r.json")]) != 0
     assert "missing field 'cate_id'" in capsys.readouterr().err
+
+
+def test_synth_workers_give_the_same_file(tmp_path):
+    objs = tmp_path / "objs"
+    assert main(["objects", "make", "--categories", "mug,trigger_sprayer", "--per-category", "1",
+                 "--out", str(objs)]) == 0
+    common = ["synth", "human", "--objects", str(objs), "--grasps-per-object", "2", "--iterations", "40"]
+    one, two = tmp_path / "one.json", tmp_path / "two.json"
+    assert main(common + ["--out", str(one)]) == 0
+    assert main(common + ["--out", str(two), "--workers", "2"]) == 0
+    doc = json.loads(one.read_text())
+    assert len(doc["done"]) == 2 and doc["grasps"]
+    assert one.read_text() == two.read_text()

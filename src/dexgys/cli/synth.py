@@ -37,17 +37,19 @@ def _ids(objects_dir: Path, categories: str | None, limit: int | None) -> list[t
 @click.option("--limit-objects", type=click.IntRange(min=1), default=None, help="Only the first N objects.")
 @click.option("--candidates", type=click.IntRange(min=1), default=None, help="Poses optimised per variant batch.")
 @click.option("--iterations", type=click.IntRange(min=1), default=None)
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Processes (one thread each); the output is the same for any number.")
 @click.option("--intents", "intents_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               default=None, help="A custom intent library TOML (default: the packaged one).")
 def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categories: str | None,
-          limit_objects: int | None, candidates: int | None, iterations: int | None,
+          limit_objects: int | None, candidates: int | None, iterations: int | None, workers: int,
           intents_file: Path | None) -> None:
     """Synthesise human grasps with intent for every object of a folder (resumable: done objects are kept)."""
     from tqdm import tqdm
 
-    from dexgys.objects import load_object
-    from dexgys.synthesis.human import HumanGraspSynthesizer, SynthesisConfig
-    from dexgys.synthesis.intents import IntentError, load_intents, variants_for
+    from dexgys.synthesis.human import SynthesisConfig
+    from dexgys.synthesis.intents import IntentError, load_intents
+    from dexgys.synthesis.parallel import ObjectSpec, synthesize_objects
     from dexgys.synthesis.records import write_json_atomic
 
     cfg = SynthesisConfig()
@@ -68,23 +70,31 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
         else:
             raise click.ClickException(f"{out}: exists with other settings; remove it or choose another --out")
     try:
-        library = load_intents(intents_file)
+        load_intents(intents_file)
     except IntentError as exc:
         raise click.ClickException(str(exc)) from exc
-    synth_ = HumanGraspSynthesizer(cfg)
-    todo = [(o, c) for o, c in _ids(objects_dir, categories, limit_objects) if o not in set(doc["done"])]
-    bar = tqdm(todo, desc="objects", unit="obj")
-    for oid, cat in bar:
-        obj = load_object(oid, root=objects_dir, category=cat or None)
-        try:
-            vs = variants_for(obj.category, library=library, parts=list(obj.part_names))
-        except IntentError:
-            vs = []
-        grasps = synth_.synthesize_object(obj, grasps_per_object, seed=seed, variants=vs) if vs else []
-        doc["grasps"].extend(g.to_record() for g in grasps)
-        doc["done"].append(oid)
+    plan = _ids(objects_dir, categories, limit_objects)
+    rank = {oid: k for k, (oid, _) in enumerate(plan)}
+    by_obj: dict[str, list] = {oid: [] for oid in doc["done"]}
+    for g in doc["grasps"]:
+        by_obj.setdefault(g["obj_id"], []).append(g)
+    todo = [(o, c) for o, c in plan if o not in by_obj]
+    bar = tqdm(total=len(todo), desc="objects", unit="obj")
+
+    def save(i: int, recs: list) -> None:
+        # Objects finish in any order; the file always lists them in the folder's order.
+        by_obj[todo[i][0]] = recs
+        done = sorted(by_obj, key=lambda o: rank.get(o, len(rank)))
+        doc["done"] = done
+        doc["grasps"] = [g for o in done for g in by_obj[o]]
         write_json_atomic(out, doc)
+        bar.update(1)
         bar.set_postfix(grasps=len(doc["grasps"]))
+
+    specs = [ObjectSpec(c, root=str(objects_dir), obj_id=o) for o, c in todo]
+    synthesize_objects(specs, grasps_per_object, seed=seed, config=cfg, workers=workers,
+                       intents=intents_file, on_done=save)
+    bar.close()
     click.echo(f"wrote {len(doc['grasps'])} human grasps on {len(doc['done'])} objects to {out}")
 
 

@@ -23,14 +23,15 @@ HUMAN_FINGERS = ("thumb", "index", "middle", "ring", "little")
 class SynthesisConfig:
     """Settings of human grasp synthesis (SI units)."""
 
-    candidates: int = 64                 # poses optimised at once per (object, variant)
-    min_candidates: int = 12             # smallest batch synthesize_object runs for one variant
+    candidates: int = 64                 # largest batch per (object, variant)
+    candidates_per_grasp: float = 4.0    # batch size per wanted grasp (about half of the candidates pass)
+    min_candidates: int = 4              # smallest batch synthesize_object runs for one variant
     iterations: int = 100
     lr_translation: float = 3e-3
     lr_rotation: float = 2e-2
     lr_joints: float = 8e-2             # in the sigmoid-reparametrised joint space
-    w_contact: float = 1.0
-    w_penetration: float = 30.0          # hand points inside the object and object points inside the hand
+    w_contact: float = 5.0              # strong enough that the specified contacts close to < 5 mm
+    w_penetration: float = 60.0          # hand points inside the object and object points inside the hand
     w_force_closure: float = 0.02
     w_prior: float = 0.01
     w_self_penetration: float = 3.0
@@ -40,6 +41,8 @@ class SynthesisConfig:
     hand_points: int = 384               # hand surface samples for the penetration energy
     object_points: int = 1024            # object surface samples for the penetration energy
     near_points: int = 160               # of which the nearest to each hand enter the energy (refreshed)
+    near_hand_points: int = 96           # hand samples nearest the object whose exact SDF enters the energy
+    candidate_geoms: int = 3             # nearest hand geoms kept per near object point (refreshed)
     refresh_every: int = 10
     pen_ramp_start: float = 0.1          # penetration weight grows from this fraction to 1 over the first half
     check_hand_points: int = 1024
@@ -49,7 +52,7 @@ class SynthesisConfig:
     accept_contact: float = 0.005
     touch_threshold: float = 0.01        # a finger "touches" a part when an anchor is this close (DexGraspNet's 1 cm)
     dedup_distance: float = 0.01         # accepted grasps whose mean keypoint distance is below this are duplicates
-    max_rounds: int = 3
+    max_rounds: int = 4
 
 
 @dataclass
@@ -167,6 +170,23 @@ class HumanGraspSynthesizer:
         e = torch.relu(2.0 * self.hand.penetration_radius - d)
         return (e * self._pen_mask.to(e.dtype)).sum((1, 2))
 
+    def _contact_tables(self, data: _ObjectData, groups: list[tuple[str, str, list[int]]]
+                        ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Padded per-group tables: anchor ids [G, A], their mask, part samples [G, P, 3] and normals."""
+        na = max(len(idx) for _, _, idx in groups)
+        samples = [data.part_samples(part, self.cfg.energy_part_points) for _, part, _ in groups]
+        npts = max(len(p) for p, _ in samples)
+        aidx = torch.zeros(len(groups), na, dtype=torch.long, device=self.device)
+        amask = torch.zeros(len(groups), na, dtype=torch.bool, device=self.device)
+        # Padding samples lie far away, so they are never the nearest to an anchor.
+        ppts = torch.full((len(groups), npts, 3), 1e3, dtype=self.dtype, device=self.device)
+        pnrm = torch.zeros(len(groups), npts, 3, dtype=self.dtype, device=self.device)
+        for g, ((_, _, idx), (pts, nrm)) in enumerate(zip(groups, samples)):
+            aidx[g, :len(idx)] = torch.as_tensor(idx, device=self.device)
+            amask[g, :len(idx)] = True
+            ppts[g, :len(pts)], pnrm[g, :len(pts)] = pts, nrm
+        return aidx, amask[None], ppts, pnrm
+
     # ------------------------------------------------------------------ optimisation
     def optimise(self, obj, variant: IntentVariant, init: Tensor) -> Tensor:  # type: ignore[no-untyped-def]
         """Run the energy minimisation from initial poses [B, 6 + J]; returns the final poses."""
@@ -186,9 +206,8 @@ class HumanGraspSynthesizer:
         specs = []
         for (variant, _), s0, s1 in zip(jobs, bounds[:-1], bounds[1:]):
             groups = self.anchor_groups(variant, per_link=cfg.energy_anchors_per_link)
-            pts = {p: data.part_samples(p, cfg.energy_part_points) for p in {g[1] for g in groups}}
             fc = TEMPLATES[variant.grasp].force_closure and len(groups) >= 2
-            specs.append((slice(int(s0), int(s1)), groups, pts, fc))
+            specs.append((slice(int(s0), int(s1)), self._contact_tables(data, groups), fc))
         lo, hi = (x.to(self.dtype) for x in hand.joint_limits)
         span = (hi - lo).clamp_min(1e-6)
         frac = ((init[:, 6:] - lo) / span).clamp(0.02, 0.98)
@@ -202,7 +221,7 @@ class HumanGraspSynthesizer:
         base = [g["lr"] for g in opt.param_groups]
         b = init.shape[0]
         op_all = data.opt.points[None].expand(b, -1, -1)
-        op = op_all
+        n_hand = self._surface.local.shape[0]
         for it in range(cfg.iterations):
             scale = 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * it / max(cfg.iterations - 1, 1)))
             for g, lr in zip(opt.param_groups, base):
@@ -210,36 +229,40 @@ class HumanGraspSynthesizer:
             q = lo + span * torch.sigmoid(z)
             pose = torch.cat([t, aa, q], 1)
             pos, rot = hand.forward_kinematics(pose)
-            if it % cfg.refresh_every == 0 and cfg.near_points < op_all.shape[1]:
-                # Only object points near the hand can penetrate before the next refresh: keep those.
+            hp_all = self._surface.transform(pos, rot)
+            if it % cfg.refresh_every == 0:
+                # Only object points near the hand, and hand points near the object, can penetrate before the
+                # next refresh (the hand moves millimetres in between): the energy uses those alone.
                 with torch.no_grad():
+                    k_obj = min(cfg.near_points, op_all.shape[1])
                     d_all = self.fast_sdf.signed_distance(op_all, pos, rot)
-                    near = d_all.topk(cfg.near_points, dim=1, largest=False).indices
+                    near = d_all.topk(k_obj, dim=1, largest=False).indices
                     op = torch.gather(op_all, 1, near[..., None].expand(-1, -1, 3))
+                    geoms = self.fast_sdf.nearest_geoms(op, pos, rot, cfg.candidate_geoms)
+                    k_hand = min(cfg.near_hand_points, n_hand)
+                    hand_near = data.coarse_sdf(hp_all).topk(k_hand, dim=1, largest=False).indices
             anchors = self._anchors.transform(pos, rot)
             per_job = []
-            for rows, groups, part_pts, fc in specs:
-                e_contact = torch.zeros(rows.stop - rows.start, dtype=self.dtype, device=self.device)
-                normals = []
-                for f, part, idx in groups:
-                    pts, nrm = part_pts[part]
-                    a = anchors[rows, idx]                             # [b, A, 3]
-                    # The nearest part sample is found without a graph; the distance to it carries the same
-                    # gradient as the min over all samples, without cdist's backward over [b, A, P].
-                    with torch.no_grad():
-                        arg = torch.cdist(a, pts).argmin(2)           # [b, A]
-                    dmin = (a - pts[arg]).norm(dim=-1)
-                    e_contact = e_contact + soft_min(dmin, cfg.contact_tau)
-                    if fc:
-                        best = dmin.argmin(1)
-                        normals.append(nrm[arg.gather(1, best[:, None]).squeeze(1)])
-                e = cfg.w_contact * e_contact
+            for rows, (aidx, amask, ppts, pnrm), fc in specs:
+                a = anchors[rows][:, aidx]                                 # [b, G, A, 3]
+                nb, ng, na = a.shape[:3]
+                # The nearest part sample is found without a graph; the distance to it carries the same
+                # gradient as the min over all samples, without cdist's backward over [b, G, A, P].
+                with torch.no_grad():
+                    flat = a.permute(1, 0, 2, 3).reshape(ng, nb * na, 3)
+                    arg = torch.cdist(flat, ppts).argmin(2).reshape(ng, nb, na).permute(1, 0, 2)  # [b, G, A]
+                gi = torch.arange(ng, device=a.device)[None, :, None]
+                dmin = (a - ppts[gi, arg]).norm(dim=-1)
+                dmin = torch.where(amask, dmin, torch.ones_like(dmin))     # padded anchors lie 1 m away
+                e = cfg.w_contact * soft_min(dmin, cfg.contact_tau).sum(1)
                 if fc:
-                    e = e + cfg.w_force_closure * normal_opposition(torch.stack(normals, 1))
+                    best = dmin.argmin(2, keepdim=True)                   # [b, G, 1]
+                    normals = pnrm[gi[..., 0], arg.gather(2, best).squeeze(2)]
+                    e = e + cfg.w_force_closure * normal_opposition(normals)
                 per_job.append(e)
-            hp = self._surface.transform(pos, rot)
+            hp = torch.gather(hp_all, 1, hand_near[..., None].expand(-1, -1, 3))
             e_pen = torch.relu(-data.coarse_sdf(hp)).sum(1)
-            e_pen = e_pen + torch.relu(-self.fast_sdf.signed_distance(op, pos, rot)).sum(1)
+            e_pen = e_pen + torch.relu(-self.fast_sdf.signed_distance_candidates(op, pos, rot, geoms)).sum(1)
             ramp = cfg.pen_ramp_start + (1.0 - cfg.pen_ramp_start) * min(1.0, it / max(0.5 * cfg.iterations, 1))
             energy = torch.cat(per_job) + cfg.w_penetration * ramp * e_pen
             energy = energy + cfg.w_self_penetration * self._pen_keypoints_energy(pos, rot)
@@ -250,7 +273,7 @@ class HumanGraspSynthesizer:
         with torch.no_grad():
             q = lo + span * torch.sigmoid(z)
             final = torch.cat([t, aa, q], 1).detach()
-        return [final[rows] for rows, *_ in specs]
+        return [final[rows] for rows, _, _ in specs]
 
     # ------------------------------------------------------------------ evaluation
     @torch.no_grad()
@@ -375,18 +398,31 @@ class HumanGraspSynthesizer:
         rng = np.random.default_rng(_seed(obj.obj_id, "order", seed))
         order = [vs[i] for i in rng.permutation(len(vs))]
         out: list[HumanGrasp] = []
-        quota = max(1, math.ceil(grasps / len(order)))
+        start = 0
         for r in range(self.cfg.max_rounds):
             need = grasps - len(out)
             if need <= 0:
                 break
-            # Every variant gets its quota in one batch; the results are taken in variant order up to the need,
-            # so a variant that fails leaves room for the next instead of waiting for another round.
-            want = min(quota, need)
-            # About a third of the candidates pass; a small need gets a small batch, not a wasted 64.
-            n = int(min(self.cfg.candidates, max(self.cfg.min_candidates, 4 * want)))
-            got = self.synthesize_many(obj, [(v, n, seed * 1000 + r, want) for v in order])
-            for g in got:
-                out.extend(g[: max(0, grasps - len(out))])
-            quota = max(1, math.ceil((grasps - len(out)) / len(order)))
+            # The need is dealt round-robin over the variants from where the last round stopped: every
+            # variant is used once before any is used twice, and a variant that failed leaves its grasp to the
+            # next. Each batch is sized from the acceptance rate, so few candidates are optimised in vain.
+            wants = [0] * len(order)
+            for k in range(need):
+                wants[(start + k) % len(order)] += 1
+            jobs = []
+            for k in range(len(order)):
+                v = (start + k) % len(order)
+                if wants[v]:
+                    n = math.ceil(wants[v] * self.cfg.candidates_per_grasp)
+                    jobs.append((order[v], int(min(self.cfg.candidates, max(self.cfg.min_candidates, n))),
+                                 seed * 1000 + r, 2 * wants[v]))
+            start = (start + min(need, len(order))) % len(order)
+            got = self.synthesize_many(obj, jobs)
+            # Each variant's own share first; a shortfall is then filled from the other variants' surplus, so
+            # that one failed batch does not cost another round.
+            wanted = [j[3] // 2 for j in jobs]
+            for g, w in zip(got, wanted):
+                out.extend(g[: min(w, max(0, grasps - len(out)))])
+            for g, w in zip(got, wanted):
+                out.extend(g[w: w + max(0, grasps - len(out))])
         return out

@@ -31,6 +31,7 @@ class SettleConfig:
     object_points: int = 4096       # object surface samples checked against the hand's collision geometry
     near_points: int = 384          # of which the nearest to the hand enter the penetration loss
     refresh_every: int = 20         # re-pick the near points as the hand moves
+    plane_every: int = 5            # re-pick the active plane of each near collision sample
     collision_points: int = 2048    # samples on the hand's collision geoms checked against the object's pieces
     near_collision_points: int = 384  # of which the nearest to the pieces enter the penetration loss
     contact_threshold: float = 0.02  # m: a finger within this of a part at the start is put onto it
@@ -111,21 +112,41 @@ class ConvexUnion:
         self.normals = torch.as_tensor(np.concatenate(normals), dtype=dtype, device=device)
         self.offsets = torch.as_tensor(np.concatenate(offsets), dtype=dtype, device=device)
         self.owner = torch.as_tensor(np.concatenate(owner), dtype=torch.long, device=device)
+        # All planes as one homogeneous [4, K + 1] matrix (one GEMM gives every n.x - o), the last column a dummy
+        # plane that is never a maximum; and each piece's plane ids padded with that dummy [pieces, K_max].
+        n_all = len(self.offsets)
+        w = torch.cat([self.normals.T, -self.offsets[None]], 0)
+        dummy = torch.tensor([[0.0], [0.0], [0.0], [-float("inf")]], dtype=dtype, device=device)
+        self._planes_h = torch.cat([w, dummy], 1)
+        self._owner_h = torch.cat([self.owner, self.owner[:1]])
+        kmax = max(len(o) for o in offsets)
+        ids = torch.full((len(pieces), kmax), n_all, dtype=torch.long)
+        start = 0
+        for k, o in enumerate(offsets):
+            ids[k, :len(o)] = torch.arange(start, start + len(o))
+            start += len(o)
+        self._piece_planes = ids.to(device)
+
+    def active_planes(self, points: Tensor) -> Tensor:
+        """Index [...] of the plane that gives each point's distance (the nearest piece's active face)."""
+        flat = points.reshape(-1, 3)
+        with torch.no_grad():
+            plane = torch.cat([flat, flat.new_ones(len(flat), 1)], 1) @ self._planes_h               # [P, K + 1]
+            per = torch.full((flat.shape[0], self.n_pieces), -float("inf"), dtype=plane.dtype, device=plane.device)
+            per = per.scatter_reduce(1, self._owner_h[None].expand(flat.shape[0], -1), plane, reduce="amax")
+            cand = self._piece_planes[per.argmin(1)]                # the nearest piece's planes [P, K_max]
+            face = plane.gather(1, cand).argmax(1)                  # its active face
+            return cand.gather(1, face[:, None]).reshape(points.shape[:-1])
+
+    def plane_distance(self, points: Tensor, planes: Tensor) -> Tensor:
+        """Signed distance [...] of points [..., 3] to the given planes [...] (with a graph)."""
+        return (points * self.normals[planes]).sum(-1) - self.offsets[planes]
 
     def signed_distance(self, points: Tensor) -> Tensor:
         """d[...] (m, negative inside) of points[..., 3]."""
-        flat = points.reshape(-1, 3)
         # The distance is piecewise linear: find the active plane without a graph, then evaluate only that
         # plane with one. Same value and gradient as autograd through max/min, at a fraction of the backward.
-        with torch.no_grad():
-            plane = flat @ self.normals.T - self.offsets                               # [P, K]
-            per = torch.full((flat.shape[0], self.n_pieces), -float("inf"), dtype=plane.dtype, device=plane.device)
-            per = per.scatter_reduce(1, self.owner[None].expand(flat.shape[0], -1), plane, reduce="amax")
-            piece = per.argmin(1)                                                      # nearest piece
-            plane = plane.masked_fill(self.owner[None] != piece[:, None], -float("inf"))
-            k = plane.argmax(1)                                                        # its active face
-        d = (flat * self.normals[k]).sum(-1) - self.offsets[k]
-        return d.reshape(points.shape[:-1])
+        return self.plane_distance(points, self.active_planes(points))
 
     def surface_samples(self, pieces, n: int, seed: int = 0) -> np.ndarray:  # type: ignore[no-untyped-def]
         """Points on the union's boundary: hull surface samples not inside another piece [<= n, 3]."""
@@ -237,13 +258,17 @@ class ContactSettler:
             if it % cfg.refresh_every == 0:
                 near = self._near(x.detach(), cloud_t)
                 near_c = self._near_collision(surf.detach(), union)
+            surf_c = torch.gather(surf, 1, near_c[..., None].expand(-1, -1, 3))
+            if it % cfg.refresh_every == 0 or it % cfg.plane_every == 0:
+                # Between these, a sample keeps its plane: the hand moves a fraction of a millimetre per step.
+                planes_c = union.active_planes(surf_c)
             # The hand's exact collision geometry (what the simulator and the penetration metric use).
             d_h = hand.signed_distance(near, x)
             l_pen = torch.relu(cfg.clearance - d_h).sum(1)
             # ... and the hand's collision surface against the pieces: the samples above miss a fingertip
             # poking into a piece's edge between them. Only the samples nearest the pieces can reach them
             # before the next refresh.
-            d_c = union.signed_distance(torch.gather(surf, 1, near_c[..., None].expand(-1, -1, 3)))
+            d_c = union.plane_distance(surf_c, planes_c)
             l_pen = l_pen + torch.relu(cfg.clearance - d_c).sum(1)
             anchors = hand.contact_anchors(x)
             a = torch.gather(anchors, 1, anchor[..., None].expand(-1, -1, 3))          # [B, F, 3]

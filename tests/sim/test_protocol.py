@@ -103,3 +103,15 @@ def test_pool_keeps_order_and_isolates_failures(ref_objects) -> None:
     assert pooled[2]["failure_reason"] == "invalid_pose"
     for a, b in zip(pooled, serial):
         assert a == b
+
+
+def test_gravity6_failure_reasons_under_overload(simulators, sim_config, ref_objects) -> None:
+    from dexgys.hands import load_hand
+    from dexgys.sim.protocol import GraspSimulator
+    # Gravity far beyond any grip: a grasp that touches the object slips; one that never touches it misses.
+    heavy = dataclasses.replace(sim_config, gravity6=dataclasses.replace(sim_config.gravity6, gravity=2000.0))
+    sim = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], heavy)
+    wrap = sim.run(_ref("shadow", "R_cylinder", "wrap"), "gravity6")
+    far = sim.run(_ref("shadow", "R_cylinder", "far"), "gravity6")
+    assert not wrap.success and wrap.failure_reason == "slip"
+    assert not far.success and far.failure_reason == "no_contact"

@@ -46,3 +46,14 @@ def test_synth_workers_give_the_same_file(tmp_path):
     doc = json.loads(one.read_text())
     assert len(doc["done"]) == 2 and doc["grasps"]
     assert one.read_text() == two.read_text()
+
+
+def test_synth_reports_a_broken_object_file(tmp_path, capsys):
+    objs = tmp_path / "objs"
+    assert main(["objects", "make", "--categories", "mug", "--per-category", "1", "--out", str(objs)]) == 0
+    mesh = next(objs.glob("OakInkObjectsV2/*/align_ds/*.obj"))
+    mesh.write_text("v 0 0 0\nf 1 2 3\n")
+    out = tmp_path / "h.json"
+    assert main(["synth", "human", "--objects", str(objs), "--grasps-per-object", "1", "--out", str(out)]) != 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and mesh.name in err

@@ -92,9 +92,16 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
         bar.set_postfix(grasps=len(doc["grasps"]))
 
     specs = [ObjectSpec(c, root=str(objects_dir), obj_id=o) for o, c in todo]
-    synthesize_objects(specs, grasps_per_object, seed=seed, config=cfg, workers=workers,
-                       intents=intents_file, on_done=save)
-    bar.close()
+    from dexgys.objects import ObjectError
+
+    try:
+        synthesize_objects(specs, grasps_per_object, seed=seed, config=cfg, workers=workers,
+                           intents=intents_file, on_done=save)
+    except ObjectError as exc:
+        # Objects done so far are saved: fix or remove the bad one and rerun to resume.
+        raise click.ClickException(f"{objects_dir}: {exc}") from exc
+    finally:
+        bar.close()
     click.echo(f"wrote {len(doc['grasps'])} human grasps on {len(doc['done'])} objects to {out}")
 
 

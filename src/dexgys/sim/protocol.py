@@ -23,7 +23,7 @@ G = 9.81
 
 # Failure reasons (the record's `failure_reason`; None on success).
 PENETRATION = "penetration"       # grasp or pregrasp deeper than grasp.max_penetration in the simulated object
-NO_CONTACT = "no_contact"         # nothing of the hand touches the object after the squeeze
+NO_CONTACT = "no_contact"         # nothing of the hand touches the object, at the grasp or after the squeeze
 SLIP = "slip"                     # the object left the tolerance in some direction(s)
 UNSTABLE = "unstable"             # the simulation diverged (non-finite state or bad accelerations)
 INVALID_POSE = "invalid_pose"     # wrong length or non-finite numbers
@@ -257,6 +257,9 @@ class GraspSimulator:
         self._diverged: list[str] = []
         if not self._drive(cfg.steps(cfg.grasp.approach_time), ph["t_pre"], ph["t"], ph["q_pre"], ph["q"]):
             return self._unstable(res, "approach")
+        # Whether the closed hand touches the object at all, before any load: under gravity6 an object that
+        # drops out during the squeeze leaves no contact behind, yet it was touched (a slip, not a miss).
+        touched = bool(self._hand_object_contacts()[0])
         n_squeeze = cfg.steps(cfg.grasp.squeeze_time)
         if protocol == "fc":
             if not self._drive(n_squeeze, None, None, ph["q"], ph["q_squeeze"]):
@@ -279,7 +282,7 @@ class GraspSimulator:
                 res.failure_reason = UNSTABLE
                 res.detail = "simulation diverged under " + ", ".join(self._diverged)
             else:
-                res.failure_reason = NO_CONTACT if res.n_contacts == 0 else SLIP
+                res.failure_reason = NO_CONTACT if res.n_contacts == 0 and not touched else SLIP
                 res.detail = "object left the tolerance under " + ", ".join(
                     f"{k} ({100 * res.translation[k]:.1f} cm, {res.rotation[k]:.1f} deg)" for k in failed)
         return res

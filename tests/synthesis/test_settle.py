@@ -88,7 +88,7 @@ def test_convex_union_matches_brute_force_on_pieces_of_different_sizes():
     u = ConvexUnion(pieces, dtype=torch.float64)
     pts = torch.as_tensor(np.random.default_rng(0).uniform(-0.06, 0.06, (3000, 3)))
     # Per piece the max over its face planes, then the min over pieces.
-    per = [(pts @ torch.as_tensor(p.convex_hull.face_normals).T
+    per = [(pts @ torch.as_tensor(np.array(p.convex_hull.face_normals)).T
             - torch.as_tensor(np.einsum("ij,ij->i", p.convex_hull.face_normals, p.convex_hull.triangles_center))
             ).amax(1) for p in pieces]
     ref = torch.stack(per, 1).amin(1)

@@ -76,3 +76,28 @@ def test_synthesize_object_deals_the_need_over_variants(sprayer, monkeypatch):
     got = syn.synthesize_object(sprayer, 2 * len(variants), seed=0)
     assert {k for k, _, _ in calls[0]} == {v.key for v in variants}
     assert all(n == 8 for _, n, _ in calls[0])
+
+
+def test_force_closure_term_has_a_gradient_toward_opposition():
+    from dexgys.synthesis.human import contact_energy
+
+    # Two fingers on a 4 cm cube's samples: one anchor each. Normals of the faces x = +-0.02 oppose.
+    g = torch.linspace(-0.02, 0.02, 9)
+    yy, zz = torch.meshgrid(g, g, indexing="ij")
+    face = torch.stack([torch.full_like(yy, 0.02), yy, zz], -1).reshape(-1, 3)
+    top = torch.stack([yy, zz, torch.full_like(yy, 0.02)], -1).reshape(-1, 3)
+    pts = torch.cat([face, face * torch.tensor([-1.0, 1, 1]), top])
+    nrm = torch.cat([torch.tensor([[1.0, 0, 0]]).expand(81, 3), torch.tensor([[-1.0, 0, 0]]).expand(81, 3),
+                     torch.tensor([[0.0, 0, 1]]).expand(81, 3)])
+    tables = (torch.tensor([[0], [1]]), torch.ones(1, 2, 1, dtype=torch.bool), torch.stack([pts, pts]),
+              torch.stack([nrm, nrm]))
+    cfg = SynthesisConfig(w_contact=0.0, w_force_closure=1.0)
+    opposed = torch.tensor([[[0.021, 0.0, 0.0], [-0.021, 0.0, 0.0]]])
+    same = torch.tensor([[[0.021, 0.0, 0.0], [0.021, 0.01, 0.0]]])
+    assert float(contact_energy(opposed, tables, True, cfg)) < 1e-3
+    assert float(contact_energy(same, tables, True, cfg)) > 0.9
+    # Near the cube's top edge the second finger's normal blends +x with +z: the gradient is not zero.
+    edge = torch.tensor([[[0.021, 0.0, 0.0], [0.019, 0.0, 0.021]]], requires_grad=True)
+    contact_energy(edge, tables, True, cfg).sum().backward()
+    assert float(edge.grad.abs().sum()) > 1e-3
+    assert float(contact_energy(opposed, tables, False, cfg)) == 0.0

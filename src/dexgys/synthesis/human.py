@@ -32,7 +32,8 @@ class SynthesisConfig:
     lr_joints: float = 8e-2             # in the sigmoid-reparametrised joint space
     w_contact: float = 5.0              # strong enough that the specified contacts close to < 5 mm
     w_penetration: float = 60.0          # hand points inside the object and object points inside the hand
-    w_force_closure: float = 0.02
+    w_force_closure: float = 0.1         # opposing contact normals (see docs/synthesis.md)
+    fc_tau: float = 0.004                # m: softness of the contact normal in the force-closure term
     w_prior: float = 0.01
     w_self_penetration: float = 3.0
     energy_anchors_per_link: int = 5     # contact anchors per finger link in the energy (all in acceptance)
@@ -111,6 +112,34 @@ class _ObjectData:
             idx = torch.linspace(0, len(pts) - 1, limit).long()
             pts, nrm = pts[idx], nrm[idx]
         return pts, nrm
+
+
+def contact_energy(anchors: Tensor, tables: tuple[Tensor, Tensor, Tensor, Tensor], fc: bool,
+                   cfg: SynthesisConfig) -> Tensor:
+    """Contact (+ force-closure) energy [b] of anchors [b, N, 3] for one variant's padded contact tables."""
+    aidx, amask, ppts, pnrm = tables
+    a = anchors[:, aidx]                                           # [b, G, A, 3]
+    nb, ng, na = a.shape[:3]
+    # The nearest part sample is found without a graph; the distance to it carries the same gradient as the
+    # min over all samples, without cdist's backward over [b, G, A, P].
+    with torch.no_grad():
+        flat = a.permute(1, 0, 2, 3).reshape(ng, nb * na, 3)
+        arg = torch.cdist(flat, ppts).argmin(2).reshape(ng, nb, na).permute(1, 0, 2)  # [b, G, A]
+    gi = torch.arange(ng, device=a.device)[None, :, None]
+    dmin = (a - ppts[gi, arg]).norm(dim=-1)
+    dmin = torch.where(amask, dmin, torch.ones_like(dmin))         # padded anchors lie 1 m away
+    e = cfg.w_contact * soft_min(dmin, cfg.contact_tau).sum(1)
+    if fc:
+        # Each finger's contact normal: the object normals near its closest anchor, weighted by a softmax of
+        # the distance. The weights carry the gradient; the normal of one picked sample would be a constant
+        # and leave force closure unoptimised.
+        best = dmin.argmin(2, keepdim=True)[..., None].expand(-1, -1, 1, 3)
+        closest = a.gather(2, best).squeeze(2)                     # [b, G, 3]
+        dist = (closest[:, :, None] - ppts[None]).norm(dim=-1)      # [b, G, P]
+        wts = torch.softmax(-dist / cfg.fc_tau, dim=-1)
+        normals = torch.nn.functional.normalize((wts[..., None] * pnrm[None]).sum(2), dim=-1)
+        e = e + cfg.w_force_closure * normal_opposition(normals)
+    return e
 
 
 class HumanGraspSynthesizer:
@@ -243,23 +272,8 @@ class HumanGraspSynthesizer:
                     hand_near = data.coarse_sdf(hp_all).topk(k_hand, dim=1, largest=False).indices
             anchors = self._anchors.transform(pos, rot)
             per_job = []
-            for rows, (aidx, amask, ppts, pnrm), fc in specs:
-                a = anchors[rows][:, aidx]                                 # [b, G, A, 3]
-                nb, ng, na = a.shape[:3]
-                # The nearest part sample is found without a graph; the distance to it carries the same
-                # gradient as the min over all samples, without cdist's backward over [b, G, A, P].
-                with torch.no_grad():
-                    flat = a.permute(1, 0, 2, 3).reshape(ng, nb * na, 3)
-                    arg = torch.cdist(flat, ppts).argmin(2).reshape(ng, nb, na).permute(1, 0, 2)  # [b, G, A]
-                gi = torch.arange(ng, device=a.device)[None, :, None]
-                dmin = (a - ppts[gi, arg]).norm(dim=-1)
-                dmin = torch.where(amask, dmin, torch.ones_like(dmin))     # padded anchors lie 1 m away
-                e = cfg.w_contact * soft_min(dmin, cfg.contact_tau).sum(1)
-                if fc:
-                    best = dmin.argmin(2, keepdim=True)                   # [b, G, 1]
-                    normals = pnrm[gi[..., 0], arg.gather(2, best).squeeze(2)]
-                    e = e + cfg.w_force_closure * normal_opposition(normals)
-                per_job.append(e)
+            for rows, tables, fc in specs:
+                per_job.append(contact_energy(anchors[rows], tables, fc, cfg))
             hp = torch.gather(hp_all, 1, hand_near[..., None].expand(-1, -1, 3))
             e_pen = torch.relu(-data.coarse_sdf(hp)).sum(1)
             e_pen = e_pen + torch.relu(-self.fast_sdf.signed_distance_candidates(op, pos, rot, geoms)).sum(1)

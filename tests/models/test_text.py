@@ -194,3 +194,13 @@ def test_clip_tiny_vocabulary_is_an_error(fake_clip: Path, tmp_path: Path) -> No
     with pytest.raises(TextEncoderError, match=rf"{tmp_path.name}.* 2 tokens.*{CLIP_VOCAB_SIZE}"):
         enc(["grasp the mug"])
     assert ("clip", str(tmp_path.resolve())) not in tx._BACKBONES
+
+
+def test_loading_minilm_draws_no_progress_bar(capfd):
+    from transformers.utils import logging as hf_logging
+
+    from dexgys.models.text import _load, default_model_dir
+
+    _load("minilm", default_model_dir("minilm"))
+    assert "Loading weights" not in capfd.readouterr().err
+    assert hf_logging.is_progress_bar_enabled()      # the caller's setting is restored

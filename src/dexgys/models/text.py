@@ -205,10 +205,18 @@ def _load(backend: str, folder: Path) -> TextBackbone:
     tokenizer.padding_side = "right"
     if tokenizer.pad_token is None:
         tokenizer.pad_token = tokenizer.eos_token
+    from transformers.utils import logging as hf_logging
+
+    # transformers draws a "Loading weights" bar for a local load of a few MB: noise in every command's output.
+    bars = hf_logging.is_progress_bar_enabled()
+    hf_logging.disable_progress_bar()
     try:
         model = model_cls.from_pretrained(str(folder), local_files_only=True)
     except Exception as e:
         raise TextEncoderError(f"cannot load the {backend} model from {folder}: {e}") from e
+    finally:
+        if bars:
+            hf_logging.enable_progress_bar()
     return TextBackbone(backend, folder, tokenizer, model)
 
 

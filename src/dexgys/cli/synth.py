@@ -47,6 +47,7 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
     """Synthesise human grasps with intent for every object of a folder (resumable: done objects are kept)."""
     from tqdm import tqdm
 
+    from dexgys.objects import ObjectError
     from dexgys.synthesis.human import SynthesisConfig
     from dexgys.synthesis.intents import IntentError, load_intents
     from dexgys.synthesis.parallel import ObjectSpec, synthesize_objects
@@ -92,8 +93,6 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
         bar.set_postfix(grasps=len(doc["grasps"]))
 
     specs = [ObjectSpec(c, root=str(objects_dir), obj_id=o) for o, c in todo]
-    from dexgys.objects import ObjectError
-
     try:
         synthesize_objects(specs, grasps_per_object, seed=seed, config=cfg, workers=workers,
                            intents=intents_file, on_done=save)

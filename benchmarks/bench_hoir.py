@@ -22,7 +22,8 @@ from pathlib import Path
 import torch
 
 from dexgys.metrics import contact_distance, contact_map, grasp_q1, max_penetration
-from dexgys.objects import categories, make_object
+from dexgys.objects import categories
+from dexgys.objects.generator import object_id
 from dexgys.synthesis.hoir import HOIR
 from dexgys.synthesis.human import SynthesisConfig
 from dexgys.synthesis.parallel import ObjectSpec, synthesize_objects
@@ -46,10 +47,10 @@ def synthesise(args: argparse.Namespace, path: Path) -> tuple[list[dict], float]
         doc = json.loads(path.read_text())
         if doc.get("settings") == settings:
             return doc["grasps"], float(doc.get("rate", "nan"))
-    specs = [ObjectSpec(cat, seed=s) for cat in categories() for s in range(args.per_category)]
+    specs = [ObjectSpec(object_id(cat, s)) for cat in categories() for s in range(args.per_category)]
 
     def done(i: int, got: list[dict]) -> None:
-        print(f"  {specs[i].category:16s} seed {specs[i].seed}: {len(got):3d} grasps", flush=True)
+        print(f"  {specs[i].obj_id}: {len(got):3d} grasps", flush=True)
 
     t0 = time.perf_counter()
     per_obj = synthesize_objects(specs, args.grasps_per_object, seed=args.seed, workers=args.workers, on_done=done)

@@ -92,7 +92,7 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
         bar.update(1)
         bar.set_postfix(grasps=len(doc["grasps"]))
 
-    specs = [ObjectSpec(c, root=str(objects_dir), obj_id=o) for o, c in todo]
+    specs = [ObjectSpec(o, root=str(objects_dir), category=c) for o, c in todo]
     try:
         synthesize_objects(specs, grasps_per_object, seed=seed, config=cfg, workers=workers,
                            intents=intents_file, on_done=save)

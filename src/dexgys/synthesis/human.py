@@ -423,18 +423,19 @@ class HumanGraspSynthesizer:
             wants = [0] * len(order)
             for k in range(need):
                 wants[(start + k) % len(order)] += 1
-            jobs = []
+            jobs, wanted = [], []
             for k in range(len(order)):
                 v = (start + k) % len(order)
                 if wants[v]:
                     n = math.ceil(wants[v] * self.cfg.candidates_per_grasp)
+                    # A batch may return up to twice its share: the surplus covers other variants' shortfalls.
                     jobs.append((order[v], int(min(self.cfg.candidates, max(self.cfg.min_candidates, n))),
                                  seed * 1000 + r, 2 * wants[v]))
+                    wanted.append(wants[v])
             start = (start + min(need, len(order))) % len(order)
             got = self.synthesize_many(obj, jobs)
             # Each variant's own share first; a shortfall is then filled from the other variants' surplus, so
             # that one failed batch does not cost another round.
-            wanted = [j[3] // 2 for j in jobs]
             for g, w in zip(got, wanted):
                 out.extend(g[: min(w, max(0, grasps - len(out)))])
             for g, w in zip(got, wanted):

@@ -18,20 +18,16 @@ from dexgys.synthesis.human import HumanGraspSynthesizer, SynthesisConfig
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """Where an object comes from: a procedural (category, seed), or an id in an OakInk-style folder."""
+    """An object by id: in an OakInk-style folder, or procedural (`objects.object_id`) when root is None."""
 
-    category: str
-    seed: int | None = None          # procedural object (dexgys.objects.make_object)
-    root: str | None = None          # object folder ...
-    obj_id: str | None = None        # ... and the id in it
+    obj_id: str
+    root: str | None = None
+    category: str | None = None
 
     def load(self) -> Any:
-        """The ObjectAsset."""
-        if self.root is not None:
-            from dexgys.objects import load_object
-            return load_object(self.obj_id or "", root=self.root, category=self.category or None)
-        from dexgys.objects import make_object
-        return make_object(self.category, int(self.seed or 0))
+        """The ObjectAsset (`dexgys.objects.load_object`)."""
+        from dexgys.objects import load_object
+        return load_object(self.obj_id, root=self.root, category=self.category or None)
 
 
 _STATE: dict[str, Any] = {}

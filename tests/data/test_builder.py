@@ -47,15 +47,20 @@ def test_build_resume_and_shards(tmp_path):
             assert e["metrics"]["success"] and e["metrics"]["max_penetration"] <= 0.005 and e["hand"] == "shadow"
     # Interrupted after some objects' stages: drop work files and rebuild -> identical files.
     work = next((tmp_path / "a" / ".work").iterdir())
-    for stage in ("robot", "sim-gravity6"):
-        for p in sorted((work / stage).glob("*.json"))[:1]:
+    for stage in ("robot-*", "sim-gravity6-*"):
+        (folder,) = work.glob(stage)
+        for p in sorted(folder.glob("*.json"))[:1]:
             p.unlink()
     _build(tmp_path / "a")
     assert _files(tmp_path / "a") == files
     # Two shards, in either order, give the same files.
     assert _build(tmp_path / "b", shard=(1, 2)) is None
+    half = DatasetBuilder(BuildConfig(out=tmp_path / "b", **KW)).stage_counts()
+    assert half["objects"] == 1                            # the one object shard 1/2 has done
     _build(tmp_path / "b", shard=(0, 2))
     b = _files(tmp_path / "b")
+    done = DatasetBuilder(BuildConfig(out=tmp_path / "b", **KW)).stage_counts()
+    assert done == {k: a["counts"][k] for k in ("objects", "human", "robot", "passed_quality")}
     assert {k: v for k, v in b.items() if k != "build_summary.json"} == {
         k: v for k, v in files.items() if k != "build_summary.json"}
 
@@ -97,3 +102,20 @@ def test_verify_recomputes_the_kept_records(tmp_path, capsys):
     assert rep.stored_pass == rep.verdict_same == rep.contacts_same == kept
     assert main(["data", "verify", str(tmp_path / "v"), "--no-sim"]) == 0
     assert f"recomputed contact information agrees: {kept} (100.0%)" in capsys.readouterr().out
+
+
+def test_stage_keys_follow_the_settings_each_stage_depends_on(tmp_path):
+    from dexgys.data.builder import stage_key
+
+    a = BuildConfig(out=tmp_path)
+    two = BuildConfig(out=tmp_path, human_oversample=3)
+    raw = BuildConfig(out=tmp_path, settle=False)
+    other = BuildConfig(out=tmp_path, protocol="fc")
+    assert stage_key(a, "human") != stage_key(two, "human")          # a human setting redoes every stage
+    assert stage_key(a, "robot") != stage_key(two, "robot")
+    assert stage_key(a, "human") == stage_key(raw, "human")          # settling: the robot stage on
+    assert stage_key(a, "robot") != stage_key(raw, "robot")
+    assert stage_key(a, "robot") == stage_key(other, "robot")        # the protocol: only the verdicts
+    assert stage_key(a, "sim") != stage_key(other, "sim")
+    with pytest.raises(BuildError, match="human_oversample"):
+        BuildConfig(out=tmp_path, human_oversample=0).sizes()

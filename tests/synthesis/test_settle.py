@@ -9,7 +9,9 @@ import trimesh
 
 from dexgys.hands import load_hand
 from dexgys.objects.asset import ObjectAsset
-from dexgys.synthesis.settle import ContactSettler, ConvexUnion, SettleConfig, collision_surface_points
+from dexgys.synthesis.geometry import RoundedBoxSDF
+from dexgys.synthesis.settle import (ContactSettler, ConvexUnion, SettleConfig, collision_skeleton,
+                                     collision_surface_points, soft_normals)
 
 
 def _box(extents=(0.04, 0.04, 0.04), centre=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:
@@ -73,9 +75,11 @@ def test_settling_puts_a_finger_on_the_surface_without_penetration(gap):
     out = settler.settle(pose, obj)
     index = settler.fingers.index("index")
     assert bool(active[0, index])
-    a = hand.contact_anchors(out)[0, anchor[0, index]]
+    core, radius, _ = collision_skeleton(hand)
+    gaps = union.signed_distance(core.transform(*hand.forward_kinematics(out))[0]) - radius
+    finger_gap = float(gaps[settler._finger_core[index]].min())
     # From outside the finger lands on the face; from inside it is pushed out and stays near it.
-    assert abs(float(union.signed_distance(a))) < (1e-3 if gap > 0 else 3e-3)
+    assert abs(finger_gap) < (1e-3 if gap > 0 else 3e-3)
     assert depth(out) < 1e-3
     if gap < 0:
         assert depth(pose) > 2e-3  # it did start inside
@@ -95,3 +99,54 @@ def test_convex_union_matches_brute_force_on_pieces_of_different_sizes():
     assert torch.allclose(u.signed_distance(pts), ref, atol=1e-12)
     k = u.active_planes(pts)
     assert torch.allclose(u.plane_distance(pts, k), ref, atol=1e-12)
+
+
+def test_collision_skeleton_cores_lie_a_radius_inside_their_geoms():
+    hand = load_hand("shadow", dtype=torch.float64)
+    core, radius, geom = collision_skeleton(hand)
+    pose = hand.random_pose(2, generator=torch.Generator().manual_seed(1))
+    pos, rot = hand.forward_kinematics(pose)
+    d = hand.signed_distance(core.transform(pos, rot), pose)            # [2, S]
+    # Every core point is at least its radius deep in the hand, exactly so in its own capsule or sphere.
+    assert (d <= -radius + 1e-9).all()
+    assert ((d + radius).abs() < 1e-6).float().mean() > 0.5
+    assert len(core) == len(radius) == len(geom) and int(geom.max()) + 1 == RoundedBoxSDF(hand).n_geoms
+
+
+def test_the_core_sees_a_finger_through_a_thin_wall_and_settling_removes_it():
+    hand = load_hand("shadow")
+    pose = hand.open_pose(1)
+    core, radius, geom = collision_skeleton(hand)
+    settler = ContactSettler(hand, SettleConfig(iterations=60))
+    index = settler.fingers.index("index")
+    pts = core.transform(*hand.forward_kinematics(pose))[0]
+    mask = settler._finger_core[index]
+    # A 2 mm wall through the middle of the index fingertip's core, square to the palm normal.
+    tip = pts[mask][(pts[mask] @ torch.tensor(hand.config.palm_normal, dtype=torch.float32)).argmax()]
+    n = torch.tensor(hand.config.palm_normal, dtype=torch.float32)
+    ext = [0.06, 0.06, 0.06]
+    ext[int(n.abs().argmax())] = 0.002
+    wall = _box(tuple(ext), centre=tuple(float(c) for c in tip))
+    union = ConvexUnion([wall])
+    surf = collision_surface_points(hand, 4000, seed=3)
+    surface_depth = float(torch.relu(-union.signed_distance(surf.transform(*hand.forward_kinematics(pose)))).max())
+    core_depth = float(torch.relu(radius - union.signed_distance(pts)).max())
+    assert surface_depth <= 1.01e-3           # no surface sample can be deeper than half the wall
+    assert core_depth > float(radius[mask].min()) # the core sees the finger's full overlap
+    obj = ObjectAsset("wall", "wall", wall, ["body"], np.zeros(len(wall.faces), dtype=np.int64))
+    out = settler.settle(pose, obj)
+    after = core.transform(*hand.forward_kinematics(out))[0]
+    assert float(torch.relu(radius - union.signed_distance(after)).max()) < 1.5e-3
+
+
+def test_soft_normals_follow_the_surface_and_carry_a_gradient():
+    # Samples on a unit circle in the xy plane with outward normals: the soft normal at a point just outside
+    # is the radial direction, and moving the point along the circle turns it.
+    ang = torch.linspace(0, 2 * np.pi, 721)[:-1]
+    samples = torch.stack([torch.cos(ang), torch.sin(ang), torch.zeros_like(ang)], 1) * 0.05
+    normals = samples / 0.05
+    p = torch.tensor([[[0.0502, 0.0, 0.0]]], requires_grad=True)
+    n = soft_normals(p, samples, normals, 0.004)
+    assert torch.allclose(n[0, 0], torch.tensor([1.0, 0.0, 0.0]), atol=1e-4)
+    n[0, 0, 1].backward()
+    assert float(p.grad[0, 0, 1]) > 1.0   # d n_y / d y ~ 1 / radius = 20 per metre

@@ -82,8 +82,10 @@ def _parse_shard(value: str) -> tuple[int, int]:
 @click.option("--quality", type=click.Choice(["sim", "penetration"]), default="sim", show_default=True,
               help="keep grasps that pass the simulation and the penetration bound, or the bound only")
 @click.option("--no-settle", is_flag=True, help="skip contact settling after HOIR")
+@click.option("--human-oversample", type=click.IntRange(min=1), default=2, show_default=True,
+              help="human grasps synthesised per grasp kept (the best by Q1 go on to HOIR)")
 def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: str, categories: str | None,
-          protocol: str, quality: str, no_settle: bool) -> None:
+          protocol: str, quality: str, no_settle: bool, human_oversample: int) -> None:
     """Build a DexGYSNet-format dataset: objects, human grasps, HOIR, quality filter, guidance."""
     from tqdm import tqdm
 
@@ -91,7 +93,7 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
 
     cfg = BuildConfig(out=out, hand=hand, preset=preset, seed=seed, shard=_parse_shard(shard), guidance=guidance,
                       categories=categories.split(",") if categories else None, protocol=protocol,
-                      quality=quality, settle=not no_settle)
+                      quality=quality, settle=not no_settle, human_oversample=human_oversample)
     bars: dict[str, tqdm] = {}
 
     def progress(stage: str, done: int, total: int) -> None:

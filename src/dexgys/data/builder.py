@@ -9,6 +9,7 @@ every object has passed every stage.
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -71,6 +72,7 @@ class BuildConfig:
     settle: bool = True                # contact settling after HOIR (dexgys.synthesis.settle)
     test_fraction: float = 0.2
     guidance: str = "offline"          # or "llm"
+    human_oversample: int = 2          # human grasps synthesised per grasp kept (the best by Q1, per intent variant)
     categories: list[str] | None = None
     workers: int = 1
     shard: tuple[int, int] = (0, 1)
@@ -78,6 +80,8 @@ class BuildConfig:
 
     def sizes(self) -> Preset:
         """The preset's sizes."""
+        if self.human_oversample < 1:
+            raise BuildError(f"human_oversample must be at least 1, got {self.human_oversample}")
         if self.preset not in PRESETS:
             raise BuildError(f"unknown preset {self.preset!r}; choose from {sorted(PRESETS)}")
         return PRESETS[self.preset]
@@ -95,11 +99,37 @@ def plan_objects(cfg: BuildConfig) -> list[tuple[str, int]]:
     return [(c, cfg.seed * 10_000 + k) for c in cats for k in range(sizes.objects_per_category)]
 
 
+def stage_key(cfg: BuildConfig, stage: str) -> str:
+    """A short hash of every setting a stage's files depend on (its own and the earlier stages').
+
+    Each stage folder carries its key, so a build resumed after a setting changed redoes the stages it
+    affects and never mixes files made with different settings.
+    """
+    return _stage_key(cfg.hand, cfg.human_oversample, cfg.settle, cfg.protocol, stage)
+
+
+@functools.lru_cache(maxsize=64)
+def _stage_key(hand: str, oversample: int, settle: bool, protocol: str, stage: str) -> str:
+    import hashlib
+
+    from dexgys.synthesis.hoir import JointMapping
+    from dexgys.synthesis.human import SynthesisConfig
+    from dexgys.synthesis.settle import SettleConfig
+
+    settings: dict[str, Any] = {"human": asdict(SynthesisConfig()), "oversample": oversample}
+    if stage in ("robot", "sim"):
+        settings["hoir"] = asdict(JointMapping.load(hand))
+        settings["settle"] = asdict(SettleConfig()) if settle else None
+    if stage == "sim":
+        settings["protocol"] = protocol
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
+
+
 def _work(cfg: BuildConfig, stage: str, obj_id: str) -> Path:
     tag = f"{cfg.hand}-{cfg.preset}-{cfg.seed}" + ("" if cfg.settle else "-nosettle")
     # Verdicts depend on the protocol: each has its own folder, so switching protocols never mixes them.
     folder = f"sim-{cfg.protocol}" if stage == "sim" else stage
-    return cfg.out / ".work" / tag / folder / f"{obj_id}.json"
+    return cfg.out / ".work" / tag / f"{folder}-{stage_key(cfg, stage)}" / f"{obj_id}.json"
 
 
 def _read(path: Path) -> Any:
@@ -143,8 +173,14 @@ class DatasetBuilder:
         if self._human is None:
             self._human = HumanGraspSynthesizer()
         seed = record_seed(self.cfg.seed, obj.obj_id, "human") % (2**31)
-        grasps = self._human.synthesize_object(obj, self.cfg.sizes().grasps_per_object, seed=seed)
-        atomic_write_json(path, [g.to_record() for g in grasps])
+        n = self.cfg.sizes().grasps_per_object
+        grasps = self._human.synthesize_object(obj, n * self.cfg.human_oversample, seed=seed)
+        records = [g.to_record() for g in grasps]
+        if records:
+            from dexgys.synthesis.select import select_by_q1
+
+            records = select_by_q1(self._human.hand, records, obj, n)
+        atomic_write_json(path, records)
 
     def _stage_robot(self, obj) -> None:
         from dexgys.synthesis.hoir import HOIR
@@ -264,6 +300,23 @@ class DatasetBuilder:
                    "counts": counts, "train": len(files["train"]), "test": len(files["test"])}
         atomic_write_json(self.cfg.out / "build_summary.json", summary, indent=1)
         return summary
+
+    def stage_counts(self) -> dict[str, int]:
+        """Counts over the objects whose every stage is done so far: objects, human, robot, passed_quality."""
+        from dexgys.objects.generator import object_id
+
+        out = {"objects": 0, "human": 0, "robot": 0, "passed_quality": 0}
+        for c, k in plan_objects(self.cfg):
+            oid = object_id(c, k)
+            paths = [_work(self.cfg, st, oid) for st in STAGES]
+            if not all(p.is_file() for p in paths):
+                continue
+            human, robot, sim = (_read(p) for p in paths)
+            out["objects"] += 1
+            out["human"] += len(human)
+            out["robot"] += len(robot)
+            out["passed_quality"] += sum(self._passes(r) for r in sim)
+        return out
 
     def run(self) -> dict[str, Any] | None:
         """Do this shard's work; assemble and return the summary once every object is done (else None)."""

@@ -5,7 +5,9 @@ their parts; in a physics test a free object is then knocked away while the hand
 the paper does not have (DexGYSNet filters instead), moves the grasp the last few millimetres: every robot
 finger that touches a part in the retargeted grasp is pulled onto that part's surface, nothing of the hand
 may be inside the object, the normals of the contacts should cancel (force closure), and the pose stays
-close to HOIR's. Adam over (t, r, q), batched; the object's signed distance field gives the distances.
+close to HOIR's. Adam over (t, r, q), batched. Overlaps and gaps are those the simulator sees: each collision
+geom's core (`collision_skeleton`) against the object's convex pieces (`ConvexUnion`); measurements in
+docs/synthesis.md.
 """
 
 from __future__ import annotations
@@ -17,32 +19,38 @@ import torch
 from torch import Tensor
 
 from dexgys.synthesis.energy import joint_limit_energy
-from dexgys.synthesis.geometry import RoundedBoxSDF, link_points
+from dexgys.synthesis.geometry import FingerSurfaces, RoundedBoxSDF, link_points
 
 
 @dataclass
 class SettleConfig:
     """Weights and sizes of contact settling (SI units)."""
 
-    iterations: int = 200
-    lr_t: float = 2.5e-4            # m per step (Adam)
-    lr_r: float = 1e-3              # rad per step, axis-angle
-    lr_q: float = 5e-3              # rad per step, joints
+    iterations: int = 60
+    lr_t: float = 8e-4              # m per step (Adam)
+    lr_r: float = 3e-3              # rad per step, axis-angle
+    lr_q: float = 1.5e-2            # rad per step, joints
     object_points: int = 4096       # object surface samples checked against the hand's collision geometry
     near_points: int = 384          # of which the nearest to the hand enter the penetration loss
-    refresh_every: int = 20         # re-pick the near points as the hand moves
-    plane_every: int = 5            # re-pick the active plane of each near collision sample
-    collision_points: int = 2048    # samples on the hand's collision geoms checked against the object's pieces
+    refresh_every: int = 6          # re-pick the near points as the hand moves
+    plane_every: int = 3            # re-pick the active plane of each core point (and collision sample)
+    # Samples on the hand's collision surfaces checked against the pieces (0: off). The geoms' cores
+    # (collision_skeleton) see the same overlaps, walls included, at a sixth of the time; kept for comparison.
+    collision_points: int = 0
     near_collision_points: int = 384  # of which the nearest to the pieces enter the penetration loss
+    skeleton_spacing: float = 0.5   # spacing of each collision geom's core points, in units of its radius
+    contact: str = "core"           # what touches: the finger's gap to the pieces ("core") or its anchor ("anchor")
     contact_threshold: float = 0.02  # m: a finger within this of a part at the start is put onto it
     thumb_threshold: float = 0.02   # m: the thumb joins from this far (raise it to force opposition)
     clearance: float = 0.0          # m: object samples should stay this far outside the hand
+    press: float = 0.0              # m: settled fingers sink this deep (a grip from the first step of a squeeze)
     lambda_pen: float = 300.0
     lambda_contact: float = 30.0
     lambda_part: float = 3.0        # keeps a contact on its part (distance to the part's samples)
     part_slack: float = 0.005       # m: the part term only acts beyond this (samples lie on the mesh, not the hulls)
     lambda_spen: float = 10.0
-    lambda_fc: float = 0.3
+    lambda_fc: float = 10.0         # 0.3 -> 10 with soft normals: gravity6 yield 39 -> 50 % (docs/synthesis.md)
+    fc_tau: float = 0.004           # m: > 0 takes contact normals as a softmax over part samples (with a gradient)
     lambda_joint: float = 10.0
     lambda_reg_t: float = 1.0       # per cm^2 of root displacement
     lambda_reg_r: float = 1.0       # per rad^2 of axis-angle change
@@ -87,6 +95,50 @@ def collision_surface_points(hand, n: int, seed: int = 0):  # type: ignore[no-un
     link = torch.as_tensor(np.concatenate(links), dtype=torch.long)
     off = torch.as_tensor(np.concatenate(local), dtype=hand.dtype)
     return link_points(hand, link, off)
+
+
+def collision_skeleton(hand, spacing: float = 0.5, min_step: float = 0.003):  # type: ignore[no-untyped-def]
+    """Points on each collision geom's core (a capsule's segment, a box's medial box) and its radius there.
+
+    A rounded box is its core grown by its radius, so it overlaps a piece by (radius - the core point's signed
+    distance to the piece), which is the simulator's contact depth. Surface samples miss that for a finger
+    through a wall thinner than the finger: every sample can be outside while MuJoCo pushes the finger out by
+    its radius plus half the wall. A plain box is taken as its inscribed rounded box (radius = its smallest
+    half extent). Core points are `spacing` radii apart, so a depth is underestimated by at most spacing / 2
+    radii (and at least `min_step` m, which keeps thin plates from taking thousands). Returns (LinkPoints,
+    radius [S], geom index [S]).
+    """
+    sdf = RoundedBoxSDF(hand)
+    half = sdf.half_ext.double().cpu().numpy()
+    rad = sdf.radius_.double().cpu().numpy()
+    links, local, radius, geom = [], [], [], []
+    for g in range(len(half)):
+        r, h = rad[g], half[g].copy()
+        if r <= 0:
+            r = float(h.min())
+            h = h - r
+        step = max(spacing * r, min_step)
+        axes = [np.linspace(-e, e, int(np.ceil(2 * e / step)) + 1) if e > 1e-9 else np.zeros(1) for e in h]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        rot = sdf.rot[g].double().cpu().numpy()
+        local.append(grid @ rot.T + sdf.pos[g].double().cpu().numpy())
+        links.append(np.full(len(grid), int(sdf.link[g])))
+        radius.append(np.full(len(grid), r))
+        geom.append(np.full(len(grid), g))
+    link = torch.as_tensor(np.concatenate(links), dtype=torch.long)
+    off = torch.as_tensor(np.concatenate(local), dtype=hand.dtype)
+    return (link_points(hand, link, off), torch.as_tensor(np.concatenate(radius), dtype=hand.dtype, device=hand.device),
+            torch.as_tensor(np.concatenate(geom), dtype=torch.long, device=hand.device))
+
+
+def soft_normals(points: Tensor, samples: Tensor, normals: Tensor, tau: float) -> Tensor:
+    """Surface normals [B, K, 3] at points [B, K, 3]: the samples' normals [N, 3] weighted by softmax(-d / tau).
+
+    Unlike the normal of the nearest sample (or the SDF's), it moves smoothly with the point, so a force-balance
+    term built on it has a gradient: with the SDF's normal, settling could only balance torques.
+    """
+    d = torch.cdist(points, samples[None].expand(points.shape[0], -1, -1))
+    return torch.nn.functional.normalize(torch.softmax(-d / tau, dim=-1) @ normals, dim=-1)
 
 
 class ConvexUnion:
@@ -172,9 +224,17 @@ class ContactSettler:
     def __init__(self, hand, config: SettleConfig | None = None) -> None:  # type: ignore[no-untyped-def]
         self.hand = hand
         self.cfg = config or SettleConfig()
+        if self.cfg.contact not in ("core", "anchor"):
+            raise ValueError(f"SettleConfig.contact must be 'core' or 'anchor', got {self.cfg.contact!r}")
         fingers = [f for f in dict.fromkeys(hand.anchor_fingers) if f != "palm"]
         self.fingers = fingers
-        self._collision = collision_surface_points(hand, self.cfg.collision_points)
+        self._collision = (collision_surface_points(hand, self.cfg.collision_points)
+                           if self.cfg.collision_points > 0 else None)
+        self._skeleton, self._skeleton_radius, core_geom = collision_skeleton(hand, self.cfg.skeleton_spacing)
+        surfaces = FingerSurfaces(hand)
+        # Which core points belong to each settled finger (its links and their descendants) [F, S].
+        self._finger_core = torch.stack([torch.isin(core_geom, surfaces.geoms[surfaces.names.index(f)])
+                                         for f in fingers])
         self.trace: list[dict[str, float]] | None = None   # set to [] to record the loss terms per iteration
         groups = np.asarray(hand.anchor_fingers)
         self._finger_anchor = torch.zeros(len(fingers), len(groups), dtype=torch.bool, device=hand.device)
@@ -231,7 +291,8 @@ class ContactSettler:
         if pose.shape[0] == 0:
             return pose.clone()
         pose0 = pose.detach().to(hand.device, hand.dtype)
-        pts, _, ids = obj.sample_points(cfg.part_points, seed)
+        pts, nrm, ids = obj.sample_points(cfg.part_points, seed)
+        part_nrm = torch.as_tensor(np.asarray(nrm), dtype=hand.dtype, device=hand.device)
         part_pts = torch.as_tensor(np.asarray(pts), dtype=hand.dtype, device=hand.device)
         part_ids = torch.as_tensor(np.asarray(ids), dtype=torch.long, device=hand.device)
         n_parts = len(obj.part_names)
@@ -254,27 +315,47 @@ class ContactSettler:
         for it in range(cfg.iterations):
             x = torch.cat([t, r, q], 1)
             pos, rot = hand.forward_kinematics(x)
-            surf = self._collision.transform(pos, rot)                                   # [B, C, 3]
+            surf = self._collision.transform(pos, rot) if self._collision is not None else None  # [B, C, 3]
             if it % cfg.refresh_every == 0:
                 near = self._near(x.detach(), cloud_t)
-                near_c = self._near_collision(surf.detach(), union)
-            surf_c = torch.gather(surf, 1, near_c[..., None].expand(-1, -1, 3))
+                if surf is not None:
+                    near_c = self._near_collision(surf.detach(), union)
+            if surf is not None:
+                surf_c = torch.gather(surf, 1, near_c[..., None].expand(-1, -1, 3))
+            core = self._skeleton.transform(pos, rot)                                   # [B, S, 3]
             if it % cfg.refresh_every == 0 or it % cfg.plane_every == 0:
                 # Between these, a sample keeps its plane: the hand moves a fraction of a millimetre per step.
-                planes_c = union.active_planes(surf_c)
+                if surf is not None:
+                    planes_c = union.active_planes(surf_c)
+                planes_s = union.active_planes(core)
             # The hand's exact collision geometry (what the simulator and the penetration metric use).
             d_h = hand.signed_distance(near, x)
-            l_pen = torch.relu(cfg.clearance - d_h).sum(1)
+            margin = cfg.clearance - cfg.press
+            l_pen = torch.relu(margin - d_h).sum(1)
             # ... and the hand's collision surface against the pieces: the samples above miss a fingertip
             # poking into a piece's edge between them. Only the samples nearest the pieces can reach them
             # before the next refresh.
-            d_c = union.plane_distance(surf_c, planes_c)
-            l_pen = l_pen + torch.relu(cfg.clearance - d_c).sum(1)
+            if surf is not None:
+                d_c = union.plane_distance(surf_c, planes_c)
+                l_pen = l_pen + torch.relu(margin - d_c).sum(1)
+            # ... and each geom's core against the pieces: the overlap the simulator resolves, walls included.
+            gap = union.plane_distance(core, planes_s) - self._skeleton_radius              # [B, S]
+            l_pen = l_pen + torch.relu(margin - gap).sum(1)
             anchors = hand.contact_anchors(x)
             a = torch.gather(anchors, 1, anchor[..., None].expand(-1, -1, 3))          # [B, F, 3]
-            _, n_a = obj.signed_distance(a)
-            d_a = union.signed_distance(a)
-            l_contact = (w * d_a ** 2).sum(1) / 1e-4
+            if cfg.fc_tau > 0:
+                n_a = soft_normals(a, part_pts, part_nrm, cfg.fc_tau)
+            else:
+                _, n_a = obj.signed_distance(a)
+            if cfg.contact == "core":
+                # The finger's gap to the pieces: touching means gap 0, which is also where penetration starts,
+                # so the two terms agree. Pulling a fixed anchor onto the surface instead pushes the rest of a
+                # fingertip that is not square to it millimetres into the object.
+                far = torch.full_like(gap, 1.0)
+                d_a = torch.where(self._finger_core[None], gap[:, None, :], far[:, None, :]).amin(-1)  # [B, F]
+            else:
+                d_a = union.signed_distance(a)
+            l_contact = (w * (d_a + cfg.press) ** 2).sum(1) / 1e-4
             # Distance to the target part's samples stops a contact from sliding onto a neighbouring part.
             with torch.no_grad():
                 dp = torch.cdist(a, part_pts[None].expand(a.shape[0], -1, -1))        # [B, F, N]

@@ -131,13 +131,14 @@ def collision_skeleton(hand, spacing: float = 0.5, min_step: float = 0.003):  # 
             torch.as_tensor(np.concatenate(geom), dtype=torch.long, device=hand.device))
 
 
-def soft_normals(points: Tensor, samples: Tensor, normals: Tensor, tau: float) -> Tensor:
+def soft_normals(points: Tensor, samples: Tensor, normals: Tensor, tau: float, dist: Tensor | None = None) -> Tensor:
     """Surface normals [B, K, 3] at points [B, K, 3]: the samples' normals [N, 3] weighted by softmax(-d / tau).
 
     Unlike the normal of the nearest sample (or the SDF's), it moves smoothly with the point, so a force-balance
-    term built on it has a gradient: with the SDF's normal, settling could only balance torques.
+    term built on it has a gradient: with the SDF's normal, settling could only balance torques. `dist` can
+    pass the point-sample distances [B, K, N] when the caller has them.
     """
-    d = torch.cdist(points, samples[None].expand(points.shape[0], -1, -1))
+    d = dist if dist is not None else torch.cdist(points, samples[None].expand(points.shape[0], -1, -1))
     return torch.nn.functional.normalize(torch.softmax(-d / tau, dim=-1) @ normals, dim=-1)
 
 
@@ -343,8 +344,10 @@ class ContactSettler:
             l_pen = l_pen + torch.relu(margin - gap).sum(1)
             anchors = hand.contact_anchors(x)
             a = torch.gather(anchors, 1, anchor[..., None].expand(-1, -1, 3))          # [B, F, 3]
+            # Contact-to-part-sample distances [B, F, N], for the soft normals (with a graph) and the part term.
+            dp = torch.cdist(a if cfg.fc_tau > 0 else a.detach(), part_pts[None].expand(a.shape[0], -1, -1))
             if cfg.fc_tau > 0:
-                n_a = soft_normals(a, part_pts, part_nrm, cfg.fc_tau)
+                n_a = soft_normals(a, part_pts, part_nrm, cfg.fc_tau, dist=dp)
             else:
                 _, n_a = obj.signed_distance(a)
             if cfg.contact == "core":
@@ -358,7 +361,6 @@ class ContactSettler:
             l_contact = (w * (d_a + cfg.press) ** 2).sum(1) / 1e-4
             # Distance to the target part's samples stops a contact from sliding onto a neighbouring part.
             with torch.no_grad():
-                dp = torch.cdist(a, part_pts[None].expand(a.shape[0], -1, -1))        # [B, F, N]
                 mask = part_masks[fpart]                                                 # [B, F, N]
                 nearest = torch.where(mask, dp, torch.full_like(dp, 1.0)).argmin(-1)   # [B, F]
             # Distance to the nearest sample of the part, with a graph only through that sample.

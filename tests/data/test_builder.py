@@ -119,3 +119,21 @@ def test_stage_keys_follow_the_settings_each_stage_depends_on(tmp_path):
     assert stage_key(a, "sim") != stage_key(other, "sim")
     with pytest.raises(BuildError, match="human_oversample"):
         BuildConfig(out=tmp_path, human_oversample=0).sizes()
+
+
+def test_stage_keys_follow_the_convex_decomposition(tmp_path, monkeypatch):
+    """Settling and simulation collide with CoACD's pieces: its settings key the robot and sim stages."""
+    from dexgys.data import builder
+    from dexgys.objects import decompose
+
+    cfg = BuildConfig(out=tmp_path)
+    before = {s: builder.stage_key(cfg, s) for s in builder.STAGES}
+    monkeypatch.setitem(decompose.DEFAULTS, "mcts_iterations", 7)
+    builder._stage_key.cache_clear()
+    try:
+        after = {s: builder.stage_key(cfg, s) for s in builder.STAGES}
+    finally:
+        monkeypatch.undo()
+        builder._stage_key.cache_clear()
+    assert after["human"] == before["human"]
+    assert after["robot"] != before["robot"] and after["sim"] != before["sim"]

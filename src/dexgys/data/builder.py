@@ -54,7 +54,7 @@ class Preset:
 PRESETS = {
     "tiny": Preset(2, 2, 2),        # tests
     "small": Preset(12, 8, 6),
-    "default": Preset(18, 40, 12),
+    "default": Preset(18, 32, 20),
     "large": Preset(18, 120, 16),
 }
 
@@ -118,6 +118,9 @@ def _stage_key(hand: str, oversample: int, settle: bool, protocol: str, stage: s
 
     settings: dict[str, Any] = {"human": asdict(SynthesisConfig()), "oversample": oversample}
     if stage in ("robot", "sim"):
+        from dexgys.objects.decompose import DEFAULTS as COACD
+
+        settings["coacd"] = COACD  # settling and the simulator collide with the convex pieces
         settings["hoir"] = asdict(JointMapping.load(hand))
         settings["settle"] = asdict(SettleConfig()) if settle else None
     if stage == "sim":

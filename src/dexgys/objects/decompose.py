@@ -13,7 +13,7 @@ import trimesh
 from .io import as_written, atomic_write_bytes
 
 DEFAULTS = {"threshold": 0.05, "max_convex_hull": 24, "preprocess_mode": "off", "resolution": 2000,
-            "mcts_iterations": 100, "mcts_nodes": 20, "mcts_max_depth": 3, "seed": 0}
+            "mcts_iterations": 40, "mcts_nodes": 20, "mcts_max_depth": 2, "seed": 0}
 
 
 def default_cache_dir() -> Path:

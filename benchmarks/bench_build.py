@@ -45,14 +45,20 @@ def main() -> None:
         env["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="dexgys-bench-cache-")
     cmd = [sys.executable, "-m", "dexgys.cli.main", "data", "build", "--hand", args.hand, "--preset", args.preset,
            "--out", str(out)]
+    out.mkdir(parents=True, exist_ok=True)
+    # Each shard's progress bars go to a log file: a pipe read only at the end would fill and stall a long build.
+    logs = [out / f"bench_shard{i}of{args.shards}.log" for i in range(run)]
     t0 = time.perf_counter()
-    procs = [subprocess.Popen(cmd + ["--shard", f"{i}/{args.shards}"], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True) for i in range(run)]
-    errors = [(p.wait(), p.stderr.read() if p.stderr else "") for p in procs]
+    procs = []
+    for i, log in enumerate(logs):
+        with log.open("w") as fh:
+            procs.append(subprocess.Popen(cmd + ["--shard", f"{i}/{args.shards}"], env=env,
+                                          stdout=subprocess.DEVNULL, stderr=fh))
+    codes = [p.wait() for p in procs]
     wall = time.perf_counter() - t0
-    for code, err in errors:
+    for code, log in zip(codes, logs):
         if code != 0:
-            sys.exit(f"a shard failed (exit {code}):\n{err[-2000:]}")
+            sys.exit(f"a shard failed (exit {code}), see {log}:\n{log.read_text()[-2000:]}")
     cfg = BuildConfig(out=out, hand=args.hand, preset=args.preset)
     counts = DatasetBuilder(cfg).stage_counts()
     total = len(plan_objects(cfg))
@@ -68,7 +74,6 @@ def main() -> None:
           f"{rate:.0f} kept grasps per hour on {run} cores")
     if counts["objects"] < total:
         print(f"full preset, extrapolated: {wall * scale / 60:.0f} min on {run} cores, about {kept * scale:.0f} kept")
-    out.mkdir(parents=True, exist_ok=True)
     (out / "bench_build.json").write_text(json.dumps(
         {"wall_s": wall, "shards": args.shards, "run": run, "counts": counts, "total_objects": total,
          "machine": machine(), "warm": args.warm}, indent=1))

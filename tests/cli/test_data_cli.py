@@ -35,3 +35,17 @@ def test_data_stats(tmp_path, capsys):
 def test_data_stats_bad_folder(tmp_path, capsys):
     assert main(["data", "stats", str(tmp_path)]) == 2
     assert "no train/test record files" in capsys.readouterr().err
+
+
+def test_data_objects_regenerates_a_builds_shape_folder(tmp_path, capsys):
+    """`dexgys data objects` writes the build's objects, the same bytes every time (datasets ship as JSON)."""
+    for name in ("a", "b"):
+        assert main(["data", "objects", "--preset", "tiny", "--categories", "mug", "--out", str(tmp_path / name)]) == 0
+    assert "2 objects" in capsys.readouterr().out
+    files = {p.relative_to(tmp_path / "a"): p.read_bytes() for p in sorted((tmp_path / "a").rglob("*")) if p.is_file()}
+    again = {p.relative_to(tmp_path / "b"): p.read_bytes() for p in sorted((tmp_path / "b").rglob("*")) if p.is_file()}
+    assert files == again and any(p.suffix == ".obj" for p in files)
+    ids = json.loads((tmp_path / "a" / "metaV2" / "object_id.json").read_text())
+    assert len(ids) == 2 and all(i.startswith("P") for i in ids)
+    assert main(["data", "objects", "--preset", "tiny", "--categories", "spaceship", "--out", str(tmp_path / "c")]) == 2
+    assert "unknown categories" in capsys.readouterr().err

@@ -97,9 +97,13 @@ def test_verify_recomputes_the_kept_records(tmp_path, capsys):
     summary = _build(tmp_path / "v", quality="penetration")
     kept = summary["train"] + summary["test"]
     assert kept >= 1
-    rep = verify_dataset(tmp_path / "v")
+    steps = []
+    rep = verify_dataset(tmp_path / "v", progress=lambda done, total: steps.append((done, total)))
     assert rep.records == kept and not rep.mismatches
     assert rep.stored_pass == rep.verdict_same == rep.contacts_same == kept
+    assert steps[-1] == (2 * kept, 2 * kept) and [d for d, _ in steps] == sorted(d for d, _ in steps)
+    # Simulated in worker processes, grouped by object: the same report.
+    assert verify_dataset(tmp_path / "v", workers=2) == rep
     assert main(["data", "verify", str(tmp_path / "v"), "--no-sim"]) == 0
     assert f"recomputed contact information agrees: {kept} (100.0%)" in capsys.readouterr().out
 

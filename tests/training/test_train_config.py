@@ -25,6 +25,9 @@ def test_presets_load():
     assert small.idgc.optim.max_steps > 0 and small.idgc.model["width"] < paper.idgc.model["width"]
     assert small.source == str(preset_path("cpu_small"))
     assert load_train_config(preset_path("paper")) == paper  # by file path too
+    default = load_train_config("cpu_default")  # the same networks as cpu_small, more steps for more data
+    assert default.idgc.model == small.idgc.model and default.qgc.model == small.qgc.model
+    assert default.idgc.optim.max_steps > small.idgc.optim.max_steps
 
 
 def test_round_trip_and_overrides():

@@ -34,7 +34,9 @@ def stats(root: Path, out: Path | None, as_json: bool) -> None:
               help="Object folder [default: ROOT/objects].")
 @click.option("--limit", type=click.IntRange(min=1), default=None, help="Check only the first records.")
 @click.option("--no-sim", is_flag=True, help="Skip re-simulating (contact information only).")
-def verify(root: Path, objects: Path | None, limit: int | None, no_sim: bool) -> None:
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Simulation processes.")
+def verify(root: Path, objects: Path | None, limit: int | None, no_sim: bool, workers: int) -> None:
     """Recompute each kept record's verdict and contact information from the files, and compare."""
     from tqdm import tqdm
 
@@ -46,7 +48,7 @@ def verify(root: Path, objects: Path | None, limit: int | None, no_sim: bool) ->
         bar.total = total
         bar.update(done - bar.n)
 
-    rep = verify_dataset(root, objects, limit=limit, simulate=not no_sim, progress=progress)
+    rep = verify_dataset(root, objects, limit=limit, simulate=not no_sim, progress=progress, workers=workers)
     bar.close()
     r = rep.rates()
     click.echo(f"records {rep.records}: stored metrics pass {rep.stored_pass} ({r['stored_pass']:.1%})")
@@ -67,6 +69,23 @@ def _parse_shard(value: str) -> tuple[int, int]:
     if not (n >= 1 and 0 <= i < n):
         raise click.BadParameter(f"shard {value!r}: need 0 <= i < n")
     return i, n
+
+
+@data.command("objects")
+@click.option("--preset", type=click.Choice(["tiny", "small", "default", "large"]), default="small", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
+def objects(preset: str, out: Path, seed: int, categories: str | None) -> None:
+    """Write the objects of a build (the same preset, seed and categories) as an OakInk-style shape folder."""
+    from dexgys.data.builder import BuildConfig, BuildError, write_objects
+
+    cfg = BuildConfig(out=out, preset=preset, seed=seed, categories=categories.split(",") if categories else None)
+    try:
+        objs = write_objects(cfg, out)
+    except BuildError as e:
+        raise click.UsageError(str(e)) from None
+    click.echo(f"{len(objs)} objects in {out}")
 
 
 @data.command("build")

@@ -99,6 +99,24 @@ def plan_objects(cfg: BuildConfig) -> list[tuple[str, int]]:
     return [(c, cfg.seed * 10_000 + k) for c in cats for k in range(sizes.objects_per_category)]
 
 
+def write_objects(cfg: BuildConfig, folder: Path) -> list:
+    """Make the build's objects and write those `folder` lacks as an OakInk-style shape folder; return them all.
+
+    Objects are procedural and seeded, so this regenerates a build's `objects/` folder byte for byte: a
+    dataset can be shipped as its JSON files alone.
+    """
+    from dexgys.objects import make_object
+    from dexgys.objects.io import write_dataset
+
+    objs = [make_object(c, s) for c, s in plan_objects(cfg)]
+    meta = folder / "metaV2" / "object_id.json"
+    have = set(json.loads(meta.read_text())) if meta.is_file() else set()
+    missing = [o for o in objs if o.obj_id not in have]
+    if missing:
+        write_dataset(missing, folder)
+    return objs
+
+
 def stage_key(cfg: BuildConfig, stage: str) -> str:
     """A short hash of every setting a stage's files depend on (its own and the earlier stages').
 
@@ -152,16 +170,7 @@ class DatasetBuilder:
 
     # ----- stage helpers ------------------------------------------------------------------------------------
     def _objects(self) -> list:
-        from dexgys.objects import make_object
-        from dexgys.objects.io import write_dataset
-
-        objs = [make_object(c, s) for c, s in plan_objects(self.cfg)]
-        meta = self.objects_dir / "metaV2" / "object_id.json"
-        have = set(json.loads(meta.read_text())) if meta.is_file() else set()
-        missing = [o for o in objs if o.obj_id not in have]
-        if missing:
-            write_dataset(missing, self.objects_dir)
-        return objs
+        return write_objects(self.cfg, self.objects_dir)
 
     def _mine(self, objs: list) -> list:
         i, n = self.cfg.shard

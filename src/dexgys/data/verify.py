@@ -39,8 +39,12 @@ class VerifyReport:
 
 def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: tuple[str, ...] = ("train", "test"),
                    limit: int | None = None, simulate: bool = True,
-                   progress: Callable[[int, int], None] | None = None) -> VerifyReport:
-    """Recompute every kept record's verdict and contact information and compare with the stored ones."""
+                   progress: Callable[[int, int], None] | None = None, workers: int = 1) -> VerifyReport:
+    """Recompute every kept record's verdict and contact information and compare with the stored ones.
+
+    The simulations run first, grouped by object over `workers` processes as the build ran them; `progress`
+    then counts 2 steps a record (simulation, then the rest).
+    """
     from dexgys.data.contacts import contact_info
     from dexgys.hands import load_hand
     from dexgys.metrics import max_penetration
@@ -68,6 +72,21 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
     if limit is not None:
         work = work[:limit]
     report = VerifyReport()
+    steps = 2 * len(work) if simulate else len(work)
+    sims: dict[int, dict[str, Any]] = {}
+    if simulate and work:
+        done = 0
+
+        def tick(n: int) -> None:
+            nonlocal done
+            done += n
+            if progress:
+                progress(done, steps)
+
+        tasks = [GraspTask(k, rec.obj_id, list(rec.dex_grasp)) for k, (_, _, rec, _) in enumerate(work)]
+        for row in evaluate_tasks(hand.name, tasks, objects, protocol=protocol, workers=workers, metrics=False,
+                                  progress=tick):
+            sims[row["index"]] = row
     cache: dict[str, Any] = {}
     for k, (split, i, rec, extra) in enumerate(work):
         if rec.obj_id not in cache:
@@ -82,8 +101,7 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
             report.mismatches.append((split, i, "stored metrics fail the filter"))
         pose = torch.tensor([rec.dex_grasp], dtype=hand.dtype)
         if simulate:
-            row = evaluate_tasks(hand.name, [GraspTask(0, rec.obj_id, list(rec.dex_grasp))], {rec.obj_id: obj},
-                                 protocol=protocol, workers=1, metrics=False)[0]
+            row = sims[k]
             pen = float(max_penetration(hand, pose, obj)[0])
             same = bool(row["success"]) == bool(m.get("success")) and (pen <= MAX_PENETRATION) == shallow
             report.verdict_same += same
@@ -96,5 +114,5 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
         else:
             report.mismatches.append((split, i, f"contacts: stored {extra.get('contacts')}, now {got}"))
         if progress:
-            progress(k + 1, len(work))
+            progress(steps - len(work) + k + 1, steps)
     return report

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import torch
 import trimesh
 
 from dexgys.objects import ObjectAsset, ObjectError, make_object
@@ -27,3 +28,14 @@ def test_part_mesh_and_label_validation():
         ObjectAsset("x", "knife", o.mesh, ["a"], np.zeros(3))
     with pytest.raises(ObjectError, match="index part_names"):
         ObjectAsset("x", "knife", o.mesh, ["a"], np.ones(len(o.mesh.faces)))
+
+
+def test_release_drops_the_field_and_rebuilds_it_the_same():
+    """Long jobs drop each object's SDF when done with it (the build holds every object of its plan)."""
+    obj = make_object("mug", 0)
+    pts = torch.tensor(obj.sample_points(64, seed=1)[0]) * 1.1
+    before = obj.signed_distance(pts)[0]
+    assert obj._sdf is not None
+    obj.release()
+    assert obj._sdf is None and obj._decomp is None
+    assert torch.equal(obj.signed_distance(pts)[0], before)

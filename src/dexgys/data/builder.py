@@ -338,6 +338,7 @@ class DatasetBuilder:
             self.progress(stage, 0, len(mine))
             for k, obj in enumerate(mine):
                 fn(obj)
+                obj.release()  # the plan holds every object: their fields would add up to gigabytes
                 self.progress(stage, k + 1, len(mine))
         if all(_work(self.cfg, st, o.obj_id).is_file() for st in STAGES for o in objs):
             return self.assemble(objs)

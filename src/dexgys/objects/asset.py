@@ -95,6 +95,14 @@ class ObjectAsset:
         """Signed distance (negative inside) and outward unit normals for points[..., 3]."""
         return self.sdf(points)
 
+    def release(self) -> None:
+        """Drop the signed-distance field and convex pieces built on first use (rebuilt when asked again).
+
+        A long job that visits many objects keeps them all; without this each one holds its field for good.
+        """
+        self._sdf = None
+        self._decomp = None
+
     def convex_parts(self, cache_dir: str | Path | None = None, **kwargs: Any) -> list[trimesh.Trimesh]:
         """Convex pieces for simulation (CoACD, cached on disk)."""
         if self._decomp is None:

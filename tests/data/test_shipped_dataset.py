@@ -1,0 +1,54 @@
+"""The shipped `default` Shadow dataset (`datasets/shadow-default/`): format, filter, split and provenance."""
+
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+
+from dexgys.data.builder import BuildConfig, passes_quality, plan_objects
+from dexgys.data.dataset import EXTRAS_FILE, record_key
+from dexgys.data.records import read_records
+from dexgys.objects.generator import object_id
+
+ROOT = Path(__file__).resolve().parents[2] / "datasets" / "shadow-default"
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    summary = json.loads((ROOT / "build_summary.json").read_text())
+    recs = {s: read_records(ROOT / f"{s}.json", dof=22) for s in ("train", "test")}
+    extras = {s: json.loads((ROOT / EXTRAS_FILE.format(split=s)).read_text()) for s in ("train", "test")}
+    return summary, recs, extras
+
+
+def test_it_is_the_default_shadow_build(shipped):
+    summary, recs, _ = shipped
+    cfg = summary["config"]
+    assert (cfg["hand"], cfg["preset"], cfg["quality"], cfg["protocol"]) == ("shadow", "default", "sim", "gravity6")
+    assert summary["train"] == len(recs["train"]) and summary["test"] == len(recs["test"])
+    assert summary["counts"]["described"] == len(recs["train"]) + len(recs["test"])
+    planned = {object_id(c, k) for c, k in plan_objects(BuildConfig(out=ROOT, preset="default"))}
+    assert {r.obj_id for s in recs.values() for r in s} <= planned
+
+
+def test_every_record_passed_the_filter_and_has_extras(shipped):
+    _, recs, extras = shipped
+    for s in ("train", "test"):
+        assert len(extras[s]) == len(recs[s])
+        for r in recs[s]:
+            e = extras[s][record_key(r)]
+            assert e["hand"] == "shadow" and e["brief"] and r.guidance.startswith(e["brief"].rstrip("."))
+            assert passes_quality(e["metrics"], "sim") and e["metrics"]["max_penetration"] <= 0.005
+
+
+def test_split_is_by_object_about_80_20_in_each_category(shipped):
+    _, recs, _ = shipped
+    objs = {s: defaultdict(set) for s in recs}
+    for s, rs in recs.items():
+        for r in rs:
+            objs[s][r.cate_id].add(r.obj_id)
+    for cat in objs["train"]:
+        train, test = objs["train"][cat], objs["test"].get(cat, set())
+        assert not train & test
+        assert len(test) <= 0.3 * (len(train) + len(test)) + 1

@@ -61,11 +61,14 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     assert "IDGC + QGC, float32" in capsys.readouterr().out
     scores = tmp_path / "scores.json"
     assert main(["evaluate-model", "--data", str(toy_data), "--model", str(model), "-n", "2", "--max-queries", "1",
-                 "--out", str(scores)]) == 0
+                 "--protocol", "fc", "--protocol", "gravity6", "--out", str(scores)]) == 0
     printed = capsys.readouterr().out
     assert "$ dexgys evaluate-model --data" in printed and "| IDGC + QGC |" in printed
+    assert "--protocol fc --protocol gravity6" in printed  # the command line as given, repeated option included
+    assert "Success (fc)" in printed and "Success (gravity6)" in printed
     doc = json.loads(scores.read_text())
-    assert doc["grasps"] == 2 and 0.0 <= doc["stages"]["idgc+qgc"]["success"] <= 1.0
+    row = doc["stages"]["idgc+qgc"]
+    assert doc["grasps"] == 2 and 0.0 <= row["success_gravity6"] <= 1.0 and row["success"] == row["success_fc"]
     out = tmp_path / "grasps.json"
     assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(out), "--model", str(model),
                  "--render", str(tmp_path / "grasps.png"), "--seed", "3"]) == 0

@@ -35,9 +35,21 @@ def test_plan_and_bad_arguments(tmp_path):
 
 
 @pytest.mark.slow
-def test_build_resume_and_shards(tmp_path):
+def test_build_resume_and_shards(tmp_path, monkeypatch):
+    import dexgys.objects.sdf as sdf_module
+
+    built: list[int] = []
+
+    class CountingSDF(sdf_module.SignedDistanceField):
+        def __init__(self, mesh, *args, **kwargs):
+            built.append(len(mesh.vertices))
+            super().__init__(mesh, *args, **kwargs)
+
+    monkeypatch.setattr(sdf_module, "SignedDistanceField", CountingSDF)
     a = _build(tmp_path / "a")
     assert a["counts"]["objects"] == 2 and a["counts"]["human"] >= 1
+    assert len(built) == 2  # one field per object for all three stages (each object runs them back to back)
+    monkeypatch.undo()
     files = _files(tmp_path / "a")
     assert {"train.json", "test.json", "train_extras.json", "test_extras.json", "build_summary.json"} <= set(files)
     # Every kept record passed the quality filter, and names its hand.

@@ -54,6 +54,14 @@ def test_export_folder(trained):
     assert not any("encoder.layer." in k for k in keys)  # the frozen text backbone is not stored
 
 
+def test_portable_paths(tmp_path):
+    from dexgys.training.export import portable_path
+
+    assert portable_path(tmp_path / "data" / "set", base=tmp_path) == "data/set"
+    assert portable_path("/elsewhere/data", base=tmp_path) == "/elsewhere/data"  # outside: kept as given
+    assert portable_path("", base=tmp_path) == ""
+
+
 def test_shapes_names_and_seeds(gen):
     res = gen.generate("mug", TEXT, n=3, seed=1)
     hand = load_hand("shadow")
@@ -159,6 +167,25 @@ def test_evaluate_model_rows(trained, gen):
         assert row["div_rotation_deg"] > 0  # three different samples
     table = format_table(res)
     assert "| IDGC + QGC |" in table and "2 queries x 3 grasps" in table
+
+
+def test_subsample_is_evenly_spaced_and_ordered():
+    from dexgys.inference.evaluate import subsample
+
+    items = list(range(10))
+    assert subsample(items, None) == items and subsample(items, 10) == items and subsample(items, 50) == items
+    assert subsample(items, 3) == [0, 3, 6] and subsample(items, 5) == [0, 2, 4, 6, 8]
+    picked = subsample(list(range(950)), 400)
+    assert len(set(picked)) == 400 and picked == sorted(picked) and picked[-1] > 940  # spans the whole list
+
+
+def test_evaluate_model_rejects_an_unknown_protocol(gen, trained):
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model
+    from dexgys.inference.generator import InferenceError
+
+    data = trained[0] / "data"
+    with pytest.raises(InferenceError, match="'slip'"):
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(protocols=("fc", "slip")))
 
 
 def test_nearest_target_is_zero_on_a_target():

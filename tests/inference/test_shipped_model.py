@@ -19,8 +19,20 @@ def test_folder_is_complete_and_small():
     files = [p for p in PRETRAINED_DIR.iterdir() if p.is_file()]
     assert sum(p.stat().st_size for p in files) <= 50e6
     card = (PRETRAINED_DIR / "MODEL_CARD.md").read_text()
-    for needed in ("cpu_small", "dexgys data build", "Test metrics", "dexgys evaluate-model"):
+    for needed in ("cpu_default", "datasets/shadow-default", "Test metrics", "dexgys evaluate-model"):
         assert needed in card
+
+
+def test_trained_on_the_shipped_default_dataset():
+    from pathlib import Path
+
+    doc = json.loads((PRETRAINED_DIR / "model.json").read_text())
+    data = doc["training"]["data"]
+    assert data["root"] == "datasets/shadow-default"  # stored relative to the repository, not one machine's path
+    train = json.loads((Path(__file__).parents[2] / "datasets" / "shadow-default" / "train.json").read_text())
+    split = doc["training"]["split"]
+    assert split["train_records"] + split["val_records"] == len(train)  # every training record, test never
+    assert {r["obj_id"] for r in train} >= set(split["val_objects"])
 
 
 @pytest.fixture(scope="module")

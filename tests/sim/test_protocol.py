@@ -115,3 +115,12 @@ def test_gravity6_failure_reasons_under_overload(simulators, sim_config, ref_obj
     far = sim.run(_ref("shadow", "R_cylinder", "far"), "gravity6")
     assert not wrap.success and wrap.failure_reason == "slip"
     assert not far.success and far.failure_reason == "no_contact"
+
+
+def test_a_pool_job_carries_only_its_object() -> None:
+    from dexgys.sim.runner import _only
+
+    source = {"a": object(), "b": object()}
+    assert _only(source, "a") == {"a": source["a"]}
+    assert _only(source, "nope") is source  # the worker then reports the missing object itself
+    assert _only("/objects", "a") == "/objects"

@@ -15,7 +15,11 @@ def _command_line(ctx: click.Context) -> str:
         v = ctx.params.get(p.name)
         if v is None or v is False or v == p.default or not isinstance(p, click.Option):
             continue
-        parts += [p.opts[-1]] if v is True else [p.opts[-1], shlex.quote(str(v))]
+        if v is True:
+            parts.append(p.opts[-1])
+        else:
+            for item in v if isinstance(v, tuple) else (v,):  # a repeatable option, once per value
+                parts += [p.opts[-1], shlex.quote(str(item))]
     return " ".join(parts)
 
 
@@ -32,16 +36,17 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("-n", "n", type=click.IntRange(min=2), default=8, show_default=True, help="Grasps per query.")
 @click.option("--sampler", type=click.Choice(["ddim", "ddpm"]), default="ddim", show_default=True)
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="Sampler steps [default: the model's].")
-@click.option("--protocol", type=click.Choice(["fc", "gravity6"]), default="fc", show_default=True)
+@click.option("--protocol", "protocols", type=click.Choice(["fc", "gravity6"]), multiple=True, default=("fc",),
+              show_default=True, help="Simulated success test; repeat it for several on the same grasps.")
 @click.option("--grouping", type=click.Choice(["official", "paper"]), default="official", show_default=True)
-@click.option("--max-queries", type=click.IntRange(min=1), default=None, help="Only the first queries.")
+@click.option("--max-queries", type=click.IntRange(min=1), default=None, help="Only this many queries, evenly spaced.")
 @click.option("--no-sim", is_flag=True, help="Skip the simulated success test.")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Simulation processes.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the scores as JSON here.")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
-                   n: int, sampler: str, steps: int | None, protocol: str, grouping: str, max_queries: int | None,
+                   n: int, sampler: str, steps: int | None, protocols: tuple[str, ...], grouping: str, max_queries: int | None,
                    no_sim: bool, workers: int, seed: int, out: Path | None) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
     from tqdm import tqdm
@@ -53,17 +58,22 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
     if model is not None and run_dir is not None:
         raise click.UsageError("give --model or --run, not both")
     gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
-    cfg = EvalConfig(n=n, sampler=sampler, steps=steps, protocol=protocol, grouping=grouping, seed=seed,
+    cfg = EvalConfig(n=n, sampler=sampler, steps=steps, protocols=tuple(protocols), grouping=grouping, seed=seed,
                      max_queries=max_queries, workers=workers, simulate=not no_sim)
     objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"
-    bar = tqdm(total=None, desc="queries", unit="query", leave=False)
+    bars: dict[str, tqdm] = {}
 
-    def progress(done: int, total: int) -> None:
-        bar.total = total
-        bar.update(done - bar.n)
+    def follow(name: str, unit: str):
+        def update(done: int, total: int) -> None:
+            if name not in bars:
+                bars[name] = tqdm(total=total, desc=name, unit=unit, leave=False)
+            bars[name].update(done - bars[name].n)
+        return update
 
-    result = run_eval(gen, data_dir, split, objects=objects_dir, cfg=cfg, progress=progress)
-    bar.close()
+    result = run_eval(gen, data_dir, split, objects=objects_dir, cfg=cfg, progress=follow("queries", "query"),
+                      sim_progress=follow("simulations", "grasp"))
+    for bar in bars.values():
+        bar.close()
     result["command"] = _command_line(click.get_current_context())
     click.echo(f"$ {result['command']}")
     click.echo(format_table(result))

@@ -334,12 +334,17 @@ class DatasetBuilder:
         """Do this shard's work; assemble and return the summary once every object is done (else None)."""
         objs = self._objects()
         mine = self._mine(objs)
-        for stage, fn in (("human", self._stage_human), ("robot", self._stage_robot), ("sim", self._stage_sim)):
+        stages = (("human", self._stage_human), ("robot", self._stage_robot), ("sim", self._stage_sim))
+        for stage, _ in stages:
             self.progress(stage, 0, len(mine))
-            for k, obj in enumerate(mine):
+        # Each object goes through all three stages before the next, so its distance field and convex pieces are
+        # built once; released afterwards, since the plan holds every object and their fields add up to gigabytes.
+        # Every stage is seeded per object, so the order changes no file.
+        for k, obj in enumerate(mine):
+            for stage, fn in stages:
                 fn(obj)
-                obj.release()  # the plan holds every object: their fields would add up to gigabytes
                 self.progress(stage, k + 1, len(mine))
+            obj.release()
         if all(_work(self.cfg, st, o.obj_id).is_file() for st in STAGES for o in objs):
             return self.assemble(objs)
         return None

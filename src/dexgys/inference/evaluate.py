@@ -28,10 +28,10 @@ class EvalConfig:
     n: int = 8                        # grasps per query (the paper's 8 samples per object and guidance)
     sampler: str = "ddim"
     steps: int | None = None          # None: the model's default for the sampler
-    protocol: str = "fc"              # simulated success test (dexgys.sim)
+    protocols: tuple[str, ...] = ("fc",)  # simulated success tests (dexgys.sim); the first is "success"
     grouping: str = "official"        # target groups: "official" or "paper"
     seed: int = 0
-    max_queries: int | None = None    # evaluate only the first queries (sorted), for quick checks
+    max_queries: int | None = None    # evaluate this many queries, evenly spaced over the sorted list
     hand_points: int = 1024           # hand surface samples for CD and contact maps
     object_points: int = 2048         # object samples for contact maps
     workers: int = 1                  # simulation processes
@@ -50,6 +50,13 @@ def queries(ds: Any, grouping: str = "official") -> list[tuple[int, str, list[in
     return out
 
 
+def subsample(items: list, m: int | None) -> list:
+    """m items evenly spaced over the list (all of them when m is None or not smaller), in order."""
+    if m is None or m >= len(items):
+        return list(items)
+    return [items[i * len(items) // m] for i in range(m)]
+
+
 def _nearest_target(pred: Tensor, targets: Tensor, fn: Callable[[Tensor, Tensor], Tensor]) -> Tensor:
     """Per prediction [n, ...] the smallest fn over targets [T, ...]: [n]."""
     n, t = pred.shape[0], targets.shape[0]
@@ -59,9 +66,12 @@ def _nearest_target(pred: Tensor, targets: Tensor, fn: Callable[[Tensor, Tensor]
 
 
 def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str | Path | None = None,
-                   cfg: EvalConfig | None = None, progress: Callable[[int, int], None] | None = None
-                   ) -> dict[str, Any]:
-    """Scores of `gen` (a dexgys Generator) on a split: {"config", "queries", "grasps", "stages": {stage: {...}}}."""
+                   cfg: EvalConfig | None = None, progress: Callable[[int, int], None] | None = None,
+                   sim_progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Scores of `gen` (a dexgys Generator) on a split: {"config", "queries", "grasps", "stages": {stage: {...}}}.
+
+    `progress(done, total)` follows the queries, `sim_progress(done, total)` the simulations after them.
+    """
     from dexgys.data.dataset import DexGYSDataset
     from dexgys.metrics import contact_distance, contact_map, diversity_std, grasp_q1, hand_chamfer, max_penetration
     from dexgys.sim.runner import GraspTask, evaluate_tasks
@@ -71,11 +81,13 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     cfg = cfg or EvalConfig()
     if cfg.grouping not in ("official", "paper"):
         raise InferenceError(f"grouping must be 'official' or 'paper', got {cfg.grouping!r}")
+    bad = [p for p in cfg.protocols if p not in ("fc", "gravity6")]
+    if bad or not cfg.protocols:
+        raise InferenceError(f"protocols must be 'fc' and/or 'gravity6', got {list(cfg.protocols)!r}")
     hand = gen.hand
     ds = DexGYSDataset(root, split, objects=objects, hand=hand.name)
     qs = queries(ds, cfg.grouping)
-    if cfg.max_queries is not None:
-        qs = qs[: cfg.max_queries]
+    qs = subsample(qs, cfg.max_queries)
     if not qs:
         raise InferenceError(f"{ds.path}: no records to evaluate")
     per: dict[str, dict[str, list[float]]] = {s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": []} for s in STAGES}
@@ -86,6 +98,10 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     for k, (first, text, idx) in enumerate(qs):
         rec = ds.records[first]
         obj = ds.object(rec.obj_id)
+        if assets and rec.obj_id not in assets:
+            # Queries come sorted by object: the previous one's distance field is done with, and 100 of them
+            # would hold gigabytes until the simulation, which only needs the meshes.
+            list(assets.values())[-1].release()
         assets[rec.obj_id] = obj
         res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps)
         with torch.no_grad():
@@ -114,14 +130,27 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                 tasks[stage] += [GraspTask(base + j, rec.obj_id, [float(v) for v in p]) for j, p in enumerate(poses)]
         if progress:
             progress(k + 1, len(qs))
+    for obj in assets.values():
+        obj.release()
     stages: dict[str, dict[str, float]] = {}
+    protocols = list(dict.fromkeys(cfg.protocols))
+    sim_total, sim_done = sum(len(t) for t in tasks.values()) * len(protocols), 0
+
+    def sim_step(k: int) -> None:
+        nonlocal sim_done
+        sim_done += k
+        if sim_progress:
+            sim_progress(sim_done, sim_total)
+
     for stage in STAGES:
         row = {m: float(np.mean(v)) for m, v in per[stage].items()}
         row.update({f"div_{m}": float(np.mean(v)) for m, v in div[stage].items()})
         if cfg.simulate:
-            sims = evaluate_tasks(hand.name, tasks[stage], assets, protocol=cfg.protocol, workers=cfg.workers,
-                                  metrics=False)
-            row["success"] = float(np.mean([bool(r["success"]) for r in sims]))
+            for protocol in protocols:
+                sims = evaluate_tasks(hand.name, tasks[stage], assets, protocol=protocol, workers=cfg.workers,
+                                      metrics=False, progress=sim_step)
+                row[f"success_{protocol}"] = float(np.mean([bool(r["success"]) for r in sims]))
+            row["success"] = row[f"success_{cfg.protocols[0]}"]
         stages[stage] = row
     return {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
             "grasps": len(qs) * cfg.n, "stages": stages}
@@ -139,8 +168,8 @@ def compare(result: dict[str, Any]) -> dict[str, float]:
 
 def format_table(result: dict[str, Any]) -> str:
     """The two rows (IDGC, IDGC + QGC) as a Markdown table, and the relative changes."""
-    cols = [("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), ("success", "Success", "{:.1%}"),
-            ("q1", "Q1", "{:.3f}"), ("pen_cm", "Pen. (cm)", "{:.3f}"), ("div_translation_cm", "dt (cm)", "{:.2f}"),
+    sims = [(f"success_{p}", f"Success ({p})", "{:.1%}") for p in dict.fromkeys(result["config"]["protocols"])]
+    cols = [("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), *sims, ("q1", "Q1", "{:.3f}"), ("pen_cm", "Pen. (cm)", "{:.3f}"), ("div_translation_cm", "dt (cm)", "{:.2f}"),
             ("div_rotation_deg", "dr (deg)", "{:.2f}"), ("div_joints_deg", "dq (deg)", "{:.2f}")]
     cols = [c for c in cols if c[0] in result["stages"]["idgc"]]
     lines = ["| model | " + " | ".join(c[1] for c in cols) + " |", "| --- |" + " --- |" * len(cols)]

@@ -131,6 +131,11 @@ def _chunks(tasks: Sequence[GraspTask], workers: int) -> list[tuple[str, list[Gr
     return out
 
 
+def _only(source: Any, obj_id: str) -> Any:
+    """The part of a task source that one object's group needs."""
+    return {obj_id: source[obj_id]} if isinstance(source, dict) and obj_id in source else source
+
+
 def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, protocol: str = "fc",
                    workers: int | None = None, config_path: str | Path | None = None,
                    decomposition: str | None = None, metrics: bool = True,
@@ -149,8 +154,9 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
     else:
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            pending = {pool.submit(run_group, hand_name, source, obj_id, group, protocol, cfg, decomposition,
-                                   metrics): (obj_id, group) for obj_id, group in pieces}
+            # Each job gets only its own object: the whole {obj_id: asset} map would be pickled once per job.
+            pending = {pool.submit(run_group, hand_name, _only(source, obj_id), obj_id, group, protocol, cfg,
+                                   decomposition, metrics): (obj_id, group) for obj_id, group in pieces}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:

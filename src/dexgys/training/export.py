@@ -38,9 +38,24 @@ def _nbytes(state: dict[str, Tensor], dtype: torch.dtype) -> int:
     return sum(v.numel() * (size if v.is_floating_point() else v.element_size()) for v in state.values())
 
 
+def portable_path(path: str | Path, base: str | Path | None = None) -> str:
+    """`path` relative to `base` (default: the working directory) when inside it, else as given."""
+    if not str(path):
+        return ""
+    try:
+        # A model folder travels with the repository: one machine's absolute layout would mislead elsewhere.
+        return Path(path).resolve().relative_to(Path(base or Path.cwd()).resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def _stage_info(ck: dict[str, Any], which: str, path: Path) -> dict[str, Any]:
     return {"config": ck["meta"]["model_config"], "step": int(ck["step"]), "checkpoint": which,
-            "source": str(path), "val": ck.get("val") or None}
+            "source": portable_path(path), "val": ck.get("val") or None}
+
+
+def _portable_data(data: dict[str, Any]) -> dict[str, Any]:
+    return {k: (portable_path(v) if k in ("root", "objects") and isinstance(v, str) else v) for k, v in data.items()}
 
 
 def export_model(run_dir: str | Path, out: str | Path, dtype: str = "auto", which: str = "best",
@@ -83,7 +98,7 @@ def export_model(run_dir: str | Path, out: str | Path, dtype: str = "auto", whic
                          "stored": False},
         "n_points": train_cfg.get("data", {}).get("n_points", 4096),
         "sampler": dict(sampler or DEFAULT_SAMPLER),
-        "training": {"data": train_cfg.get("data", {}), "split": idgc_ck["meta"].get("split", {}),
+        "training": {"data": _portable_data(train_cfg.get("data", {})), "split": idgc_ck["meta"].get("split", {}),
                      "seed": train_cfg.get("run", {}).get("seed")},
     }
     out.mkdir(parents=True, exist_ok=True)

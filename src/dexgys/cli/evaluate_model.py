@@ -46,8 +46,8 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the scores as JSON here.")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
-                   n: int, sampler: str, steps: int | None, protocols: tuple[str, ...], grouping: str, max_queries: int | None,
-                   no_sim: bool, workers: int, seed: int, out: Path | None) -> None:
+                   n: int, sampler: str, steps: int | None, protocols: tuple[str, ...], grouping: str,
+                   max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
     from tqdm import tqdm
 

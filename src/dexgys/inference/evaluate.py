@@ -169,7 +169,8 @@ def compare(result: dict[str, Any]) -> dict[str, float]:
 def format_table(result: dict[str, Any]) -> str:
     """The two rows (IDGC, IDGC + QGC) as a Markdown table, and the relative changes."""
     sims = [(f"success_{p}", f"Success ({p})", "{:.1%}") for p in dict.fromkeys(result["config"]["protocols"])]
-    cols = [("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), *sims, ("q1", "Q1", "{:.3f}"), ("pen_cm", "Pen. (cm)", "{:.3f}"), ("div_translation_cm", "dt (cm)", "{:.2f}"),
+    cols = [("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), *sims, ("q1", "Q1", "{:.3f}"),
+            ("pen_cm", "Pen. (cm)", "{:.3f}"), ("div_translation_cm", "dt (cm)", "{:.2f}"),
             ("div_rotation_deg", "dr (deg)", "{:.2f}"), ("div_joints_deg", "dq (deg)", "{:.2f}")]
     cols = [c for c in cols if c[0] in result["stages"]["idgc"]]
     lines = ["| model | " + " | ".join(c[1] for c in cols) + " |", "| --- |" + " --- |" * len(cols)]

@@ -95,14 +95,15 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                                               for s in STAGES}
     tasks: dict[str, list] = {s: [] for s in STAGES}
     assets: dict[str, Any] = {}
+    prev = None
     for k, (first, text, idx) in enumerate(qs):
         rec = ds.records[first]
         obj = ds.object(rec.obj_id)
-        if assets and rec.obj_id not in assets:
+        if prev is not None and prev is not obj:
             # Queries come sorted by object: the previous one's distance field is done with, and 100 of them
             # would hold gigabytes until the simulation, which only needs the meshes.
-            list(assets.values())[-1].release()
-        assets[rec.obj_id] = obj
+            prev.release()
+        assets[rec.obj_id] = prev = obj
         res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps)
         with torch.no_grad():
             targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
@@ -130,8 +131,8 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                 tasks[stage] += [GraspTask(base + j, rec.obj_id, [float(v) for v in p]) for j, p in enumerate(poses)]
         if progress:
             progress(k + 1, len(qs))
-    for obj in assets.values():
-        obj.release()
+    if prev is not None:
+        prev.release()
     stages: dict[str, dict[str, float]] = {}
     protocols = list(dict.fromkeys(cfg.protocols))
     sim_total, sim_done = sum(len(t) for t in tasks.values()) * len(protocols), 0

@@ -124,3 +124,22 @@ def test_a_pool_job_carries_only_its_object() -> None:
     assert _only(source, "a") == {"a": source["a"]}
     assert _only(source, "nope") is source  # the worker then reports the missing object itself
     assert _only("/objects", "a") == "/objects"
+
+
+@pytest.mark.parametrize("protocol", ["gravity6", "fc"])
+def test_stopping_early_keeps_the_verdict(simulators, protocol: str) -> None:
+    sim = simulators("shadow", "R_cylinder")
+    for kind in ("wrap", "fingertip", "far"):
+        pose = _ref("shadow", "R_cylinder", kind)
+        full, short = sim.run(pose, protocol), sim.run(pose, protocol, stop_early=True)
+        assert short.success == full.success, kind
+        # Every direction that was run gives what it gave in the full test.
+        assert short.direction_success.items() <= full.direction_success.items(), kind
+        decided_by = (lambda ok: ok) if protocol == "gravity6" else (lambda ok: not ok)
+        last = list(short.direction_success.values())[-1] if short.direction_success else None
+        assert len(short.direction_success) == 6 or decided_by(last), kind
+        if protocol == "gravity6" and not full.success:  # a failure under "any" runs all six: all is the same
+            assert short.to_dict() == full.to_dict(), kind
+    wrap = sim.run(_ref("shadow", "R_cylinder", "wrap"), protocol, stop_early=True)
+    if protocol == "gravity6":
+        assert wrap.success and len(wrap.direction_success) < 6  # the wrap holds at once: the rest is skipped

@@ -229,7 +229,9 @@ class DatasetBuilder:
             return
         robot = _read(_work(self.cfg, "robot", obj.obj_id))
         tasks = [GraspTask(i, obj.obj_id, p) for i, p in enumerate(robot)]
-        rows = evaluate_tasks(self.cfg.hand, tasks, {obj.obj_id: obj}, protocol=self.cfg.protocol, workers=1) if tasks else []
+        # Only the verdict, its reason and the metrics are kept: each test may stop once its verdict is known.
+        rows = (evaluate_tasks(self.cfg.hand, tasks, {obj.obj_id: obj}, protocol=self.cfg.protocol, workers=1,
+                               stop_early=True) if tasks else [])
         keep = ("success", "q1", "max_penetration", "failure_reason")
         atomic_write_json(path, [{k: r.get(k) for k in keep} for r in rows])
 

@@ -85,7 +85,7 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
 
         tasks = [GraspTask(k, rec.obj_id, list(rec.dex_grasp)) for k, (_, _, rec, _) in enumerate(work)]
         for row in evaluate_tasks(hand.name, tasks, objects, protocol=protocol, workers=workers, metrics=False,
-                                  progress=tick):
+                                  progress=tick, stop_early=True):
             sims[row["index"]] = row
     cache: dict[str, Any] = {}
     for k, (split, i, rec, extra) in enumerate(work):

@@ -227,8 +227,14 @@ class GraspSimulator:
         return True, dt, dr
 
     # ----- the test -------------------------------------------------------------------------------------------
-    def run(self, pose: np.ndarray | Any, protocol: str = "fc") -> SimResult:
-        """Simulate one grasp pose [6 + J] (metres, axis-angle, radians) under `protocol` ("fc" or "gravity6")."""
+    def run(self, pose: np.ndarray | Any, protocol: str = "fc", stop_early: bool = False) -> SimResult:
+        """Simulate one grasp pose [6 + J] (metres, axis-angle, radians) under `protocol` ("fc" or "gravity6").
+
+        `stop_early`: stop at the first direction that decides the verdict (under gravity6 with aggregate "any",
+        the first that holds; with "all", or under fc, the first that fails). The verdict is the full test's;
+        the per-direction fields, contacts and failure reason describe the directions run (under "any" a failed
+        grasp runs all six, so everything but a success's per-direction fields is as in the full test).
+        """
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol must be one of {PROTOCOLS}, got {protocol!r}")
         pose = np.asarray(pose, dtype=float).reshape(-1)
@@ -266,9 +272,9 @@ class GraspSimulator:
                 return self._unstable(res, "squeeze")
             res.contacts, _ = self._hand_object_contacts()
             res.n_contacts = len(res.contacts)
-            self._run_fc(res)
+            self._run_fc(res, stop_early)
         else:
-            self._run_gravity6(res, ph, n_squeeze)
+            self._run_gravity6(res, ph, n_squeeze, stop_early)
         ok = list(res.direction_success.values())
         res.success_all = bool(all(ok))
         res.success_any = bool(any(ok))
@@ -292,7 +298,7 @@ class GraspSimulator:
         res.detail = f"simulation diverged during the {phase}"
         return res
 
-    def _run_fc(self, res: SimResult) -> None:
+    def _run_fc(self, res: SimResult, stop_early: bool = False) -> None:
         cfg, m, d = self.cfg, self.model, self.data
         fc = cfg.fc
         mujoco.mj_copyData(self._saved, m, d)
@@ -309,8 +315,11 @@ class GraspSimulator:
             res.direction_success[name] = ok
             res.translation[name] = dt
             res.rotation[name] = dr
+            if stop_early and not ok:
+                break
 
-    def _run_gravity6(self, res: SimResult, ph: dict[str, np.ndarray], n_squeeze: int) -> None:
+    def _run_gravity6(self, res: SimResult, ph: dict[str, np.ndarray], n_squeeze: int,
+                      stop_early: bool = False) -> None:
         cfg, m, d = self.cfg, self.model, self.data
         g6 = cfg.gravity6
         mujoco.mj_copyData(self._saved, m, d)
@@ -331,6 +340,8 @@ class GraspSimulator:
                 res.direction_success[name] = ok
                 res.translation[name] = dt
                 res.rotation[name] = dr
+                if stop_early and ok == (g6.aggregate == "any"):
+                    break  # "any" is decided by a hold, "all" by a failure
         finally:
             m.opt.gravity[:] = 0.0
         res.contacts = sorted(contacts)

@@ -71,7 +71,8 @@ def _is_missing(message: str) -> bool:
 
 
 def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTask], protocol: str,
-              config_path: str | None, decomposition: str | None, metrics: bool) -> list[dict[str, Any]]:
+              config_path: str | None, decomposition: str | None, metrics: bool,
+              stop_early: bool = False) -> list[dict[str, Any]]:
     """Simulate the grasps of one object; every failure becomes a record, none escapes."""
     import torch
 
@@ -96,7 +97,7 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
     out = []
     for t in tasks:
         try:
-            res = sim.run(np.asarray(t.pose, dtype=float), protocol).to_dict()
+            res = sim.run(np.asarray(t.pose, dtype=float), protocol, stop_early).to_dict()
             row = {"index": t.index, "obj_id": obj_id, **res, "q1": 0.0, "max_penetration": None}
         except Exception as exc:  # one bad grasp must never stop the batch
             row = failed_record(t.index, obj_id, ERROR, f"{type(exc).__name__}: {exc}", protocol)
@@ -139,15 +140,18 @@ def _only(source: Any, obj_id: str) -> Any:
 def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, protocol: str = "fc",
                    workers: int | None = None, config_path: str | Path | None = None,
                    decomposition: str | None = None, metrics: bool = True,
-                   progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-    """Results for every task, in the order given; `source` is an objects folder, {obj_id: asset} or an asset."""
+                   progress: Callable[[int], None] | None = None, stop_early: bool = False) -> list[dict[str, Any]]:
+    """Results for every task, in the order given; `source` is an objects folder, {obj_id: asset} or an asset.
+
+    `stop_early` ends each test once its verdict is known (`GraspSimulator.run`): for callers that need only it.
+    """
     workers = workers if workers is not None else (os.cpu_count() or 1)
     cfg = str(config_path) if config_path is not None else None
     pieces = _chunks(tasks, workers)
     results: dict[int, dict[str, Any]] = {}
     if workers <= 1 or len(pieces) <= 1:
         for obj_id, group in pieces:
-            for row in run_group(hand_name, source, obj_id, group, protocol, cfg, decomposition, metrics):
+            for row in run_group(hand_name, source, obj_id, group, protocol, cfg, decomposition, metrics, stop_early):
                 results[row["index"]] = row
             if progress:
                 progress(len(group))
@@ -156,7 +160,7 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             # Each job gets only its own object: the whole {obj_id: asset} map would be pickled once per job.
             pending = {pool.submit(run_group, hand_name, _only(source, obj_id), obj_id, group, protocol, cfg,
-                                   decomposition, metrics): (obj_id, group) for obj_id, group in pieces}
+                                   decomposition, metrics, stop_early): (obj_id, group) for obj_id, group in pieces}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:

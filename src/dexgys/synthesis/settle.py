@@ -165,31 +165,32 @@ class ConvexUnion:
         self.normals = torch.as_tensor(np.concatenate(normals), dtype=dtype, device=device)
         self.offsets = torch.as_tensor(np.concatenate(offsets), dtype=dtype, device=device)
         self.owner = torch.as_tensor(np.concatenate(owner), dtype=torch.long, device=device)
-        # All planes as one homogeneous [4, K + 1] matrix (one GEMM gives every n.x - o), the last column a dummy
-        # plane that is never a maximum; and each piece's plane ids padded with that dummy [pieces, K_max].
-        n_all = len(self.offsets)
-        w = torch.cat([self.normals.T, -self.offsets[None]], 0)
-        dummy = torch.tensor([[0.0], [0.0], [0.0], [-float("inf")]], dtype=dtype, device=device)
-        self._planes_h = torch.cat([w, dummy], 1)
-        self._owner_h = torch.cat([self.owner, self.owner[:1]])
-        kmax = max(len(o) for o in offsets)
-        ids = torch.full((len(pieces), kmax), n_all, dtype=torch.long)
-        start = 0
-        for k, o in enumerate(offsets):
-            ids[k, :len(o)] = torch.arange(start, start + len(o))
-            start += len(o)
-        self._piece_planes = ids.to(device)
+        # All planes as one homogeneous [4, K] matrix (one GEMM gives every n.x - o); each piece's planes are one
+        # contiguous block of its columns, (start, count).
+        self._planes_h = torch.cat([self.normals.T, -self.offsets[None]], 0)
+        starts = np.cumsum([0] + [len(o) for o in offsets[:-1]])
+        self._blocks = [(int(s), len(o)) for s, o in zip(starts, offsets)]
+        self._starts = torch.as_tensor(starts, dtype=torch.long, device=device)
+
+    # Points per block of `active_planes`: its [points, planes] table then stays in cache (a few MB) instead of
+    # going through memory several times; about 2-3x faster on a CPU for objects with thousands of planes.
+    CHUNK = 512
 
     def active_planes(self, points: Tensor) -> Tensor:
         """Index [...] of the plane that gives each point's distance (the nearest piece's active face)."""
         flat = points.reshape(-1, 3)
+        out = torch.empty(flat.shape[0], dtype=torch.long, device=flat.device)
         with torch.no_grad():
-            plane = torch.cat([flat, flat.new_ones(len(flat), 1)], 1) @ self._planes_h               # [P, K + 1]
-            per = torch.full((flat.shape[0], self.n_pieces), -float("inf"), dtype=plane.dtype, device=plane.device)
-            per = per.scatter_reduce(1, self._owner_h[None].expand(flat.shape[0], -1), plane, reduce="amax")
-            cand = self._piece_planes[per.argmin(1)]                # the nearest piece's planes [P, K_max]
-            face = plane.gather(1, cand).argmax(1)                  # its active face
-            return cand.gather(1, face[:, None]).reshape(points.shape[:-1])
+            for c0 in range(0, flat.shape[0], self.CHUNK):
+                f = flat[c0:c0 + self.CHUNK]
+                plane = torch.cat([f, f.new_ones(len(f), 1)], 1) @ self._planes_h                   # [P, K]
+                # Per piece its largest plane value (the piece's distance) and which plane gives it.
+                best = [plane[:, s:s + n].max(1) for s, n in self._blocks]
+                vals = torch.stack([b.values for b in best], 1)                                # [P, pieces]
+                idx = torch.stack([b.indices for b in best], 1)
+                piece = vals.argmin(1)                                                         # the nearest piece
+                out[c0:c0 + self.CHUNK] = self._starts[piece] + idx.gather(1, piece[:, None]).squeeze(1)
+        return out.reshape(points.shape[:-1])
 
     def plane_distance(self, points: Tensor, planes: Tensor) -> Tensor:
         """Signed distance [...] of points [..., 3] to the given planes [...] (with a graph)."""

@@ -99,6 +99,8 @@ def test_convex_union_matches_brute_force_on_pieces_of_different_sizes():
     assert torch.allclose(u.signed_distance(pts), ref, atol=1e-12)
     k = u.active_planes(pts)
     assert torch.allclose(u.plane_distance(pts, k), ref, atol=1e-12)
+    # Blocks of points (`CHUNK`) and batch shapes change nothing.
+    assert torch.equal(u.active_planes(pts.reshape(3, 1000, 3)), k.reshape(3, 1000))
 
 
 def test_collision_skeleton_cores_lie_a_radius_inside_their_geoms():

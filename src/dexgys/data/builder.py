@@ -54,7 +54,7 @@ class Preset:
 PRESETS = {
     "tiny": Preset(2, 2, 2),        # tests
     "small": Preset(12, 8, 6),
-    "default": Preset(18, 32, 20),
+    "default": Preset(18, 33, 20),    # >= 5000 kept shadow grasps (issue 6): docs/data.md
     "large": Preset(18, 120, 16),
 }
 

@@ -24,7 +24,8 @@ class SynthesisConfig:
     """Settings of human grasp synthesis (SI units)."""
 
     candidates: int = 64                 # largest batch per (object, variant)
-    candidates_per_grasp: float = 4.0    # batch size per wanted grasp (about half of the candidates pass)
+    candidates_per_grasp: float = 3.0    # batch size per wanted grasp (about half pass; 4 cost a quarter more time
+                                         # and kept fewer grasps in the `default` build: docs/data.md)
     min_candidates: int = 4              # smallest batch synthesize_object runs for one variant
     iterations: int = 100
     lr_translation: float = 3e-3

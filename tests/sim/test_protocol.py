@@ -137,7 +137,7 @@ def test_stopping_early_keeps_the_verdict(simulators, protocol: str) -> None:
         assert short.direction_success.items() <= full.direction_success.items(), kind
         decided_by = (lambda ok: ok) if protocol == "gravity6" else (lambda ok: not ok)
         last = list(short.direction_success.values())[-1] if short.direction_success else None
-        assert len(short.direction_success) == 6 or decided_by(last), kind
+        assert len(short.direction_success) == len(full.direction_success) or decided_by(last), kind
         if protocol == "gravity6" and not full.success:  # a failure under "any" runs all six: all is the same
             assert short.to_dict() == full.to_dict(), kind
     wrap = sim.run(_ref("shadow", "R_cylinder", "wrap"), protocol, stop_early=True)

@@ -150,8 +150,8 @@ class ConvexUnion:
     """
 
     def __init__(self, pieces, dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu") -> None:  # type: ignore[no-untyped-def]
-        normals, offsets, owner = [], [], []
-        for k, piece in enumerate(pieces):
+        normals, offsets = [], []
+        for piece in pieces:
             hull = piece.convex_hull
             n = np.asarray(hull.face_normals, dtype=np.float64)
             o = np.einsum("ij,ij->i", n, np.asarray(hull.triangles_center, dtype=np.float64))
@@ -160,11 +160,8 @@ class ConvexUnion:
             _, keep = np.unique(key, axis=0, return_index=True)
             normals.append(n[keep])
             offsets.append(o[keep])
-            owner.append(np.full(len(keep), k))
-        self.n_pieces = len(pieces)
         self.normals = torch.as_tensor(np.concatenate(normals), dtype=dtype, device=device)
         self.offsets = torch.as_tensor(np.concatenate(offsets), dtype=dtype, device=device)
-        self.owner = torch.as_tensor(np.concatenate(owner), dtype=torch.long, device=device)
         # All planes as one homogeneous [4, K] matrix (one GEMM gives every n.x - o); each piece's planes are one
         # contiguous block of its columns, (start, count).
         self._planes_h = torch.cat([self.normals.T, -self.offsets[None]], 0)

@@ -169,6 +169,20 @@ def test_evaluate_model_rows(trained, gen):
     assert "| IDGC + QGC |" in table and "2 queries x 3 grasps" in table
 
 
+def test_evaluate_model_counts_why_grasps_fail(trained, gen):
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
+
+    data = trained[0] / "data"
+    res = evaluate_model(gen, data, "test", objects=data / "objects",
+                         cfg=EvalConfig(n=2, max_queries=1, protocols=("gravity6",)))
+    known = {"penetration", "no_contact", "slip", "unstable", "invalid_pose"}
+    for stage in ("idgc", "idgc+qgc"):
+        reasons = res["failures"][stage]["gravity6"]
+        assert set(reasons) <= known
+        assert sum(reasons.values()) == pytest.approx(1.0 - res["stages"][stage]["success_gravity6"])
+    assert "IDGC + QGC, gravity6 failures:" in format_table(res)
+
+
 def test_subsample_is_evenly_spaced_and_ordered():
     from dexgys.inference.evaluate import subsample
 

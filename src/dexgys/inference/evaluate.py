@@ -9,6 +9,7 @@ of IDGC and the refined ones of QGC come from the same samples, so the two rows 
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -69,6 +70,8 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                    cfg: EvalConfig | None = None, progress: Callable[[int, int], None] | None = None,
                    sim_progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Scores of `gen` (a dexgys Generator) on a split: {"config", "queries", "grasps", "stages": {stage: {...}}}.
+
+    With simulation, "failures" holds per stage and protocol the fraction of grasps failing for each reason.
 
     `progress(done, total)` follows the queries, `sim_progress(done, total)` the simulations after them.
     """
@@ -143,6 +146,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         if sim_progress:
             sim_progress(sim_done, sim_total)
 
+    failures: dict[str, dict[str, dict[str, float]]] = {}
     for stage in STAGES:
         row = {m: float(np.mean(v)) for m, v in per[stage].items()}
         row.update({f"div_{m}": float(np.mean(v)) for m, v in div[stage].items()})
@@ -151,10 +155,18 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                 sims = evaluate_tasks(hand.name, tasks[stage], assets, protocol=protocol, workers=cfg.workers,
                                       metrics=False, progress=sim_step)
                 row[f"success_{protocol}"] = float(np.mean([bool(r["success"]) for r in sims]))
+                # Why grasps fail (penetration, no contact, slip, unstable) says what a model lacks.
+                reasons = Counter(str(r["failure_reason"]) for r in sims if not r["success"])
+                failures.setdefault(stage, {})[protocol] = {k: v / len(sims) for k, v in reasons.most_common()}
             row["success"] = row[f"success_{cfg.protocols[0]}"]
         stages[stage] = row
-    return {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
-            "grasps": len(qs) * cfg.n, "stages": stages}
+    # Poses are bit-reproducible for one torch thread count only (summation order): a borderline verdict can
+    # flip between runs with different counts, so the count is part of the record.
+    out = {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
+           "grasps": len(qs) * cfg.n, "torch_threads": torch.get_num_threads(), "stages": stages}
+    if failures:
+        out["failures"] = failures  # {stage: {protocol: {reason: fraction of all grasps}}}
+    return out
 
 
 def compare(result: dict[str, Any]) -> dict[str, float]:
@@ -182,4 +194,8 @@ def format_table(result: dict[str, Any]) -> str:
     lines.append("")
     lines.append(f"{result['queries']} queries x {result['config']['n']} grasps ({result['split']} split); "
                  f"QGC vs IDGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
+    for stage, name in zip(STAGES, ("IDGC", "IDGC + QGC")):
+        for protocol, reasons in result.get("failures", {}).get(stage, {}).items():
+            why = ", ".join(f"{k} {v:.1%}" for k, v in reasons.items()) or "none"
+            lines.append(f"{name}, {protocol} failures: {why}")
     return "\n".join(lines)

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from dexgys.hands import load_hand
-from dexgys.models.qgc import QGC, QGCConfig, qgc_preset
+from dexgys.models.qgc import OFFSET_SCALE, QGC, QGCConfig, hand_object_features, qgc_preset
 from dexgys.objects import make_object
 
 
@@ -61,6 +61,46 @@ def test_loss_terms_and_gradients(hand, cloud) -> None:
     out["loss"].backward()
     # With a zero output layer only that layer gets a gradient on the first step; it must get one.
     assert model.decoder.out_layer.weight.grad.abs().sum() > 0
+
+
+def test_residual_term_pulls_towards_the_coarse_grasp(hand, cloud) -> None:
+    """w_residual adds the mean squared normalised residual: 0 for the identity, b^2 for a constant output b."""
+    batch = _batch(hand, cloud)
+    assert "residual" not in _model(hand).loss(batch)  # the release's loss has no such term
+    model = _model(hand, w_residual=5.0)
+    out = model.loss(batch)
+    assert out["residual"].item() == pytest.approx(0.0, abs=1e-12)
+    with torch.no_grad():
+        model.decoder.out_layer.bias.fill_(0.1)
+    out = model.loss(batch)
+    assert out["residual"].item() == pytest.approx(0.01, rel=1e-4)
+    cfg = model.cfg
+    total = (cfg.w_para * out["para"] + cfg.w_chamfer * out["chamfer"] + cfg.w_obj_pen * out["obj_pen"]
+             + cfg.w_self_pen * out["self_pen"] + cfg.w_cmap * out["cmap"] + 5.0 * out["residual"])
+    assert torch.allclose(out["loss"], total)
+
+
+def test_hand_object_features_point_at_the_nearest_object_point() -> None:
+    obj = torch.tensor([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.3, 0.0]]])
+    hand = torch.tensor([[[0.09, 0.01, 0.0], [0.0, 0.0, -0.5]]])
+    f = hand_object_features(hand, obj)
+    assert f.shape == (1, 2, 4)
+    expect = torch.tensor([0.01, -0.01, 0.0]) / OFFSET_SCALE
+    assert torch.allclose(f[0, 0, :3], expect, atol=1e-5)
+    assert f[0, 0, 3].item() == pytest.approx(expect.norm().item(), rel=1e-5)
+    assert f[0, 1].tolist() == [0.0, 0.0, 5.0, 5.0]  # 50 cm away: clipped at 10 cm
+
+
+def test_qgc_with_hand_object_features(hand, cloud) -> None:
+    model = _model(hand, hand_features="object_offset")
+    assert model.hand_encoder.in_channels == 4
+    batch = _batch(hand, cloud)
+    out = model(batch["coarse"], batch["points"])
+    assert torch.allclose(model.codec.encode(out), model.codec.encode(batch["coarse"]), atol=1e-5)  # identity
+    model.loss(batch)["loss"].backward()
+    assert model.decoder.out_layer.weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="hand_features"):
+        _model(hand, hand_features="sdf")
 
 
 def test_penetration_falls_with_training(hand, cloud) -> None:

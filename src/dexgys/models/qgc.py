@@ -3,7 +3,12 @@
 Query = the normalised coarse pose; context = PointNet++ tokens of the object cloud and of the coarse hand's
 surface cloud (two encoders, 16 tokens each with the "official_qgc" preset); output = a residual added to the
 normalised coarse pose. Loss (release): 1 chamfer + 10 para + 100 object penetration + 10 self-penetration
-+ 10 contact map, all against the matched ground-truth grasp.
++ 10 contact map, all against the matched ground-truth grasp. Beyond the release, `w_residual` > 0 adds the
+mean squared residual itself: a pull towards the coarse grasp, so that QGC moves it only as far as the
+penetration and contact terms need instead of towards an average of distant targets; `hand_features =
+"object_offset"` gives the hand encoder, per hand point, the offset to the nearest object point and its length
+(the release encodes the two clouds apart, so where the hand touches or enters the object is left to the
+decoder's cross-attention between 16 + 16 tokens).
 """
 
 from __future__ import annotations
@@ -43,11 +48,13 @@ class QGCConfig:
     t_scale: float = 0.22
     hand_points: int = 1024
     hand_points_seed: int = 0
+    hand_features: str = "none"   # "none" (release) or "object_offset" (see `hand_object_features`)
     w_chamfer: float = 1.0
     w_para: float = 10.0
     w_obj_pen: float = 100.0
     w_self_pen: float = 10.0
     w_cmap: float = 10.0
+    w_residual: float = 0.0       # MSE of the normalised residual (not in the release, which has 0)
     pen_reduction: str = "sum"    # over object points, then the batch mean (release)
     cmap_reduction: str = "mean"  # over object points (release: F.mse_loss); the paper's formula sums
 
@@ -55,6 +62,22 @@ class QGCConfig:
     def from_dict(cls, d: dict[str, Any]) -> QGCConfig:
         """Build from a dict, refusing unknown keys."""
         return strict_from_dict(cls, d)
+
+
+HAND_FEATURES = {"none": 0, "object_offset": 4}
+OFFSET_SCALE = 0.02  # m: offsets are fed in units of 2 cm, clipped at 10 cm (farther points are simply far)
+
+
+def hand_object_features(hand_pts: Tensor, points: Tensor) -> Tensor:
+    """Per hand point [B, H, 3], the offset to its nearest object point [B, N, 3] and its length: [B, H, 4].
+
+    In units of OFFSET_SCALE, clipped to +-5. The offset's direction against the point's position (objects are
+    bbox-centred) tells a point inside the object from one outside, which unsigned distances alone cannot.
+    """
+    idx = torch.cdist(hand_pts, points).min(dim=2).indices  # min's indices: 4x faster than argmin on CPU
+    nearest = torch.gather(points, 1, idx.unsqueeze(-1).expand(-1, -1, 3))
+    offset = (nearest - hand_pts) / OFFSET_SCALE
+    return torch.cat([offset, offset.norm(dim=-1, keepdim=True)], dim=-1).clamp(-5.0, 5.0)
 
 
 def qgc_preset(name: str) -> QGCConfig:
@@ -79,8 +102,10 @@ class QGC(nn.Module):
         self.cfg = cfg
         self.hand = hand
         self.codec = PoseCodec(hand, cfg.rotation, cfg.t_scale)
+        if cfg.hand_features not in HAND_FEATURES:
+            raise ValueError(f"hand_features must be one of {', '.join(HAND_FEATURES)}, got {cfg.hand_features!r}")
         self.object_encoder = PointNet2Encoder(encoder_preset(cfg.object_encoder))
-        self.hand_encoder = PointNet2Encoder(encoder_preset(cfg.hand_encoder))
+        self.hand_encoder = PointNet2Encoder(encoder_preset(cfg.hand_encoder), HAND_FEATURES[cfg.hand_features])
         context = self.object_encoder.out_channels
         hand_c = self.hand_encoder.out_channels
         self.hand_proj = nn.Identity() if hand_c == context else nn.Linear(hand_c, context)
@@ -98,9 +123,10 @@ class QGC(nn.Module):
             raise ValueError(f"points must be [B, N, 3] with B = {coarse.shape[0]}, got {tuple(points.shape)}")
         coarse = coarse.detach()  # the coarse grasp is an input, not something to train through
         x = self.codec.encode(coarse)
-        hand_pts = self.hand.surface_points(coarse, n=self.cfg.hand_points, seed=self.cfg.hand_points_seed)
+        hand_pts = self.hand.surface_points(coarse, n=self.cfg.hand_points, seed=self.cfg.hand_points_seed).to(points)
         _, obj = self.object_encoder(points)
-        _, hnd = self.hand_encoder(hand_pts.to(points))
+        feats = hand_object_features(hand_pts, points) if self.cfg.hand_features == "object_offset" else None
+        _, hnd = self.hand_encoder(hand_pts, feats)
         context = torch.cat([obj, self.hand_proj(hnd)], dim=1)
         return x + self.decoder(x, None, context)
 
@@ -112,7 +138,8 @@ class QGC(nn.Module):
         """Weighted loss of a batch (`coarse` [B, 6+J], `pose` matched ground truth [B, 6+J], `points` [B, N, 3]).
 
         Returns `loss` and the batch-averaged terms `para` (MSE, normalised), `chamfer` (m^2, summed),
-        `obj_pen` (m, `pen_reduction` over object points), `self_pen` (m, ordered pairs), `cmap` (unitless).
+        `obj_pen` (m, `pen_reduction` over object points), `self_pen` (m, ordered pairs), `cmap` (unitless),
+        and `residual` (MSE, normalised) only when `w_residual` is not 0 (so that release runs log what they did).
         """
         cfg = self.cfg
         points, target = batch["points"], batch["pose"]
@@ -131,6 +158,9 @@ class QGC(nn.Module):
         }
         weights = {"para": cfg.w_para, "chamfer": cfg.w_chamfer, "obj_pen": cfg.w_obj_pen,
                    "self_pen": cfg.w_self_pen, "cmap": cfg.w_cmap}
+        if cfg.w_residual:
+            terms["residual"] = F.mse_loss(x, self.codec.encode(batch["coarse"].detach()))
+            weights["residual"] = cfg.w_residual
         terms["loss"] = sum(weights[k] * terms[k] for k in weights)
         return terms
 

@@ -25,8 +25,10 @@ def test_presets_load():
     assert small.idgc.optim.max_steps > 0 and small.idgc.model["width"] < paper.idgc.model["width"]
     assert small.source == str(preset_path("cpu_small"))
     assert load_train_config(preset_path("paper")) == paper  # by file path too
-    default = load_train_config("cpu_default")  # the same networks as cpu_small, more steps for more data
-    assert default.idgc.model == small.idgc.model and default.qgc.model == small.qgc.model
+    default = load_train_config("cpu_default")  # cpu_small's networks, more steps for more data
+    assert default.idgc.model == small.idgc.model
+    # QGC also sees the hand-object offsets (beyond the release); otherwise cpu_small's network.
+    assert default.qgc.model == {**small.qgc.model, "hand_features": "object_offset"}
     assert default.idgc.optim.max_steps > small.idgc.optim.max_steps
 
 

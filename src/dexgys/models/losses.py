@@ -29,11 +29,8 @@ def _reduce(x: Tensor, reduction: str) -> Tensor:
 _NN_CHUNK = 1 << 22
 
 
-def nearest_sq_distance(a: Tensor, b: Tensor) -> Tensor:
-    """For each point of a [B, N, 3], the squared distance (m^2) to its nearest point of b [B, M, 3]: [B, N].
-
-    Differentiable in a and b through the nearest pairs only; ties go to the lowest index of b.
-    """
+def nearest_index(a: Tensor, b: Tensor) -> Tensor:
+    """For each point of a [B, N, 3], the index of its nearest point of b [B, M, 3]: [B, N] long (no gradient)."""
     if a.ndim != 3 or b.ndim != 3 or a.shape[0] != b.shape[0] or a.shape[-1] != b.shape[-1]:
         raise ValueError(f"need [B, N, 3] and [B, M, 3], got {tuple(a.shape)} and {tuple(b.shape)}")
     bsz, n, m = a.shape[0], a.shape[1], max(1, b.shape[1])
@@ -49,6 +46,15 @@ def nearest_sq_distance(a: Tensor, b: Tensor) -> Tensor:
             for i in range(bsz):
                 for s in range(0, n, rows):
                     idx[i, s:s + rows] = torch.cdist(ad[i, s:s + rows], bd[i]).min(-1).indices
+    return idx
+
+
+def nearest_sq_distance(a: Tensor, b: Tensor) -> Tensor:
+    """For each point of a [B, N, 3], the squared distance (m^2) to its nearest point of b [B, M, 3]: [B, N].
+
+    Differentiable in a and b through the nearest pairs only; ties go to the lowest index of b.
+    """
+    idx = nearest_index(a, b)
     nearest = torch.gather(b, 1, idx[..., None].expand(-1, -1, b.shape[-1]))
     return (a - nearest).square().sum(-1)
 

@@ -23,7 +23,8 @@ from torch import Tensor, nn
 
 from dexgys.models._config import strict_from_dict
 from dexgys.models.blocks import PoseDecoder
-from dexgys.models.losses import chamfer_loss, contact_map_loss, object_penetration, self_penetration
+from dexgys.models.losses import (chamfer_loss, contact_map_loss, nearest_index, object_penetration,
+                                  self_penetration)
 from dexgys.models.pose import PoseCodec
 from dexgys.models.pointnet2 import PointNet2Encoder, encoder_preset
 
@@ -75,8 +76,7 @@ def hand_object_features(hand_pts: Tensor, points: Tensor) -> Tensor:
     In units of OFFSET_SCALE, clipped to +-5. The offset's direction against the point's position (objects are
     bbox-centred) tells a point inside the object from one outside, which unsigned distances alone cannot.
     """
-    idx = torch.cdist(hand_pts, points).min(dim=2).indices  # min's indices: 4x faster than argmin on CPU
-    nearest = torch.gather(points, 1, idx.unsqueeze(-1).expand(-1, -1, 3))
+    nearest = torch.gather(points, 1, nearest_index(hand_pts, points).unsqueeze(-1).expand(-1, -1, 3))
     offset = (nearest - hand_pts) / OFFSET_SCALE
     return torch.cat([offset, offset.norm(dim=-1, keepdim=True)], dim=-1).clamp(-5.0, 5.0)
 

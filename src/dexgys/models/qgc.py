@@ -6,10 +6,10 @@ normalised coarse pose. Loss (release): 1 chamfer + 10 para + 100 object penetra
 + 10 contact map, all against the matched ground-truth grasp. Beyond the release, `w_residual` > 0 adds the
 mean squared residual itself: a pull towards the coarse grasp, so that QGC moves it only as far as the
 penetration and contact terms need instead of towards an average of distant targets (at weight 30 it
-changed nothing measurable: docs/grasping.md); `hand_features =
-"object_offset"` gives the hand encoder, per hand point, the offset to the nearest object point and its length
-(the release encodes the two clouds apart, so where the hand touches or enters the object is left to the
-decoder's cross-attention between 16 + 16 tokens).
+changed nothing measurable: docs/grasping.md); `hand_features = "object_offset"` gives the hand encoder, per
+hand point, the offset to the nearest object point and its length (the release encodes the two clouds apart,
+so where the hand touches or enters the object is left to the decoder's cross-attention between 16 + 16
+tokens).
 """
 
 from __future__ import annotations

@@ -61,8 +61,10 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     assert "IDGC + QGC, float32" in capsys.readouterr().out
     scores = tmp_path / "scores.json"
     assert main(["evaluate-model", "--data", str(toy_data), "--model", str(model), "-n", "2", "--max-queries", "1",
-                 "--protocol", "fc", "--protocol", "gravity6", "--out", str(scores)]) == 0
-    printed = capsys.readouterr().out
+                 "--protocol", "fc", "--protocol", "gravity6", "--out", str(scores), "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    printed = captured.out
+    assert "queries:" not in captured.err and "simulations:" not in captured.err
     assert "$ dexgys evaluate-model --data" in printed and "| IDGC + QGC |" in printed
     assert "--protocol fc --protocol gravity6" in printed  # the command line as given, repeated option included
     assert "Success (fc)" in printed and "Success (gravity6)" in printed

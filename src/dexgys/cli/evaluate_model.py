@@ -45,9 +45,11 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the scores as JSON here.")
+@click.option("--no-progress", is_flag=True, help="No progress bars (for logs).")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
                    n: int, sampler: str, steps: int | None, protocols: tuple[str, ...], grouping: str,
-                   max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None) -> None:
+                   max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None,
+                   no_progress: bool) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
     from tqdm import tqdm
 
@@ -70,8 +72,9 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
             bars[name].update(done - bars[name].n)
         return update
 
-    result = run_eval(gen, data_dir, split, objects=objects_dir, cfg=cfg, progress=follow("queries", "query"),
-                      sim_progress=follow("simulations", "grasp"))
+    result = run_eval(gen, data_dir, split, objects=objects_dir, cfg=cfg,
+                      progress=None if no_progress else follow("queries", "query"),
+                      sim_progress=None if no_progress else follow("simulations", "grasp"))
     for bar in bars.values():
         bar.close()
     result["command"] = _command_line(click.get_current_context())

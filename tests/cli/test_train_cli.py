@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from dexgys.cli.main import main
@@ -75,6 +76,14 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(out), "--model", str(model),
                  "--render", str(tmp_path / "grasps.png"), "--seed", "3"]) == 0
     printed = capsys.readouterr().out
+    for name, extra in (("coarse.json", ["--no-refine"]), ("step0.json", ["--refine-step", "0"])):
+        assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(tmp_path / name),
+                     "--model", str(model), "--seed", "3", *extra]) == 0
+    coarse, step0 = (read_records(tmp_path / name, dof=22) for name in ("coarse.json", "step0.json"))
+    assert np.allclose([r.dex_grasp for r in step0], [r.dex_grasp for r in coarse], atol=1e-5)
+    assert main(["generate", "--object", "mug", "--text", TEXT, "--out", str(tmp_path / "x.json"),
+                 "--refine-step", "-1"]) == 2
+    capsys.readouterr()
     recs = read_records(out, dof=22)
     assert len(recs) == 2 and recs[0].cate_id == "mug" and recs[0].guidance == TEXT
     objects = tmp_path / "grasps_objects"

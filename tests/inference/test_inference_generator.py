@@ -52,6 +52,29 @@ def test_export_folder(trained):
 
     keys = load_file(str(tmp / "model" / "idgc.safetensors")).keys()
     assert not any("encoder.layer." in k for k in keys)  # the frozen text backbone is not stored
+    assert meta["refine_step"] == 1.0
+
+
+def test_exported_refine_step_is_the_default(trained, gen, tmp_path):
+    """`export --refine-step` sets what generate() uses when not told; an explicit step still wins."""
+    from dexgys.inference import Generator
+    from dexgys.training.errors import ExportError
+    from dexgys.training.export import export_model
+
+    doc = export_model(trained[0] / "run", tmp_path / "m", refine_step=0.5)
+    half = Generator.from_pretrained(tmp_path / "m")
+    assert doc["refine_step"] == 0.5 and half.refine_step == 0.5 and gen.refine_step == 1.0
+    res = half.generate("mug", TEXT, n=2, seed=1)
+    assert res.extra["refine_step"] == 0.5
+    assert torch.allclose(res.poses, gen.generate("mug", TEXT, n=2, seed=1, refine_step=0.5).poses, atol=1e-6)
+    assert torch.allclose(half.generate("mug", TEXT, n=2, seed=1, refine_step=1.0).poses,
+                          gen.generate("mug", TEXT, n=2, seed=1).poses, atol=1e-6)
+    again = export_model(trained[0] / "run", tmp_path / "m2", refine_step=0.5)
+    for f in ("model.json", "idgc.safetensors", "qgc.safetensors"):  # the same export, byte for byte
+        assert (tmp_path / "m" / f).read_bytes() == (tmp_path / "m2" / f).read_bytes(), f
+    assert again == doc
+    with pytest.raises(ExportError, match="refine_step must be a finite number >= 0, got -1"):
+        export_model(trained[0] / "run", tmp_path / "bad", refine_step=-1)
 
 
 def test_portable_paths(tmp_path):
@@ -76,6 +99,9 @@ def test_shapes_names_and_seeds(gen):
     assert not torch.equal(other.coarse, res.coarse)
     coarse_only = gen.generate("mug", TEXT, n=3, seed=1, refine=False)
     assert torch.equal(coarse_only.poses, coarse_only.coarse) and torch.equal(coarse_only.coarse, res.coarse)
+    assert res.extra["refine_step"] == 1.0 and coarse_only.extra["refine_step"] is None
+    unrefined = gen.generate("mug", TEXT, n=3, seed=1, refine_step=0.0)  # a zero step leaves IDGC's grasps
+    assert torch.allclose(unrefined.poses, res.coarse, atol=1e-5) and torch.equal(unrefined.coarse, res.coarse)
 
 
 def test_object_inputs(gen, tmp_path):
@@ -122,6 +148,9 @@ def test_bad_inputs(gen):
         gen.generate("mug", "  ")
     with pytest.raises(InferenceError, match=r"\[N, 3\]"):
         gen.generate(np.zeros((10, 2)), TEXT)
+    for bad in (-0.5, float("nan"), "1"):
+        with pytest.raises(InferenceError, match="refine_step must be a finite number >= 0"):
+            gen.generate("mug", TEXT, refine_step=bad)
 
 
 def test_from_run_matches_export(trained, gen):
@@ -181,6 +210,25 @@ def test_evaluate_model_counts_why_grasps_fail(trained, gen):
         assert set(reasons) <= known
         assert sum(reasons.values()) == pytest.approx(1.0 - res["stages"][stage]["success_gravity6"])
     assert "IDGC + QGC, gravity6 failures:" in format_table(res)
+
+
+def test_evaluate_model_on_the_held_out_training_objects(trained, gen):
+    """split "heldout": the training file's records of the objects the model was validated on, and only those."""
+    from dexgys.data.dataset import DexGYSDataset
+    from dexgys.inference import Generator, InferenceError
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model, queries
+
+    tmp, data = trained[0], trained[0] / "data"
+    held = gen.held_out_objects()
+    assert held and Generator.from_run(tmp / "run").held_out_objects() == held
+    train = DexGYSDataset(data, "train", objects=data / "objects")
+    expected = [q for q in queries(train) if train.records[q[0]].obj_id in held]
+    assert 0 < len(expected) < len(queries(train))
+    res = evaluate_model(gen, data, "heldout", objects=data / "objects", cfg=EvalConfig(n=2, simulate=False))
+    assert res["split"] == "heldout" and res["queries"] == len(expected)
+    blind = Generator(gen.idgc, gen.qgc, {k: v for k, v in gen.meta.items() if k != "training"})
+    with pytest.raises(InferenceError, match="records no held-out training objects"):
+        evaluate_model(blind, data, "heldout", objects=data / "objects", cfg=EvalConfig(n=2, simulate=False))
 
 
 def test_subsample_is_evenly_spaced_and_ordered():

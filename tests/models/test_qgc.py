@@ -80,6 +80,20 @@ def test_residual_term_pulls_towards_the_coarse_grasp(hand, cloud) -> None:
     assert torch.allclose(out["loss"], total)
 
 
+def test_step_scales_the_residual_in_the_normalised_space(hand, cloud) -> None:
+    """step 1 is the plain forward pass, 0 the coarse grasp, 0.5 the midpoint of the two normalised poses."""
+    model = _model(hand).eval()
+    with torch.no_grad():
+        model.decoder.out_layer.bias.normal_(0.0, 0.1, generator=torch.Generator().manual_seed(1))
+    batch = _batch(hand, cloud)
+    coarse, pts, enc = batch["coarse"], batch["points"], model.codec.encode
+    with torch.no_grad():
+        full, none, half = model(coarse, pts), model(coarse, pts, step=0.0), model(coarse, pts, step=0.5)
+        assert torch.equal(model(coarse, pts, step=1.0), full) and not torch.allclose(enc(full), enc(coarse))
+        assert torch.allclose(enc(none), enc(coarse), atol=1e-5)
+        assert torch.allclose(enc(half), 0.5 * (enc(coarse) + enc(full)), atol=1e-5)
+
+
 def test_hand_object_features_point_at_the_nearest_object_point() -> None:
     obj = torch.tensor([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.3, 0.0]]])
     hand = torch.tensor([[[0.09, 0.01, 0.0], [0.0, 0.0, -0.5]]])

@@ -14,11 +14,13 @@ from dexgys.data.dataset import DexGYSDataset
 from dexgys.training.config import PairsConfig
 from dexgys.training.pairs import (
     QGCPairDataset,
+    chamfer_cost,
     grasp_cost,
     load_pairs,
     make_pairs,
     match_nearest,
     rotation_angle,
+    pairs_identity,
     weights_digest,
 )
 from dexgys.training.toy import write_toy_dataset
@@ -79,6 +81,37 @@ def test_matching_stays_within_group():
         allowed = [k for k in range(12) if groups[k] == cgroups[m]]
         best = min(allowed, key=lambda k: full[m, k].item())
         assert idx[m].item() == best and cost[m].item() == pytest.approx(full[m, best].item())
+
+
+def test_chamfer_matcher_picks_the_nearest_hand_where_the_pose_cost_does_not():
+    """A 0.25 rad wrist rotation is cheaper than a 1.5 cm shift by the pose cost, but moves the fingers further."""
+    from dexgys.hands import load_hand
+    from dexgys.metrics import hand_chamfer
+
+    hand = load_hand("shadow")
+    coarse = torch.zeros(1, 28, dtype=torch.float64)
+    coarse[0, 6:] = hand.clamp_joints(torch.zeros(22, dtype=torch.float64))
+    rotated, shifted = coarse.clone(), coarse.clone()
+    rotated[0, 3] = 0.25
+    shifted[0, 0] = 0.015
+    targets = torch.cat([rotated, shifted])
+    by_pose, _ = match_nearest(coarse, ["g"], targets, ["g", "g"], w_r=0.05, w_q=0.01)
+    cost_fn = chamfer_cost(hand, n_points=512, pair_chunk=1)
+    by_hand, cost = match_nearest(coarse, ["g"], targets, ["g", "g"], cost_fn=cost_fn)
+    assert by_pose.tolist() == [0] and by_hand.tolist() == [1]
+    pts = hand.surface_points(torch.cat([coarse, targets]), n=512)
+    ref = hand_chamfer(pts[:1].expand(2, -1, -1), pts[1:], reduction="mean")
+    assert torch.allclose(cost_fn(coarse, targets)[0], ref.double(), rtol=1e-5)
+    assert cost.item() == pytest.approx(ref[1].item(), rel=1e-5)
+    assert cost_fn(coarse, coarse).item() == pytest.approx(0.0, abs=1e-8)
+
+
+def test_pose_matching_keeps_the_identity_of_older_pairs_files():
+    """Files made before `match` existed stay valid for the pose matcher; the chamfer matcher is another identity."""
+    pose = pairs_identity({"idgc": "a"}, PairsConfig(), 10)
+    assert "match" not in pose["pairs"] and "match_points" not in pose["pairs"]
+    chamfer = pairs_identity({"idgc": "a"}, PairsConfig(match="chamfer"), 10)
+    assert chamfer["pairs"]["match"] == "chamfer" and chamfer != pose
 
 
 class FakeIDGC(nn.Module):

@@ -56,6 +56,7 @@ def test_round_trip_and_overrides():
     ("[run]\ndevice = \"gpu\"", r"`run.device` = 'gpu': must be auto, cpu, cuda"),
     ("[run]\ntensorboard = 1", r"`run.tensorboard` = 1: expected true or false"),
     ("[pairs]\nsampler = \"euler\"", r"`pairs.sampler` = 'euler': must be 'ddpm' or 'ddim'"),
+    ("[pairs]\nmatch = \"nearest\"", r"`pairs.match` = 'nearest': must be 'pose' or 'chamfer'"),
     ("[idgc]\nmodell = {}", r"unknown key `idgc.modell`"),
     ("data = 3", r"key `data` = 3: expected a table"),
     ("[data]\nhand = \"allegro\"\n[idgc.model]\nhand = \"shadow\"", r"`idgc.model.hand` = 'shadow': differs"),

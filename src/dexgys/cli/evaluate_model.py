@@ -32,10 +32,13 @@ def _command_line(ctx: click.Context) -> str:
               help="Model folder from `dexgys export` [default: the shipped model].")
 @click.option("--run", "run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
               help="Use a training run folder instead of an exported model.")
-@click.option("--split", type=click.Choice(["test", "train", "val"]), default="test", show_default=True)
+@click.option("--split", type=click.Choice(["test", "train", "val", "heldout"]), default="test", show_default=True,
+              help="heldout: the training objects the model held out for validation (tune settings there).")
 @click.option("-n", "n", type=click.IntRange(min=2), default=8, show_default=True, help="Grasps per query.")
 @click.option("--sampler", type=click.Choice(["ddim", "ddpm"]), default="ddim", show_default=True)
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="Sampler steps [default: the model's].")
+@click.option("--refine-step", type=click.FloatRange(min=0.0), default=None,
+              help="Scale of QGC's residual (1: the trained refinement, 0: IDGC's grasps) [default: the model's].")
 @click.option("--protocol", "protocols", type=click.Choice(["fc", "gravity6"]), multiple=True, default=("fc",),
               show_default=True, help="Simulated success test; repeat it for several on the same grasps.")
 @click.option("--grouping", type=click.Choice(["official", "paper"]), default="official", show_default=True)
@@ -47,7 +50,8 @@ def _command_line(ctx: click.Context) -> str:
               help="Write the scores as JSON here.")
 @click.option("--no-progress", is_flag=True, help="No progress bars (for logs).")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
-                   n: int, sampler: str, steps: int | None, protocols: tuple[str, ...], grouping: str,
+                   n: int, sampler: str, steps: int | None, refine_step: float | None,
+                   protocols: tuple[str, ...], grouping: str,
                    max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None,
                    no_progress: bool) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
@@ -61,7 +65,7 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
         raise click.UsageError("give --model or --run, not both")
     gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
     cfg = EvalConfig(n=n, sampler=sampler, steps=steps, protocols=tuple(protocols), grouping=grouping, seed=seed,
-                     max_queries=max_queries, workers=workers, simulate=not no_sim)
+                     max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step)
     objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"
     bars: dict[str, tqdm] = {}
 

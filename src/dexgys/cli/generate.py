@@ -35,12 +35,15 @@ def objects_dir_for(out: Path) -> Path:
 @click.option("--sampler", type=click.Choice(["ddim", "ddpm"]), default="ddim", show_default=True)
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="Sampler steps [default: the model's].")
 @click.option("--no-refine", is_flag=True, help="Skip QGC: keep IDGC's coarse grasps.")
+@click.option("--refine-step", type=click.FloatRange(min=0.0), default=None,
+              help="Scale of QGC's residual (1: the trained refinement; smaller stays nearer IDGC's grasps) "
+                   "[default: the model's].")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--render", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write a PNG sheet of the grasps.")
 def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | None, run_dir: Path | None,
              scale: float | None, category: str | None, action_id: str, seed: int, sampler: str,
-             steps: int | None, no_refine: bool, device: str, render: Path | None) -> None:
+             steps: int | None, no_refine: bool, refine_step: float | None, device: str, render: Path | None) -> None:
     """Generate grasps for OBJECT following TEXT; writes records that `dexgys evaluate-grasps` reads.
 
     The object is also written, bbox-centred as the grasps expect, to an OakInk-style folder next to OUT
@@ -55,7 +58,7 @@ def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | 
     gen = Generator.from_run(run_dir, device=device) if run_dir is not None else \
         Generator.from_pretrained(model, device=device)
     res = gen.generate(obj, list(texts), n=n, seed=seed, sampler=sampler, steps=steps, refine=not no_refine,
-                       scale=scale)
+                       scale=scale, refine_step=refine_step)
     asset = res.object
     if category is not None:
         asset.category = category

@@ -117,11 +117,14 @@ def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_wor
 @click.option("--which", type=click.Choice(["best", "last"]), default="best", show_default=True,
               help="best = lowest validation loss (best.pt), last = the latest checkpoint.")
 @click.option("--max-mb", type=click.FloatRange(min=0.1), default=50.0, show_default=True)
-def export(run_dir: Path, out: Path, dtype: str, which: str, max_mb: float) -> None:
+@click.option("--refine-step", type=click.FloatRange(min=0.0), default=1.0, show_default=True,
+              help="The QGC residual scale the model generates with by default (1: as trained; choose another "
+                   "with `dexgys evaluate-model --split heldout --refine-step S`).")
+def export(run_dir: Path, out: Path, dtype: str, which: str, max_mb: float, refine_step: float) -> None:
     """Export RUN_DIR (from `dexgys train all`) into a compact model folder for `dexgys generate --model`."""
     from dexgys.training.export import export_model
 
-    doc = export_model(run_dir, out, dtype=dtype, which=which, max_mb=max_mb)
+    doc = export_model(run_dir, out, dtype=dtype, which=which, max_mb=max_mb, refine_step=refine_step)
     stages = "IDGC + QGC" if doc.get("qgc") else "IDGC only"
     click.echo(f"wrote {out} ({stages}, {doc['dtype']}, {doc['weights_bytes'] / 1e6:.1f} MB of weights)")
     if "warning" in doc:

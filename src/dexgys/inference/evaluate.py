@@ -37,6 +37,7 @@ class EvalConfig:
     object_points: int = 2048         # object samples for contact maps
     workers: int = 1                  # simulation processes
     simulate: bool = True
+    refine_step: float | None = None  # QGC residual scale (Generator.generate's; None: the model's)
 
 
 def queries(ds: Any, grouping: str = "official") -> list[tuple[int, str, list[int]]]:
@@ -71,6 +72,9 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                    sim_progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Scores of `gen` (a dexgys Generator) on a split: {"config", "queries", "grasps", "stages": {stage: {...}}}.
 
+    `split` is "test", "train", "val" (a file of the dataset) or "heldout": the records of the training file
+    whose objects the model held out for validation (`Generator.held_out_objects`).
+
     With simulation, "failures" holds per stage and protocol the fraction of grasps failing for each reason.
 
     `progress(done, total)` follows the queries, `sim_progress(done, total)` the simulations after them.
@@ -88,8 +92,17 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     if bad or not cfg.protocols:
         raise InferenceError(f"protocols must be 'fc' and/or 'gravity6', got {list(cfg.protocols)!r}")
     hand = gen.hand
-    ds = DexGYSDataset(root, split, objects=objects, hand=hand.name)
-    qs = queries(ds, cfg.grouping)
+    if split == "heldout":
+        # The training file's objects that were held out for validation: a split to tune inference settings on
+        # without reading the test split.
+        held = set(gen.held_out_objects())
+        if not held:
+            raise InferenceError("split 'heldout': this model records no held-out training objects")
+        ds = DexGYSDataset(root, "train", objects=objects, hand=hand.name)
+        qs = [q for q in queries(ds, cfg.grouping) if ds.records[q[0]].obj_id in held]
+    else:
+        ds = DexGYSDataset(root, split, objects=objects, hand=hand.name)
+        qs = queries(ds, cfg.grouping)
     qs = subsample(qs, cfg.max_queries)
     if not qs:
         raise InferenceError(f"{ds.path}: no records to evaluate")
@@ -107,7 +120,8 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             # would hold gigabytes until the simulation, which only needs the meshes.
             prev.release()
         assets[rec.obj_id] = prev = obj
-        res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps)
+        res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps,
+                           refine_step=cfg.refine_step)
         with torch.no_grad():
             targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
             t_pts = hand.surface_points(targets, n=cfg.hand_points)

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -96,6 +97,7 @@ class Generator:
         self.hand = idgc.hand
         self.n_points = int(meta.get("n_points", 4096))
         self.sampler_defaults = dict(meta.get("sampler") or {"sampler": "ddim", "steps": 10, "eta": 0.0})
+        self.refine_step = float(meta.get("refine_step", 1.0))  # `dexgys export --refine-step`
 
     # ----- loading ---------------------------------------------------------------------------------------------
     @classmethod
@@ -144,8 +146,14 @@ class Generator:
             qgc, _ = load_stage_model(pick_checkpoint(run_dir / "qgc", which), dev)
         data = ck["meta"].get("train_config", {}).get("data", {})
         meta = {"hand": ck["meta"].get("hand"), "n_points": data.get("n_points", 4096),
-                "sampler": dict(DEFAULT_SAMPLER), "source": str(run_dir)}
+                "sampler": dict(DEFAULT_SAMPLER), "source": str(run_dir),
+                "training": {"split": ck["meta"].get("split", {})}}
         return cls(idgc, qgc, meta, dev)
+
+    def held_out_objects(self) -> list[str]:
+        """The training objects the model never saw (its validation split), as recorded in training; [] if unknown."""
+        split = (self.meta.get("training") or {}).get("split") or {}
+        return [str(o) for o in split.get("val_objects", [])]
 
     # ----- inputs ----------------------------------------------------------------------------------------------
     def object_points(self, obj: Any, seed: int = 0, n_points: int | None = None, scale: float | None = None
@@ -194,8 +202,13 @@ class Generator:
     @torch.no_grad()
     def generate(self, object: Any, text: str | Sequence[str], n: int = 8, seed: int = 0, sampler: str = "ddim",
                  steps: int | None = None, refine: bool = True, n_points: int | None = None,
-                 scale: float | None = None, batch_size: int = 64) -> GraspResult:
-        """n grasps per sentence (sentence-major order); every random step seeded by `seed`."""
+                 scale: float | None = None, batch_size: int = 64, refine_step: float | None = None
+                 ) -> GraspResult:
+        """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
+
+        `refine_step` scales QGC's residual (1: the trained refinement; smaller keeps grasps nearer IDGC's,
+        with more penetration left: docs/grasping.md has the measured trade-off); None: the model's setting.
+        """
         sentences = [text] if isinstance(text, str) else list(text)
         if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
             raise InferenceError("text must be a non-empty sentence or a list of them")
@@ -203,6 +216,9 @@ class Generator:
             raise InferenceError(f"n must be >= 1, got {n}")
         if refine and self.qgc is None:
             raise InferenceError("this model has no QGC (refinement); pass refine=False (CLI --no-refine)")
+        refine_step = self.refine_step if refine_step is None else refine_step
+        if not (isinstance(refine_step, (int, float)) and math.isfinite(refine_step) and refine_step >= 0):
+            raise InferenceError(f"refine_step must be a finite number >= 0, got {refine_step!r}")
         if sampler not in ("ddpm", "ddim"):
             raise InferenceError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
         if steps is None and sampler == self.sampler_defaults.get("sampler"):
@@ -217,7 +233,7 @@ class Generator:
         poses = coarse
         if refine:
             assert self.qgc is not None
-            poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1))
+            poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1), step=float(refine_step))
                                for c in coarse.split(batch_size)])
         offset = offset.to(poses)
         coarse, poses = coarse.clone(), poses.clone()
@@ -234,4 +250,5 @@ class Generator:
                            guidance=[s for s in sentences for _ in range(n)], joint_names=names,
                            joint_values=joints, hand_points=hand_pts.float().cpu(), points=(pts.cpu() + offset.cpu()),
                            object=asset, hand_name=self.hand.name, refined=refine,
-                           extra={"seed": seed, "sampler": sampler, "steps": steps})
+                           extra={"seed": seed, "sampler": sampler, "steps": steps,
+                                  "refine_step": float(refine_step) if refine else None})

@@ -131,9 +131,17 @@ class QGC(nn.Module):
         context = torch.cat([obj, self.hand_proj(hnd)], dim=1)
         return x + self.decoder(x, None, context)
 
-    def forward(self, coarse_dex_grasp: Tensor, points: Tensor) -> Tensor:
-        """Refined dex_grasp [B, 6+J] from coarse dex_grasp [B, 6+J] and object clouds [B, N, 3]."""
-        return self.codec.decode(self.refine(coarse_dex_grasp, points))
+    def forward(self, coarse_dex_grasp: Tensor, points: Tensor, step: float = 1.0) -> Tensor:
+        """Refined dex_grasp [B, 6+J] from coarse dex_grasp [B, 6+J] and object clouds [B, N, 3].
+
+        `step` scales the residual in the normalised pose space: 1 is the trained QGC, 0 the coarse grasp;
+        between them the grasp trades penetration for closeness to the coarse (intended) one.
+        """
+        x = self.refine(coarse_dex_grasp, points)
+        if step != 1.0:
+            x0 = self.codec.encode(coarse_dex_grasp.detach())
+            x = x0 + step * (x - x0)
+        return self.codec.decode(x)
 
     def loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
         """Weighted loss of a batch (`coarse` [B, 6+J], `pose` matched ground truth [B, 6+J], `points` [B, N, 3]).

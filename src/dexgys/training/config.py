@@ -8,7 +8,7 @@ Layout::
     [idgc.optim]    lr, lr_min, weight_decay, batch_size, epochs, max_steps, grad_clip, warmup_steps
     [qgc.model]     passed through to dexgys.models.QGCConfig
     [qgc.optim]     as [idgc.optim]
-    [pairs]         how QGC's training pairs are made (sampler, steps, batch_size, seed, w_r, w_q)
+    [pairs]         how QGC's training pairs are made (sampler, steps, batch_size, seed, w_r, w_q, match)
 
 Presets ship in `dexgys/training/configs/` (`paper`, `cpu_small`). TOML has no null: 0 means "unset" where a
 key says so (max_steps, pairs.steps, val_every, val_batches).
@@ -123,6 +123,8 @@ class PairsConfig:
     seed: int = 0
     w_r: float = 0.05           # metres per radian of geodesic rotation angle in the matching cost
     w_q: float = 0.01           # metres per radian of joint-space distance (L2) in the matching cost
+    match: str = "pose"         # "pose" (the cost above) or "chamfer" (hand surface chamfer, as the CD metric)
+    match_points: int = 1024    # surface points per hand for match = "chamfer"
 
     _rules = {
         "sampler": (lambda v: v in ("ddpm", "ddim"), "must be 'ddpm' or 'ddim'"),
@@ -132,6 +134,8 @@ class PairsConfig:
         "seed": (lambda v: v >= 0, "must be >= 0"),
         "w_r": (lambda v: v >= 0, "must be >= 0"),
         "w_q": (lambda v: v >= 0, "must be >= 0"),
+        "match": (lambda v: v in ("pose", "chamfer"), "must be 'pose' or 'chamfer'"),
+        "match_points": (lambda v: v >= 1, "must be >= 1"),
     }
 
 

@@ -11,6 +11,7 @@ last, so a folder with a model.json is complete.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -59,14 +60,20 @@ def _portable_data(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def export_model(run_dir: str | Path, out: str | Path, dtype: str = "auto", which: str = "best",
-                 max_mb: float = 50.0, sampler: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Export RUN_DIR (with idgc/ and, optionally, qgc/) into OUT; returns model.json's content."""
+                 max_mb: float = 50.0, sampler: dict[str, Any] | None = None, refine_step: float = 1.0
+                 ) -> dict[str, Any]:
+    """Export RUN_DIR (with idgc/ and, optionally, qgc/) into OUT; returns model.json's content.
+
+    `refine_step` is the QGC residual scale the model generates with unless told otherwise (1: as trained).
+    """
     from safetensors.torch import save as st_save
 
     from dexgys.training.run import pick_checkpoint
     from dexgys.training.trainer import load_checkpoint
 
     run_dir, out = Path(run_dir), Path(out)
+    if not (isinstance(refine_step, (int, float)) and math.isfinite(refine_step) and refine_step >= 0):
+        raise ExportError(f"refine_step must be a finite number >= 0, got {refine_step!r}")
     if dtype not in ("auto", *_DTYPES):
         raise ExportError(f"dtype must be auto, float16 or float32, got {dtype!r}")
     if not (run_dir / "idgc").is_dir():
@@ -105,11 +112,15 @@ def export_model(run_dir: str | Path, out: str | Path, dtype: str = "auto", whic
     (out / MODEL_FILE).unlink(missing_ok=True)  # an interrupted export must not look complete
     for stage, (ck, path) in stages.items():
         fname = f"{stage}.safetensors"
-        data = st_save(_cast(ck["model"], _DTYPES[dtype]), metadata={"format": MODEL_FORMAT, "stage": stage})
+        # One metadata entry: safetensors writes its metadata map in hash order, so two entries would make
+        # the same export come out in either of two byte orders.
+        data = st_save(_cast(ck["model"], _DTYPES[dtype]), metadata={"dexgys": f"{MODEL_FORMAT}/{stage}"})
         write_bytes_atomic(out / fname, data)
         doc[stage] = {**_stage_info(ck, path.stem, path), "weights": fname}
     if "qgc" not in stages:
         doc["qgc"] = None
+    else:
+        doc["refine_step"] = float(refine_step)
     if total > limit:
         doc["warning"] = f"weights take {total / 1e6:.1f} MB, over the {max_mb:g} MB budget even in {dtype}"
     write_json_atomic(out / MODEL_FILE, doc, indent=1)

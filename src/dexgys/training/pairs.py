@@ -1,10 +1,14 @@
 """QGC's training pairs: IDGC's coarse grasp of every training record, matched to the nearest ground truth.
 
-The match is searched among the ground-truth grasps of the same (obj_id, action_id), with the cost
+The match is searched among the ground-truth grasps of the same (obj_id, action_id). With `match = "pose"`
+(the release's kind of matcher) the cost is
     ||t_a - t_b|| (m) + w_r * angle(R_a^T R_b) (rad) + w_q * ||q_a - q_b|| (rad),
 where the angle is the geodesic distance on SO(3) computed from rotation matrices (the release applied a
-quaternion formula to Euler angles instead). Coarse grasps are made in seeded batches, each saved on its own
-under `<pairs file>.work/`, so a killed run resumes where it stopped; the final file is written atomically.
+quaternion formula to Euler angles instead). With `match = "chamfer"` it is the mean-reduced chamfer
+distance (m^2) between the two hands' surface clouds: the distance the CD metric measures intent by, so that
+QGC learns to move towards the target the metric will call nearest (the pose cost picks another one for
+36 % of the coarse grasps of the default build). Coarse grasps are made in seeded batches, each saved on
+its own under `<pairs file>.work/`, so a killed run resumes where it stopped; the final file is written atomically.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import hashlib
 import json
 import shutil
 import sys
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -53,10 +57,37 @@ def grasp_cost(a: Tensor, b: Tensor, w_r: float, w_q: float) -> Tensor:
     return dt + w_r * dr + w_q * dq
 
 
+def chamfer_cost(hand: Any, n_points: int = 1024, pair_chunk: int = 32) -> Callable[[Tensor, Tensor], Tensor]:
+    """A cost function (a [M, 6+J], b [K, 6+J]) -> [M, K] float64: mean-reduced hand chamfer (m^2) of the poses.
+
+    The surface clouds are the hand's fixed-seed samples (`hand.surface_points(pose, n_points)`, the same as
+    the evaluation's CD); pairs are compared `pair_chunk` at a time to bound the [pairs, n, n] distance tensor.
+    """
+    from dexgys.metrics import hand_chamfer
+
+    def cost(a: Tensor, b: Tensor) -> Tensor:
+        with torch.no_grad():
+            pa = hand.surface_points(a.to(device=hand.device, dtype=hand.dtype), n=n_points)
+            pb = hand.surface_points(b.to(device=hand.device, dtype=hand.dtype), n=n_points)
+            ia, ib = torch.meshgrid(torch.arange(len(a), device=hand.device), torch.arange(len(b), device=hand.device),
+                                    indexing="ij")
+            ia, ib = ia.reshape(-1), ib.reshape(-1)
+            out = torch.cat([hand_chamfer(pa[ia[lo: lo + pair_chunk]], pb[ib[lo: lo + pair_chunk]], reduction="mean")
+                             for lo in range(0, len(ia), pair_chunk)])
+        return out.reshape(len(a), len(b)).double().cpu()
+
+    return cost
+
+
 def match_nearest(coarse: Tensor, coarse_groups: Sequence[Hashable], targets: Tensor,
-                  target_groups: Sequence[Hashable], w_r: float, w_q: float, chunk: int = 1024
-                  ) -> tuple[Tensor, Tensor]:
-    """For each coarse grasp, the index of the cheapest target of its group, and that cost ([M] long, [M])."""
+                  target_groups: Sequence[Hashable], w_r: float = 0.0, w_q: float = 0.0, chunk: int = 1024,
+                  cost_fn: Callable[[Tensor, Tensor], Tensor] | None = None) -> tuple[Tensor, Tensor]:
+    """For each coarse grasp, the index of the cheapest target of its group, and that cost ([M] long, [M]).
+
+    The cost is `grasp_cost(., ., w_r, w_q)` unless `cost_fn` (e.g. `chamfer_cost(hand)`) is given.
+    """
+    if cost_fn is None:
+        cost_fn = lambda a, b: grasp_cost(a, b, w_r, w_q)  # noqa: E731
     if len(coarse_groups) != len(coarse) or len(target_groups) != len(targets):
         raise ValueError("one group key is needed per grasp")
     by_group: dict[Hashable, list[int]] = {}
@@ -73,7 +104,7 @@ def match_nearest(coarse: Tensor, coarse_groups: Sequence[Hashable], targets: Te
         ks = torch.tensor(by_group[g])
         for lo in range(0, len(ms), chunk):
             m = torch.tensor(ms[lo: lo + chunk])
-            c = grasp_cost(coarse[m], targets[ks], w_r, w_q)
+            c = cost_fn(coarse[m], targets[ks])
             best, arg = c.min(dim=1)
             index[m], cost[m] = ks[arg], best
     return index, cost
@@ -150,8 +181,9 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
     recs = dataset.records
     targets = torch.tensor([r.dex_grasp for r in recs], dtype=torch.float64)
     groups = [(r.obj_id, r.action_id) for r in recs]
+    cost_fn = chamfer_cost(idgc.hand, cfg.match_points) if cfg.match == "chamfer" else None
     target_index, cost = match_nearest(coarse, [groups[i] for i in record_index.tolist()], targets, groups,
-                                       cfg.w_r, cfg.w_q)
+                                       cfg.w_r, cfg.w_q, chunk=256 if cost_fn else 1024, cost_fn=cost_fn)
     doc = {"format": PAIRS_FORMAT, "version": PAIRS_VERSION, "identity": identity,
            "record_index": record_index, "coarse": coarse, "target_index": target_index,
            "target": targets[target_index].float(), "cost": cost.float()}
@@ -163,7 +195,11 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
 def _pairs_dict(cfg: PairsConfig) -> dict[str, Any]:
     from dataclasses import asdict
 
-    return asdict(cfg)
+    d = asdict(cfg)
+    if d["match"] == "pose":
+        # Pairs files from before the chamfer matcher carry no `match` key: keep their identity valid.
+        del d["match"], d["match_points"]
+    return d
 
 
 def load_pairs(path: str | Path) -> dict[str, Any]:

@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -216,8 +215,10 @@ class Generator:
             raise InferenceError(f"n must be >= 1, got {n}")
         if refine and self.qgc is None:
             raise InferenceError("this model has no QGC (refinement); pass refine=False (CLI --no-refine)")
+        from dexgys.models.qgc import is_valid_step
+
         refine_step = self.refine_step if refine_step is None else refine_step
-        if not (isinstance(refine_step, (int, float)) and math.isfinite(refine_step) and refine_step >= 0):
+        if not is_valid_step(refine_step):
             raise InferenceError(f"refine_step must be a finite number >= 0, got {refine_step!r}")
         if sampler not in ("ddpm", "ddim"):
             raise InferenceError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")

@@ -14,6 +14,7 @@ tokens).
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -79,6 +80,11 @@ def hand_object_features(hand_pts: Tensor, points: Tensor) -> Tensor:
     nearest = torch.gather(points, 1, nearest_index(hand_pts, points).unsqueeze(-1).expand(-1, -1, 3))
     offset = (nearest - hand_pts) / OFFSET_SCALE
     return torch.cat([offset, offset.norm(dim=-1, keepdim=True)], dim=-1).clamp(-5.0, 5.0)
+
+
+def is_valid_step(step: Any) -> bool:
+    """Whether `step` can scale QGC's residual: a finite real number >= 0."""
+    return isinstance(step, (int, float)) and math.isfinite(step) and step >= 0
 
 
 def qgc_preset(name: str) -> QGCConfig:

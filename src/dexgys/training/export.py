@@ -11,7 +11,6 @@ last, so a folder with a model.json is complete.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -68,11 +67,12 @@ def export_model(run_dir: str | Path, out: str | Path, dtype: str = "auto", whic
     """
     from safetensors.torch import save as st_save
 
+    from dexgys.models.qgc import is_valid_step
     from dexgys.training.run import pick_checkpoint
     from dexgys.training.trainer import load_checkpoint
 
     run_dir, out = Path(run_dir), Path(out)
-    if not (isinstance(refine_step, (int, float)) and math.isfinite(refine_step) and refine_step >= 0):
+    if not is_valid_step(refine_step):
         raise ExportError(f"refine_step must be a finite number >= 0, got {refine_step!r}")
     if dtype not in ("auto", *_DTYPES):
         raise ExportError(f"dtype must be auto, float16 or float32, got {dtype!r}")

@@ -2,14 +2,15 @@
 
 Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_generate.py [--model MODEL_DIR | --untrained cpu]
      [--repeats 5] [--threads 2] [--ddim-steps 10] [--batch 64] [--train-config cpu_small] [--train-batch 16]
-     [--train-steps 3] [--quality] [--quality-objects 4] [--out benchmarks/out/generate.json]
+     [--train-steps 3] [--quality] [--quality-objects 4] [--no-settle] [--out benchmarks/out/generate.json]
 
 Model: --model DIR (a `dexgys export` folder, or a `dexgys train all` run folder); by default the model shipped in
 dexgys/pretrained/shadow when there is one, else untrained IDGC + QGC of `--untrained PRESET` (timing only: an
 untrained QGC is the identity but costs a full forward pass).
 Timings (one warm-up, then the median of --repeats, seed = repeat index): 8 grasps of one object ("mug", a
 procedural object made from the seed, as `Generator.generate("mug", ...)` does) and one sentence, refined and
-not (their difference is QGC's time), with DDPM (all T steps) and DDIM (--ddim-steps). Goals (the issue):
+not (their difference is QGC's time), with DDPM (all T steps) and DDIM (--ddim-steps); and DDIM with contact
+settling (`settle=True`) against without, on one mug (--no-settle skips it). Goals (the issue):
 DDPM-100 <= 1 s and DDIM (<= 10 steps) <= 0.3 s for 8 refined grasps on 2 cores. Batched: --batch refined
 DDIM grasps in one call, grasps/s. Training: one IDGC and one QGC optimiser step (forward, backward, gradient
 clipping, Adam) at --train-batch on synthetic inputs (procedural object clouds of the config's n_points,
@@ -127,6 +128,18 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
                                                          steps=steps, refine=refine), args.repeats)
             out[key + "_s"], out[key + "_times"] = med, times
             print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
+    if not args.no_settle:
+        # Settling on one object (its convex pieces made in the warm-up), against DDIM without it on the same one.
+        from dexgys.objects import make_object
+
+        obj = make_object("mug", 0)
+        for key, settle in (("ddim_refined_mug0", False), ("ddim_settled", True)):
+            med, times = median_s(lambda k: gen.generate(obj, SENTENCE, n=args.n, seed=k, sampler="ddim",
+                                                         steps=args.ddim_steps, settle=settle), args.repeats)
+            out[key + "_s"], out[key + "_times"] = med, times
+            print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
+        out["settle_s"] = out["ddim_settled_s"] - out["ddim_refined_mug0_s"]
+        print(f"  settling {args.n} grasps: {out['settle_s']:.3f} s", flush=True)
     reps = max(1, min(args.repeats, 3))
     med, times = median_s(lambda k: gen.generate("mug", SENTENCE, n=args.batch, seed=k, sampler="ddim",
                                                  steps=args.ddim_steps), reps)
@@ -326,6 +339,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=8, help="grasps per timed generation")
     ap.add_argument("--ddim-steps", type=int, default=10)
     ap.add_argument("--batch", type=int, default=64, help="grasps of the batched DDIM generation")
+    ap.add_argument("--no-settle", action="store_true", help="skip the contact-settling timing")
     ap.add_argument("--train-config", default="cpu_small")
     ap.add_argument("--train-batch", type=int, default=0, help="0: the config's batch_size")
     ap.add_argument("--train-steps", type=int, default=3, help="timed optimiser steps per stage (0: skip)")

@@ -69,6 +69,10 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     assert "$ dexgys evaluate-model --data" in printed and "| IDGC + QGC |" in printed
     assert "--protocol fc --protocol gravity6" in printed  # the command line as given, repeated option included
     assert "Success (fc)" in printed and "Success (gravity6)" in printed
+    for bad, message in (("bogus", "'bogus' is not KEY=VALUE"), ("x=1", "unknown settling setting 'x'")):
+        assert main(["evaluate-model", "--data", str(toy_data), "--model", str(model), "-n", "2", "--max-queries",
+                     "1", "--no-sim", "--no-progress", "--settle-set", bad]) == 2
+        assert message in capsys.readouterr().err
     doc = json.loads(scores.read_text())
     row = doc["stages"]["idgc+qgc"]
     assert doc["grasps"] == 2 and 0.0 <= row["success_gravity6"] <= 1.0 and row["success"] == row["success_fc"]
@@ -86,6 +90,10 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     capsys.readouterr()
     recs = read_records(out, dof=22)
     assert len(recs) == 2 and recs[0].cate_id == "mug" and recs[0].guidance == TEXT
+    assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(tmp_path / "settled.json"),
+                 "--model", str(model), "--seed", "3", "--settle"]) == 0
+    settled = read_records(tmp_path / "settled.json", dof=22)
+    assert len(settled) == 2 and not np.allclose([r.dex_grasp for r in settled], [r.dex_grasp for r in recs])
     objects = tmp_path / "grasps_objects"
     assert (objects / "metaV2" / "object_id.json").is_file() and f"--objects {objects}" in printed
     assert (tmp_path / "grasps.png").stat().st_size > 1000

@@ -198,6 +198,34 @@ def test_evaluate_model_rows(trained, gen):
     assert "| IDGC + QGC |" in table and "2 queries x 3 grasps" in table
 
 
+def test_evaluate_model_settled_row(trained, gen):
+    """--settle adds a third row; the first two are those of the same run without it."""
+    from dexgys.inference import InferenceError
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
+
+    data = trained[0] / "data"
+    kw = dict(n=2, max_queries=1, simulate=False)
+    plain = evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(**kw))
+    res = evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(settle=True, **kw))
+    assert list(res["stages"]) == ["idgc", "idgc+qgc", "idgc+qgc+settle"]
+    assert list(plain["stages"]) == ["idgc", "idgc+qgc"]
+    for stage in plain["stages"]:
+        assert res["stages"][stage] == plain["stages"][stage]
+    assert res["stages"]["idgc+qgc+settle"]["cd_cm2"] != res["stages"]["idgc+qgc"]["cd_cm2"]
+    table = format_table(res)
+    assert "| IDGC + QGC + settling |" in table and "settling vs QGC: penetration" in table
+    # No iterations: the settled grasps are the refined ones.
+    still = evaluate_model(gen, data, "test", objects=data / "objects",
+                           cfg=EvalConfig(settle=True, settle_overrides={"iterations": "0"}, **kw))
+    assert still["stages"]["idgc+qgc+settle"] == still["stages"]["idgc+qgc"]
+    with pytest.raises(InferenceError, match="settle_overrides are given but settle is off"):
+        evaluate_model(gen, data, "test", objects=data / "objects",
+                       cfg=EvalConfig(settle_overrides={"iterations": "0"}, **kw))
+    with pytest.raises(InferenceError, match="unknown settling setting 'x'"):
+        evaluate_model(gen, data, "test", objects=data / "objects",
+                       cfg=EvalConfig(settle=True, settle_overrides={"x": "1"}, **kw))
+
+
 def test_evaluate_model_counts_why_grasps_fail(trained, gen):
     from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
 

@@ -48,12 +48,16 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the scores as JSON here.")
+@click.option("--settle", is_flag=True, help="Also score the refined grasps after contact settling.")
+@click.option("--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
+              help="Change a setting of the settling (a SettleConfig field, e.g. contact_threshold=0.04); "
+                   "repeat it; implies --settle.")
 @click.option("--no-progress", is_flag=True, help="No progress bars (for logs).")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
                    n: int, sampler: str, steps: int | None, refine_step: float | None,
                    protocols: tuple[str, ...], grouping: str,
                    max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None,
-                   no_progress: bool) -> None:
+                   settle: bool, settle_set: tuple[str, ...], no_progress: bool) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
     from tqdm import tqdm
 
@@ -63,9 +67,16 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
 
     if model is not None and run_dir is not None:
         raise click.UsageError("give --model or --run, not both")
+    overrides = {}
+    for item in settle_set:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--settle-set")
+        overrides[key.strip()] = value.strip()
     gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
     cfg = EvalConfig(n=n, sampler=sampler, steps=steps, protocols=tuple(protocols), grouping=grouping, seed=seed,
-                     max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step)
+                     max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step,
+                     settle=settle or bool(overrides), settle_overrides=overrides or None)
     objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"
     bars: dict[str, tqdm] = {}
 

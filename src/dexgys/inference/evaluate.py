@@ -4,7 +4,8 @@ For every (object, intent, guidance) of the split, `n` grasps are generated and 
 group of that query (the official grouping: same obj_id and action_id; or the paper's, which adds the contact
 parts). Per grasp: CD (hand chamfer to the nearest target), Con. (contact-map distance to the nearest target),
 max penetration, Q1 and the simulated success; per query: the diversity of its `n` grasps. The coarse grasps
-of IDGC and the refined ones of QGC come from the same samples, so the two rows differ only by QGC.
+of IDGC and the refined ones of QGC come from the same samples, so the two rows differ only by QGC. With
+`settle`, a third row scores the refined grasps after contact settling (`dexgys.inference.contact`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import torch
 from torch import Tensor
 
 STAGES = ("idgc", "idgc+qgc")
+SETTLED = "idgc+qgc+settle"
+STAGE_NAMES = {"idgc": "IDGC", "idgc+qgc": "IDGC + QGC", SETTLED: "IDGC + QGC + settling"}
 
 
 @dataclass
@@ -38,6 +41,8 @@ class EvalConfig:
     workers: int = 1                  # simulation processes
     simulate: bool = True
     refine_step: float | None = None  # QGC residual scale (Generator.generate's; None: the model's)
+    settle: bool = False              # also score the refined grasps after contact settling
+    settle_overrides: dict[str, Any] | None = None  # changes to GENERATED_SETTLE (dexgys.inference.contact)
 
 
 def queries(ds: Any, grouping: str = "official") -> list[tuple[int, str, list[int]]]:
@@ -91,6 +96,16 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     bad = [p for p in cfg.protocols if p not in ("fc", "gravity6")]
     if bad or not cfg.protocols:
         raise InferenceError(f"protocols must be 'fc' and/or 'gravity6', got {list(cfg.protocols)!r}")
+    if cfg.settle_overrides and not cfg.settle:
+        raise InferenceError("settle_overrides are given but settle is off")
+    settle_cfg = None
+    if cfg.settle:
+        from dexgys.inference.contact import settle_config
+
+        try:
+            settle_cfg = settle_config(cfg.settle_overrides)
+        except ValueError as exc:
+            raise InferenceError(str(exc)) from None
     hand = gen.hand
     if split == "heldout":
         # The training file's objects that were held out for validation: a split to tune inference settings on
@@ -106,10 +121,11 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     qs = subsample(qs, cfg.max_queries)
     if not qs:
         raise InferenceError(f"{ds.path}: no records to evaluate")
-    per: dict[str, dict[str, list[float]]] = {s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": []} for s in STAGES}
+    active = STAGES + ((SETTLED,) if cfg.settle else ())
+    per: dict[str, dict[str, list[float]]] = {s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": []} for s in active}
     div: dict[str, dict[str, list[float]]] = {s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []}
-                                              for s in STAGES}
-    tasks: dict[str, list] = {s: [] for s in STAGES}
+                                              for s in active}
+    tasks: dict[str, list] = {s: [] for s in active}
     assets: dict[str, Any] = {}
     prev = None
     for k, (first, text, idx) in enumerate(qs):
@@ -121,14 +137,16 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             prev.release()
         assets[rec.obj_id] = prev = obj
         res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps,
-                           refine_step=cfg.refine_step)
+                           refine_step=cfg.refine_step, settle=cfg.settle,
+                           settle_config=settle_cfg)
+        stage_poses = (res.coarse, res.poses) if not cfg.settle else (res.coarse, res.unsettled, res.poses)
         with torch.no_grad():
             targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
             t_pts = hand.surface_points(targets, n=cfg.hand_points)
             pts, _, _ = obj.sample_points(cfg.object_points, 0)
             op = torch.as_tensor(np.asarray(pts), dtype=hand.dtype)
             t_maps = contact_map(op[None].expand(len(idx), -1, -1), t_pts)
-            for stage, poses in zip(STAGES, (res.coarse, res.poses)):
+            for stage, poses in zip(active, stage_poses):
                 poses = poses.to(hand.dtype)
                 h_pts = hand.surface_points(poses, n=cfg.hand_points)
                 # Mean-reduced chamfer (m^2, each side averaged) in cm^2: independent of the sample counts.
@@ -161,7 +179,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             sim_progress(sim_done, sim_total)
 
     failures: dict[str, dict[str, dict[str, float]]] = {}
-    for stage in STAGES:
+    for stage in active:
         row = {m: float(np.mean(v)) for m, v in per[stage].items()}
         row.update({f"div_{m}": float(np.mean(v)) for m, v in div[stage].items()})
         if cfg.simulate:
@@ -183,9 +201,10 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     return out
 
 
-def compare(result: dict[str, Any]) -> dict[str, float]:
-    """IDGC + QGC relative to IDGC alone: penetration change and CD change (fractions; -0.4 = 40 % lower)."""
-    a, b = result["stages"]["idgc"], result["stages"]["idgc+qgc"]
+def compare(result: dict[str, Any], stage: str = "idgc+qgc", base: str = "idgc") -> dict[str, float]:
+    """`stage` relative to `base` (default: IDGC + QGC against IDGC alone): penetration and CD change
+    (fractions; -0.4 = 40 % lower)."""
+    a, b = result["stages"][base], result["stages"][stage]
 
     def rel(key: str) -> float:
         return (b[key] - a[key]) / a[key] if a[key] else float("nan")
@@ -194,22 +213,26 @@ def compare(result: dict[str, Any]) -> dict[str, float]:
 
 
 def format_table(result: dict[str, Any]) -> str:
-    """The two rows (IDGC, IDGC + QGC) as a Markdown table, and the relative changes."""
+    """The rows (IDGC, IDGC + QGC[, + settling]) as a Markdown table, and the relative changes."""
     sims = [(f"success_{p}", f"Success ({p})", "{:.1%}") for p in dict.fromkeys(result["config"]["protocols"])]
     cols = [("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), *sims, ("q1", "Q1", "{:.3f}"),
             ("pen_cm", "Pen. (cm)", "{:.3f}"), ("div_translation_cm", "dt (cm)", "{:.2f}"),
             ("div_rotation_deg", "dr (deg)", "{:.2f}"), ("div_joints_deg", "dq (deg)", "{:.2f}")]
     cols = [c for c in cols if c[0] in result["stages"]["idgc"]]
     lines = ["| model | " + " | ".join(c[1] for c in cols) + " |", "| --- |" + " --- |" * len(cols)]
-    for stage, name in zip(STAGES, ("IDGC", "IDGC + QGC")):
+    present = [s for s in STAGE_NAMES if s in result["stages"]]
+    for stage in present:
         row = result["stages"][stage]
-        lines.append(f"| {name} | " + " | ".join(fmt.format(row[k]) for k, _, fmt in cols) + " |")
+        lines.append(f"| {STAGE_NAMES[stage]} | " + " | ".join(fmt.format(row[k]) for k, _, fmt in cols) + " |")
     c = compare(result)
     lines.append("")
     lines.append(f"{result['queries']} queries x {result['config']['n']} grasps ({result['split']} split); "
                  f"QGC vs IDGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
-    for stage, name in zip(STAGES, ("IDGC", "IDGC + QGC")):
+    if SETTLED in result["stages"]:
+        c = compare(result, SETTLED, "idgc+qgc")
+        lines.append(f"settling vs QGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
+    for stage in present:
         for protocol, reasons in result.get("failures", {}).get(stage, {}).items():
             why = ", ".join(f"{k} {v:.1%}" for k, v in reasons.items()) or "none"
-            lines.append(f"{name}, {protocol} failures: {why}")
+            lines.append(f"{STAGE_NAMES[stage]}, {protocol} failures: {why}")
     return "\n".join(lines)

@@ -5,11 +5,12 @@
     res = gen.generate("mug", "To use the mug, hold its handle with the thumb and index finger.", n=8)
     res.poses          # [8, 6 + J] dex_grasp (t m, axis-angle rad, q rad), the object's frame
     res.to_records()   # DexGYSNet records, ready for `dexgys evaluate-grasps`
+    gen.generate("mug", "...", settle=True)   # then put the fingers onto the surface (dexgys.inference.contact)
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -26,7 +27,10 @@ class InferenceError(RuntimeError):
 
 @dataclass
 class GraspResult:
-    """Generated grasps of one object: refined `poses` and IDGC's `coarse` ones, [M, 6 + J] each."""
+    """Generated grasps of one object: final `poses` and IDGC's `coarse` ones, [M, 6 + J] each.
+
+    With settling, `unsettled` holds the grasps before it (QGC's, or IDGC's without refinement).
+    """
 
     poses: Tensor
     coarse: Tensor
@@ -39,6 +43,7 @@ class GraspResult:
     hand_name: str = "shadow"
     refined: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
+    unsettled: Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -97,6 +102,7 @@ class Generator:
         self.n_points = int(meta.get("n_points", 4096))
         self.sampler_defaults = dict(meta.get("sampler") or {"sampler": "ddim", "steps": 10, "eta": 0.0})
         self.refine_step = float(meta.get("refine_step", 1.0))  # `dexgys export --refine-step`
+        self._settlers: dict[Any, Any] = {}
 
     # ----- loading ---------------------------------------------------------------------------------------------
     @classmethod
@@ -201,12 +207,14 @@ class Generator:
     @torch.no_grad()
     def generate(self, object: Any, text: str | Sequence[str], n: int = 8, seed: int = 0, sampler: str = "ddim",
                  steps: int | None = None, refine: bool = True, n_points: int | None = None,
-                 scale: float | None = None, batch_size: int = 64, refine_step: float | None = None
-                 ) -> GraspResult:
+                 scale: float | None = None, batch_size: int = 64, refine_step: float | None = None,
+                 settle: bool = False, settle_config: Any = None) -> GraspResult:
         """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
 
         `refine_step` scales QGC's residual (1: the trained refinement; smaller keeps grasps nearer IDGC's,
         with more penetration left: docs/grasping.md has the measured trade-off); None: the model's setting.
+        `settle` then puts the fingers onto the object's surface (`dexgys.inference.contact`, a
+        `SettleConfig` in `settle_config`, default `GENERATED_SETTLE`); it needs a mesh, not bare points.
         """
         sentences = [text] if isinstance(text, str) else list(text)
         if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
@@ -225,6 +233,10 @@ class Generator:
         if steps is None and sampler == self.sampler_defaults.get("sampler"):
             steps = self.sampler_defaults.get("steps")
         asset, pts, offset = self.object_points(object, seed, n_points, scale)
+        if settle and asset is None:
+            raise InferenceError("settle needs the object's mesh (its surface and convex pieces): pass a mesh "
+                                 "file, a category name or an ObjectAsset instead of bare points")
+        settler = self._settler(settle_config) if settle else None
         pts = pts.to(self.device)
         cloud = pts[None].expand(len(sentences), -1, -1)
         # A CPU generator: the diffusion draws its noise there, so a seed gives the same grasps on any device.
@@ -243,6 +255,10 @@ class Generator:
         poses[:, 6:] = self.hand.clamp_joints(poses[:, 6:])
         coarse[:, :3] += offset
         poses[:, :3] += offset
+        unsettled = None
+        if settler is not None:
+            unsettled = poses.float().cpu()
+            poses = settler(poses, asset, seed=int(seed), batch_size=batch_size)
         hand_pts = torch.cat([self.hand.surface_points(p, n=1024) for p in poses.split(batch_size)])
         names = list(self.hand.joint_names)
         poses_cpu = poses.float().cpu()
@@ -251,5 +267,19 @@ class Generator:
                            guidance=[s for s in sentences for _ in range(n)], joint_names=names,
                            joint_values=joints, hand_points=hand_pts.float().cpu(), points=(pts.cpu() + offset.cpu()),
                            object=asset, hand_name=self.hand.name, refined=refine,
+                           unsettled=unsettled,
                            extra={"seed": seed, "sampler": sampler, "steps": steps,
-                                  "refine_step": float(refine_step) if refine else None})
+                                  "refine_step": float(refine_step) if refine else None,
+                                  "settle": asdict(settler.config) if settler is not None else None})
+
+    def _settler(self, config: Any = None) -> Any:
+        """The GraspSettler for `config` (None: GENERATED_SETTLE), made once per config."""
+        from dexgys.inference.contact import GraspSettler
+        from dexgys.synthesis.settle import SettleConfig
+
+        if config is not None and not isinstance(config, SettleConfig):
+            raise InferenceError(f"settle_config must be a SettleConfig, got {type(config).__name__}")
+        key = None if config is None else tuple(sorted(asdict(config).items()))
+        if key not in self._settlers:
+            self._settlers[key] = GraspSettler(self.hand, config)
+        return self._settlers[key]

@@ -1,0 +1,62 @@
+"""Contact settling of generated grasps: the dataset pipeline's last stage, run on a model's output.
+
+A model's grasps come out a few millimetres to centimetres off the surface: fingers inside the object (the
+simulator pushes it away) or hovering next to it (nothing holds it). `dexgys.synthesis.settle` puts a
+retargeted grasp onto the surface the simulator collides with, with force-closure normals and a pull
+towards the starting pose; the same optimisation, with fingers gathered from further away, finishes a
+generated grasp. It needs the object's mesh (its parts and convex pieces), not only points. The paper has no
+such stage; its effect on intent (CD) and success is measured in docs/grasping.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import fields, replace
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from dexgys.synthesis.settle import ContactSettler, SettleConfig
+
+# A generated finger may start further from its part than a retargeted one (HOIR leaves millimetres): with
+# the dataset's 2 cm most fingers stayed where they were. Chosen on held-out training objects.
+GENERATED_SETTLE = replace(SettleConfig(), contact_threshold=0.05, thumb_threshold=0.08)
+
+
+def settle_config(overrides: Mapping[str, Any] | None = None) -> SettleConfig:
+    """GENERATED_SETTLE with `overrides` (field name -> value; strings are parsed as the field's type)."""
+    known = {f.name: type(getattr(GENERATED_SETTLE, f.name)) for f in fields(SettleConfig)}
+    out: dict[str, Any] = {}
+    for key, value in (overrides or {}).items():
+        if key not in known:
+            raise ValueError(f"unknown settling setting {key!r}; known: {', '.join(known)}")
+        kind = known[key]
+        try:
+            out[key] = kind(value) if kind is not bool or not isinstance(value, str) else \
+                {"true": True, "1": True, "false": False, "0": False}[value.lower()]
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"settling setting {key}: {value!r} is not a {kind.__name__}") from None
+    return replace(GENERATED_SETTLE, **out)
+
+
+class GraspSettler:
+    """Settles batches of generated grasps of one hand; keeps the hand's collision cores between calls."""
+
+    def __init__(self, hand: Any, config: SettleConfig | None = None) -> None:
+        self.config = config or GENERATED_SETTLE
+        self._settler = ContactSettler(hand, self.config)
+        self.hand = hand
+
+    def __call__(self, poses: Tensor, asset: Any, seed: int = 0, batch_size: int = 64) -> Tensor:
+        """Settled poses [M, 6 + J] (the hand's dtype and device) for grasps `poses` [M, 6 + J] of `asset`."""
+        if poses.ndim != 2 or poses.shape[1] != 6 + self.hand.dof:
+            raise ValueError(f"poses must be [M, {6 + self.hand.dof}], got {tuple(poses.shape)}")
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        poses = poses.detach().to(self.hand.device, self.hand.dtype)
+        if len(poses) == 0:
+            return poses.clone()
+        # Settling optimises the pose: gradients are needed even when the caller generates under no_grad.
+        with torch.enable_grad():
+            return torch.cat([self._settler.settle(chunk, asset, seed=seed) for chunk in poses.split(batch_size)])

@@ -1,0 +1,95 @@
+"""Contact settling of generated grasps (dexgys.inference.contact), on the shipped model's grasps of a mug."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dexgys.objects import make_object
+
+TEXT = "To use a mug, wrap around the handle with your forefinger, middle finger and thumb."
+
+
+@pytest.fixture(scope="module")
+def generated():
+    pytest.importorskip("dexgys.models.text")
+    from dexgys import Generator
+
+    gen = Generator.from_pretrained()
+    obj = make_object("mug", 0)
+    return gen, obj, gen.generate(obj, TEXT, n=4, seed=3)
+
+
+def _touching_fingers(hand, poses, obj, tol: float = 0.004) -> float:
+    """Mean number of fingers (anchor groups) with an anchor within `tol` of the surface."""
+    anchors = hand.contact_anchors(poses)
+    d, _ = obj.signed_distance(anchors)
+    groups = list(dict.fromkeys(hand.anchor_fingers))
+    per = torch.stack([d.abs()[:, [i for i, f in enumerate(hand.anchor_fingers) if f == g]].min(1).values < tol
+                       for g in groups if g != "palm"], 1)
+    return float(per.sum(1).float().mean())
+
+
+def test_settling_removes_penetration_and_adds_contacts(generated):
+    from dexgys.inference.contact import GraspSettler
+    from dexgys.metrics import max_penetration
+
+    gen, obj, res = generated
+    settler = GraspSettler(gen.hand)
+    before = res.poses.to(gen.hand.dtype)
+    after = settler(before, obj, seed=0)
+    assert after.shape == before.shape and torch.isfinite(after).all()
+    pen0, pen1 = max_penetration(gen.hand, before, obj), max_penetration(gen.hand, after, obj)
+    # Fingers end on the surface (a millimetre in, the simulator's contact depth), none goes deeper.
+    assert float(pen1.mean()) < float(pen0.mean()) and bool((pen1 <= pen0 + 1e-3).all())
+    assert _touching_fingers(gen.hand, after, obj) > _touching_fingers(gen.hand, before, obj)
+    lo, hi = gen.hand.joint_limits
+    assert bool(((after[:, 6:] >= lo - 1e-5) & (after[:, 6:] <= hi + 1e-5)).all())
+    # The pose stays near the generated one: the palm moves millimetres to a few centimetres, not across.
+    assert float((after[:, :3] - before[:, :3]).norm(dim=1).max()) < 0.05
+    assert torch.equal(after, settler(before, obj, seed=0))          # deterministic
+    chunked = settler(before, obj, seed=0, batch_size=2)           # chunks settle independently
+    assert torch.allclose(chunked, after, atol=1e-5)
+
+
+def test_settler_input_errors(generated):
+    from dexgys.inference.contact import GraspSettler
+
+    gen, obj, res = generated
+    settler = GraspSettler(gen.hand)
+    with pytest.raises(ValueError, match=r"poses must be \[M, 28\], got \(4, 27\)"):
+        settler(res.poses[:, :27], obj)
+    with pytest.raises(ValueError, match="batch_size must be >= 1"):
+        settler(res.poses, obj, batch_size=0)
+    assert settler(res.poses[:0], obj).shape == (0, 28)
+
+
+def test_generate_with_settle(generated):
+    from dexgys.inference import InferenceError
+
+    gen, obj, res = generated
+    settled = gen.generate(obj, TEXT, n=4, seed=3, settle=True)
+    assert torch.equal(settled.unsettled, res.poses) and torch.equal(settled.coarse, res.coarse)
+    assert not torch.equal(settled.poses, res.poses) and res.unsettled is None
+    assert settled.extra["settle"]["contact_threshold"] == 0.05 and res.extra["settle"] is None
+    assert settled.hand_points.shape == res.hand_points.shape
+    name = gen.hand.joint_names[0]
+    assert settled.joint_values[0][name] == pytest.approx(float(settled.poses[0, 6]))
+    pts = torch.as_tensor(obj.sample_points(512, 0)[0], dtype=torch.float32)
+    with pytest.raises(InferenceError, match="settle needs the object's mesh"):
+        gen.generate(pts, TEXT, n=2, settle=True)
+    with pytest.raises(InferenceError, match="settle_config must be a SettleConfig, got dict"):
+        gen.generate(obj, TEXT, n=2, settle=True, settle_config={"iterations": 3})
+
+
+def test_settle_config_overrides():
+    from dexgys.inference.contact import GENERATED_SETTLE, settle_config
+
+    assert settle_config() == GENERATED_SETTLE
+    c = settle_config({"contact_threshold": "0.03", "iterations": "5", "lambda_fc": 2})
+    assert (c.contact_threshold, c.iterations, c.lambda_fc) == (0.03, 5, 2.0)
+    assert c.thumb_threshold == GENERATED_SETTLE.thumb_threshold
+    with pytest.raises(ValueError, match="unknown settling setting 'nope'"):
+        settle_config({"nope": 1})
+    with pytest.raises(ValueError, match="settling setting iterations: 'many' is not a int"):
+        settle_config({"iterations": "many"})

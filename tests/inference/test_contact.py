@@ -93,3 +93,6 @@ def test_settle_config_overrides():
         settle_config({"nope": 1})
     with pytest.raises(ValueError, match="settling setting iterations: 'many' is not a int"):
         settle_config({"iterations": "many"})
+    with pytest.raises(ValueError, match="settling setting iterations: 2.5 is not a int"):
+        settle_config({"iterations": 2.5})
+    assert settle_config({"iterations": 3.0}).iterations == 3

@@ -20,7 +20,7 @@ from torch import Tensor
 from dexgys.synthesis.settle import ContactSettler, SettleConfig
 
 # A generated finger may start further from its part than a retargeted one (HOIR leaves millimetres): with
-# the dataset's 2 cm most fingers stayed where they were. Chosen on held-out training objects.
+# the dataset's 2 cm fewer fingers join and fewer grasps hold. Chosen on held-out training objects.
 GENERATED_SETTLE = replace(SettleConfig(), contact_threshold=0.05, thumb_threshold=0.08)
 
 
@@ -35,6 +35,8 @@ def settle_config(overrides: Mapping[str, Any] | None = None) -> SettleConfig:
         try:
             out[key] = kind(value) if kind is not bool or not isinstance(value, str) else \
                 {"true": True, "1": True, "false": False, "0": False}[value.lower()]
+            if kind is int and float(value) != out[key]:
+                raise ValueError  # 2.5 iterations would silently become 2
         except (KeyError, TypeError, ValueError):
             raise ValueError(f"settling setting {key}: {value!r} is not a {kind.__name__}") from None
     return replace(GENERATED_SETTLE, **out)

@@ -58,6 +58,30 @@ def test_fps_matches_brute_force(seed: int) -> None:
         assert got[b].tolist() == brute_fps(x[b].numpy(), 25, int(start[b]))
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_fps_numpy_and_torch_loops_pick_the_same_points(dtype: torch.dtype, monkeypatch: pytest.MonkeyPatch) -> None:
+    # CPU tensors take the numpy loop, other devices the torch one: a model must sample the same centres on both.
+    x = cloud(4, 700, seed=5, dtype=dtype)
+    x[:, 350:] = x[:, :350]  # duplicates: ties at distance 0
+    x[1] = 0.0  # a cloud of one repeated point
+    start = torch.tensor([0, 3, 699, 123])
+    fast = farthest_point_sample(x, 300, start)
+    monkeypatch.setattr(pn, "_NUMPY_DTYPES", ())
+    slow = farthest_point_sample(x, 300, start)
+    assert torch.equal(fast, slow)
+    assert fast.dtype == torch.long and fast.device == x.device
+    assert torch.equal(farthest_point_sample(x, 25, start), slow[:, :25])  # a prefix of a longer FPS
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fps_torch_loop_matches_brute_force(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(pn, "_NUMPY_DTYPES", ())
+    x = cloud(2, 50, seed)
+    got = farthest_point_sample(x, 20, torch.tensor([4, 49]))
+    for b in range(2):
+        assert got[b].tolist() == brute_fps(x[b].numpy(), 20, [4, 49][b])
+
+
 def test_fps_is_maximally_spread() -> None:
     # Exact greedy FPS: no point is farther from the picks than the closest two picks are from each other.
     x = cloud(2, 1500, seed=3, dtype=torch.float32)

@@ -246,8 +246,10 @@ class Generator:
         poses = coarse
         if refine:
             assert self.qgc is not None
-            poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1), step=float(refine_step))
-                               for c in coarse.split(batch_size)])
+            # Every grasp is of the same object: its tokens are encoded once, not once per grasp.
+            obj_tokens = self.qgc.encode_object(pts[None])
+            poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1), step=float(refine_step),
+                                        object_tokens=obj_tokens) for c in coarse.split(batch_size)])
         offset = offset.to(poses)
         coarse, poses = coarse.clone(), poses.clone()
         # The networks do not bound joint angles; a robot (and the simulator) cannot go past the limits.

@@ -58,13 +58,21 @@ class TimeResBlock(nn.Module):
         self.out_layers = nn.Sequential(TokenGroupNorm(g, width), nn.SiLU(), nn.Dropout(dropout),
                                         nn.Linear(width, width))
 
-    def forward(self, x: Tensor, emb: Tensor | None = None) -> Tensor:
-        """x [B, L, C], emb [B, emb_dim] or None -> [B, L, C]."""
+    def time_term(self, emb: Tensor) -> Tensor:
+        """The additive time term [B, C] of a time embedding [B, emb_dim]."""
+        if self.emb_layers is None:
+            raise ValueError("this block has no time input")
+        return self.emb_layers(emb)
+
+    def forward(self, x: Tensor, emb: Tensor | None = None, term: Tensor | None = None) -> Tensor:
+        """x [B, L, C], emb [B, emb_dim] (or its precomputed `time_term` [B, C]) or None -> [B, L, C]."""
         h = self.in_layers(x)
         if self.emb_layers is not None:
-            if emb is None:
-                raise ValueError("this block is time-conditioned: pass a time embedding")
-            h = h + self.emb_layers(emb)[:, None, :]
+            if term is None:
+                if emb is None:
+                    raise ValueError("this block is time-conditioned: pass a time embedding")
+                term = self.emb_layers(emb)
+            h = h + term[:, None, :]
         return x + self.out_layers(h)
 
 
@@ -93,6 +101,11 @@ class Attention(nn.Module):
                 kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """x [B, Lq, Cq], context [B, Lk, Ck] (default x) or its `project_context`, pad_mask [B, Lk] -> [B, Lq, Cq]."""
         b = x.shape[0]
+        if context is None and kv is None and pad_mask is None and x.shape[1] == 1 and not torch.is_grad_enabled():
+            # Self-attention of one token: softmax over one key is exactly 1, so the output is to_out(value);
+            # the query and key projections are skipped. Inference only: in training every parameter takes
+            # part, as DDP expects (its gradients there are zero anyway).
+            return self.to_out(self.to_v(x))
         q = self._heads(self.to_q(x))
         k, v = kv if kv is not None else self.project_context(x if context is None else context)
         mask = None if pad_mask is None else ~pad_mask.to(torch.bool)[:, None, None, :]
@@ -194,18 +207,27 @@ class PoseDecoder(nn.Module):
         per condition instead of once per denoising step."""
         return [tr.block.attn2.project_context(context) for tr in self.transformers]
 
+    def time_terms(self, t: Tensor, dtype: torch.dtype = torch.float32) -> list[Tensor]:
+        """Every residual block's additive time term [B, width] for timesteps t [B]: a sampler computes them once
+        for all its timesteps instead of running the time MLPs at every denoising step."""
+        if self.time_embed is None:
+            raise ValueError("this decoder has no time input")
+        emb = self.time_embed(timestep_embedding(t, self.width).to(dtype))
+        return [res.time_term(emb) for res in self.res_blocks]
+
     def forward(self, x: Tensor, t: Tensor | None, context: Tensor, pad_mask: Tensor | None = None,
-                kv: list[tuple[Tensor, Tensor]] | None = None) -> Tensor:
+                kv: list[tuple[Tensor, Tensor]] | None = None, terms: list[Tensor] | None = None) -> Tensor:
         """x [B, D] or [B, L, D]; t [B] (long or float) or None; context [B, Lk, C] (or `kv` = context_kv(context));
-        pad_mask [B, Lk] -> like x."""
+        pad_mask [B, Lk]; `terms` = time_terms(t) when precomputed (t is then not used) -> like x."""
         single = x.ndim == 2
         h = self.in_layer(x[:, None] if single else x)
         emb = None
-        if self.time_embed is not None:
+        if self.time_embed is not None and terms is None:
             if t is None:
                 raise ValueError("this decoder is time-conditioned: pass t")
             emb = self.time_embed(timestep_embedding(t, self.width).to(h.dtype))
         for k, (res, tr) in enumerate(zip(self.res_blocks, self.transformers)):
-            h = tr(res(h, emb), context, pad_mask, None if kv is None else kv[k])
+            h = res(h, emb, None if terms is None else terms[k])
+            h = tr(h, context, pad_mask, None if kv is None else kv[k])
         out = self.out_layers(h)
         return out[:, 0] if single else out

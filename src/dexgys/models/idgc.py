@@ -193,9 +193,12 @@ class IDGC(nn.Module):
             tokens, pad = cond.tokens, cond.pad_mask
             ref = cond.object_tokens
             shape = (ref.shape[0], self.codec.dim)
+            # The time MLPs' outputs depend on t alone: one pass over all T timesteps replaces one per step.
+            steps_all = torch.arange(self.diffusion.steps, device=ref.device)
+            table = self.decoder.time_terms(steps_all, ref.dtype)
 
             def fn(x_t: Tensor, t: Tensor) -> Tensor:
-                return self.decoder(x_t, t, tokens, pad, kv=kv)
+                return self.decoder(x_t, t, tokens, pad, kv=kv, terms=[term[t] for term in table])
 
             x_T = randn(shape, generator, ref)
             if sampler == "ddpm":

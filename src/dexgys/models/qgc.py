@@ -124,26 +124,41 @@ class QGC(nn.Module):
         nn.init.zeros_(self.decoder.out_layer.weight)
         nn.init.zeros_(self.decoder.out_layer.bias)
 
-    def refine(self, coarse: Tensor, points: Tensor) -> Tensor:
-        """Normalised refined pose x [B, D] = encode(coarse) + decoder residual."""
+    def encode_object(self, points: Tensor) -> Tensor:
+        """Object tokens [B, M, C] of clouds [B, N, 3]: encode an object once to refine many grasps of it."""
+        return self.object_encoder(points)[1]
+
+    def refine(self, coarse: Tensor, points: Tensor, object_tokens: Tensor | None = None) -> Tensor:
+        """Normalised refined pose x [B, D] = encode(coarse) + decoder residual.
+
+        `object_tokens` [B or 1, M, C]: `encode_object(points)` when already computed (one copy broadcasts).
+        """
         if points.ndim != 3 or points.shape[-1] != 3 or points.shape[0] != coarse.shape[0]:
             raise ValueError(f"points must be [B, N, 3] with B = {coarse.shape[0]}, got {tuple(points.shape)}")
         coarse = coarse.detach()  # the coarse grasp is an input, not something to train through
         x = self.codec.encode(coarse)
         hand_pts = self.hand.surface_points(coarse, n=self.cfg.hand_points, seed=self.cfg.hand_points_seed).to(points)
-        _, obj = self.object_encoder(points)
+        if object_tokens is None:
+            obj = self.encode_object(points)
+        else:
+            if object_tokens.ndim != 3 or object_tokens.shape[0] not in (1, coarse.shape[0]):
+                raise ValueError(f"object_tokens must be [B or 1, M, C] with B = {coarse.shape[0]}, "
+                                 f"got {tuple(object_tokens.shape)}")
+            obj = object_tokens.expand(coarse.shape[0], -1, -1)
         feats = hand_object_features(hand_pts, points) if self.cfg.hand_features == "object_offset" else None
         _, hnd = self.hand_encoder(hand_pts, feats)
         context = torch.cat([obj, self.hand_proj(hnd)], dim=1)
         return x + self.decoder(x, None, context)
 
-    def forward(self, coarse_dex_grasp: Tensor, points: Tensor, step: float = 1.0) -> Tensor:
+    def forward(self, coarse_dex_grasp: Tensor, points: Tensor, step: float = 1.0,
+                object_tokens: Tensor | None = None) -> Tensor:
         """Refined dex_grasp [B, 6+J] from coarse dex_grasp [B, 6+J] and object clouds [B, N, 3].
 
         `step` scales the residual in the normalised pose space: 1 is the trained QGC, 0 the coarse grasp;
         between them the grasp trades penetration for closeness to the coarse (intended) one.
+        `object_tokens` as in `refine`.
         """
-        x = self.refine(coarse_dex_grasp, points)
+        x = self.refine(coarse_dex_grasp, points, object_tokens)
         if step != 1.0:
             x0 = self.codec.encode(coarse_dex_grasp.detach())
             x = x0 + step * (x - x0)

@@ -48,8 +48,16 @@ def test_settling_removes_penetration_and_adds_contacts(generated):
     # The pose stays near the generated one: the palm moves millimetres to a few centimetres, not across.
     assert float((after[:, :3] - before[:, :3]).norm(dim=1).max()) < 0.05
     assert torch.equal(after, settler(before, obj, seed=0))          # deterministic
-    chunked = settler(before, obj, seed=0, batch_size=2)           # chunks settle independently
-    assert torch.allclose(chunked, after, atol=1e-5)
+    # Chunks settle independently. Checked on one thread: with two, BLAS splits its work by batch size, and a
+    # last-bit difference can flip a discrete choice (nearest samples, active planes) and move one grasp by
+    # millimetres (2.3 mm on an AVX2 EPYC).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        whole, chunked = settler(before, obj, seed=0), settler(before, obj, seed=0, batch_size=2)
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.allclose(chunked, whole, atol=1e-5)
 
 
 def test_settler_input_errors(generated):

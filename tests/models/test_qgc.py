@@ -94,6 +94,24 @@ def test_step_scales_the_residual_in_the_normalised_space(hand, cloud) -> None:
         assert torch.allclose(enc(half), 0.5 * (enc(coarse) + enc(full)), atol=1e-5)
 
 
+def test_object_tokens_encoded_once_give_the_same_refinement(hand, cloud) -> None:
+    """A generator encodes the object once for all its grasps: the same result as encoding it per grasp."""
+    model = _model(hand).eval()
+    with torch.no_grad():
+        model.decoder.out_layer.bias.normal_(0.0, 0.1, generator=torch.Generator().manual_seed(2))
+    batch = _batch(hand, cloud, 3)
+    coarse, pts = batch["coarse"], batch["points"]
+    with torch.no_grad():
+        once = model.encode_object(pts[:1])
+        assert once.shape == (1, model.object_encoder.num_tokens, model.object_encoder.out_channels)
+        assert torch.equal(model(coarse, pts, object_tokens=once), model(coarse, pts))
+        assert torch.equal(model(coarse, pts, 0.5, model.encode_object(pts)), model(coarse, pts, 0.5))
+        with pytest.raises(ValueError, match="object_tokens must be"):
+            model(coarse, pts, object_tokens=once.expand(2, -1, -1))
+        with pytest.raises(ValueError, match="object_tokens must be"):
+            model(coarse, pts, object_tokens=once[0])
+
+
 def test_hand_object_features_point_at_the_nearest_object_point() -> None:
     obj = torch.tensor([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.3, 0.0]]])
     hand = torch.tensor([[[0.09, 0.01, 0.0], [0.0, 0.0, -0.5]]])

@@ -133,6 +133,10 @@ class QGC(nn.Module):
 
         `object_tokens` [B or 1, M, C]: `encode_object(points)` when already computed (one copy broadcasts).
         """
+        return self._refine(coarse, points, object_tokens)[1]
+
+    def _refine(self, coarse: Tensor, points: Tensor, object_tokens: Tensor | None) -> tuple[Tensor, Tensor]:
+        """(normalised coarse pose, normalised refined pose), both [B, D]."""
         if points.ndim != 3 or points.shape[-1] != 3 or points.shape[0] != coarse.shape[0]:
             raise ValueError(f"points must be [B, N, 3] with B = {coarse.shape[0]}, got {tuple(points.shape)}")
         coarse = coarse.detach()  # the coarse grasp is an input, not something to train through
@@ -148,7 +152,7 @@ class QGC(nn.Module):
         feats = hand_object_features(hand_pts, points) if self.cfg.hand_features == "object_offset" else None
         _, hnd = self.hand_encoder(hand_pts, feats)
         context = torch.cat([obj, self.hand_proj(hnd)], dim=1)
-        return x + self.decoder(x, None, context)
+        return x, x + self.decoder(x, None, context)
 
     def forward(self, coarse_dex_grasp: Tensor, points: Tensor, step: float = 1.0,
                 object_tokens: Tensor | None = None) -> Tensor:
@@ -158,9 +162,8 @@ class QGC(nn.Module):
         between them the grasp trades penetration for closeness to the coarse (intended) one.
         `object_tokens` as in `refine`.
         """
-        x = self.refine(coarse_dex_grasp, points, object_tokens)
+        x0, x = self._refine(coarse_dex_grasp, points, object_tokens)
         if step != 1.0:
-            x0 = self.codec.encode(coarse_dex_grasp.detach())
             x = x0 + step * (x - x0)
         return self.codec.decode(x)
 

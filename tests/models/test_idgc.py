@@ -107,6 +107,11 @@ def test_sampling_shapes_seeds_and_mode(hand, clouds) -> None:
     assert not torch.equal(ddpm[0, 0], ddpm[0, 1])  # each of the n samples has its own noise
     with pytest.raises(ValueError):
         model.sample(b["points"], b["guidance"], sampler="euler")
+    # Samples are ordinary tensors (the loop runs in inference mode), and training goes on after sampling
+    # (the sentences' cached text features were made outside it).
+    assert not ddim.is_inference()
+    ddim[:, :, 0] += 1.0
+    model.loss(b)["loss"].backward()
 
 
 def test_cached_context_keys_match_per_step_projection(hand, clouds) -> None:

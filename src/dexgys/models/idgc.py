@@ -201,10 +201,14 @@ class IDGC(nn.Module):
                 return self.decoder(x_t, t, tokens, pad, kv=kv, terms=[term[t] for term in table])
 
             x_T = randn(shape, generator, ref)
-            if sampler == "ddpm":
-                x = self.diffusion.ddpm_sample(fn, shape, generator, clip_x0=clip, x_T=x_T)
-            else:
-                x = self.diffusion.ddim_sample(fn, shape, steps or 10, eta, generator, clip_x0=clip, x_T=x_T)
+            # The loop's tensors never leave it (x is copied out), so it can skip autograd's bookkeeping; the
+            # condition is encoded outside it, since the text encoder caches features that training reuses.
+            with torch.inference_mode():
+                if sampler == "ddpm":
+                    x = self.diffusion.ddpm_sample(fn, shape, generator, clip_x0=clip, x_T=x_T)
+                else:
+                    x = self.diffusion.ddim_sample(fn, shape, steps or 10, eta, generator, clip_x0=clip, x_T=x_T)
+            x = x.clone()
         finally:
             self.train(was_training)
         return self.codec.decode(x).reshape(points.shape[0], n, -1)

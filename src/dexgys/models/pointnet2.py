@@ -22,6 +22,8 @@ NORMS = ("group", "batch")
 # wants fewer, larger launches (2**24 pairs: 64 MiB). Either bounds memory whatever B * M * N is.
 _BALL_CHUNK = 1 << 20
 _BALL_CHUNK_GPU = 1 << 24
+# CPU tensors of these dtypes run the FPS loop in numpy (`_fps_numpy`), the rest in torch.
+_NUMPY_DTYPES = (torch.float32, torch.float64)
 
 
 @dataclass(frozen=True)
@@ -130,9 +132,6 @@ def farthest_point_sample(xyz: Tensor, m: int, start: Tensor | None = None) -> T
     if m > n:
         out = out.repeat(1, -(-m // n))[:, :m]
     return out
-
-
-_NUMPY_DTYPES = (torch.float32, torch.float64)
 
 
 def _fps_torch(xyz: Tensor, far: Tensor, k: int) -> Tensor:

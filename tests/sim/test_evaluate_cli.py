@@ -47,6 +47,17 @@ def test_evaluate_grasps_end_to_end(tmp_path: Path, objects_dir: Path, capsys) -
     assert "success rate" in text and "20.00 %" in text and "mean max penetration" in text and " cm" in text
 
 
+def test_no_metrics_says_not_computed(tmp_path: Path, objects_dir: Path, capsys) -> None:
+    grasps = tmp_path / "g.json"
+    grasps.write_text(json.dumps(_records(["wrap"])))
+    assert main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir), "--workers", "1",
+                 "--no-metrics"]) == 0
+    text = capsys.readouterr().out
+    # Q1 and penetration were skipped: no made-up 0 or nan in their place.
+    assert "100.00 %" in text and "nan" not in text
+    assert [line.split()[-2:] for line in text.splitlines() if line.startswith("mean")] == [["not", "computed"]] * 2
+
+
 def test_unreadable_file_is_one_clear_error(tmp_path: Path, objects_dir: Path, capsys) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")

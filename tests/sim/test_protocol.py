@@ -20,18 +20,28 @@ def _ref(hand: str, obj_id: str, kind: str) -> np.ndarray:
     return np.array(r[0]["dex_grasp"])
 
 
-def test_config_errors(tmp_path: Path) -> None:
+# (text replaced in the default config, by what, the error it must raise)
+_BAD_CONFIGS = [
+    ("timestep = 0.004", "timestep = 0.004\nbogus = 1", r"unknown keys \['bogus'\] in \[physics\]"),
+    ('cone = "elliptic"', 'cone = "round"', "cone 'round'"),
+    ("[fc]", "[fcx]", "unknown sections"),
+    # The old key meant a multiple of the weight; reading it as an acceleration would silently change the test.
+    ("push_acceleration = 10.0", "force_factor = 10.0", r"force_factor .* replaced by push_acceleration"),
+    ("push_acceleration = 10.0", "push_acceleration = -1.0", "fc.push_acceleration must be >= 0"),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "match"), _BAD_CONFIGS)
+def test_config_errors(tmp_path: Path, old: str, new: str, match: str) -> None:
     text = default_config_path().read_text()
+    assert old in text
     bad = tmp_path / "a.toml"
-    bad.write_text(text.replace("timestep = 0.004", "timestep = 0.004\nbogus = 1"))
-    with pytest.raises(SimConfigError, match=r"unknown keys \['bogus'\] in \[physics\]"):
+    bad.write_text(text.replace(old, new))
+    with pytest.raises(SimConfigError, match=match):
         load_sim_config(bad)
-    bad.write_text(text.replace('cone = "elliptic"', 'cone = "round"'))
-    with pytest.raises(SimConfigError, match="cone 'round'"):
-        load_sim_config(bad)
-    bad.write_text(text.replace("[fc]", "[fcx]"))
-    with pytest.raises(SimConfigError, match="unknown sections"):
-        load_sim_config(bad)
+
+
+def test_missing_config_file(tmp_path: Path) -> None:
     with pytest.raises(SimConfigError, match="does not exist"):
         load_sim_config(tmp_path / "none.toml")
 
@@ -54,6 +64,32 @@ def test_same_input_same_result(simulators) -> None:
     pose = _ref("shadow", "R_cylinder", "wrap")
     a, b = sim.run(pose).to_dict(), sim.run(pose).to_dict()
     assert a == b and a["success"]
+
+
+def test_fc_push_is_dexgraspbench_s(simulators, sim_config, ref_objects, monkeypatch) -> None:
+    from dexgys.hands import load_hand
+    from dexgys.sim.protocol import GraspSimulator
+    # DexGraspBench (fc_mocap.py): xfrc_applied = 10 * direction * obj_mass, i.e. 1 N on its 0.1 kg object.
+    assert sim_config.fc.push_acceleration == 10.0 and sim_config.object.mass == pytest.approx(0.1)
+    sim = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], sim_config)
+    pushes = []
+    hold = sim._hold
+
+    def spy(*args, **kwargs):  # type: ignore[no-untyped-def]
+        pushes.append(sim.data.xfrc_applied[sim.scene.obj_body].copy())
+        return hold(*args, **kwargs)
+
+    monkeypatch.setattr(sim, "_hold", spy)
+    pose = _ref("shadow", "R_cylinder", "wrap")
+    assert sim.run(pose, "fc").success
+    assert len(pushes) == 6
+    forces = np.array(pushes)
+    assert np.allclose(forces[:, 3:], 0.0)
+    assert np.allclose(np.abs(forces[:, :3]).sum(1), 1.0) and np.allclose(np.abs(forces[:, :3]).max(1), 1.0)
+    # The magnitude reaches the physics: fifty times the push tears the same wrap loose.
+    strong = dataclasses.replace(sim_config, fc=dataclasses.replace(sim_config.fc, push_acceleration=500.0))
+    res = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], strong).run(pose, "fc")
+    assert not res.success and res.failure_reason == "slip"
 
 
 @pytest.mark.parametrize("kind", ["wrap", "fingertip"])

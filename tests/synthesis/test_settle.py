@@ -152,3 +152,34 @@ def test_soft_normals_follow_the_surface_and_carry_a_gradient():
     assert torch.allclose(n[0, 0], torch.tensor([1.0, 0.0, 0.0]), atol=1e-4)
     n[0, 0, 1].backward()
     assert float(p.grad[0, 0, 1]) > 1.0   # d n_y / d y ~ 1 / radius = 20 per metre
+
+
+def test_squeeze_weights_follow_the_contact_jacobian():
+    hand = load_hand("shadow")
+    settler = ContactSettler(hand, SettleConfig(fc_weights="squeeze"))
+    torch.manual_seed(0)
+    lo, hi = hand.joint_limits
+    pose = torch.cat([torch.zeros(2, 6), lo + (hi - lo) * torch.rand(2, hand.dof)], 1)
+    labels = np.asarray(hand.anchor_fingers)
+    # Per finger its last anchor (a fingertip pad) in grasp 0, its first in grasp 1.
+    anchor = torch.as_tensor([[int(np.flatnonzero(labels == f)[k]) for f in settler.fingers]
+                              for k in (-1, 0)])
+    normals = torch.nn.functional.normalize(torch.randn(2, len(settler.fingers), 3), dim=-1)
+    active = torch.ones(2, len(settler.fingers))
+    active[1, 0] = 0.0
+    c = settler.squeeze_weights(pose, anchor, normals, active)
+    # Against the Jacobian of each contact's normal coordinate, taken one grasp and finger at a time.
+    for b in range(2):
+        raw = []
+        for f in range(len(settler.fingers)):
+            def s(q, b=b, f=f):  # type: ignore[no-untyped-def]
+                x = torch.cat([pose[b, :6], q])[None]
+                return (hand.contact_anchors(x)[0, anchor[b, f]] * normals[b, f]).sum()
+            jn = torch.autograd.functional.jacobian(s, pose[b, 6:])
+            raw.append(float(active[b, f]) / (float(jn.pow(2).sum()) + 0.01 ** 2))
+        raw_t = torch.tensor(raw)
+        expect = raw_t / (raw_t.sum() / active[b].sum())
+        assert torch.allclose(c[b], expect, rtol=1e-4, atol=1e-6)
+    assert float(c[1, 0]) == 0.0 and torch.allclose(c.sum(1), active.sum(1))
+    with pytest.raises(ValueError, match="fc_weights"):
+        ContactSettler(hand, SettleConfig(fc_weights="equal"))

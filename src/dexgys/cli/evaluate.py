@@ -11,15 +11,19 @@ import click
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Success rate, mean Q1, mean max penetration (cm) and failure counts of result rows."""
+    """Success rate, mean Q1, mean max penetration (cm) and failure counts of result rows.
+
+    The two metrics are None when they were not computed (`--no-metrics`: no row has a penetration); among
+    computed rows, one that could not be simulated (a bad record) counts as Q1 0.
+    """
     n = len(rows)
     pens = [r["max_penetration"] for r in rows if r.get("max_penetration") is not None]
     reasons = Counter(r["failure_reason"] for r in rows if not r["success"])
     return {
         "grasps": n,
         "success_rate": sum(bool(r["success"]) for r in rows) / n if n else 0.0,
-        "mean_q1": sum(float(r["q1"] or 0.0) for r in rows) / n if n else 0.0,
-        "mean_max_penetration_cm": 100.0 * sum(pens) / len(pens) if pens else float("nan"),
+        "mean_q1": sum(float(r.get("q1") or 0.0) for r in rows) / n if pens else None,
+        "mean_max_penetration_cm": 100.0 * sum(pens) / len(pens) if pens else None,
         "failures": dict(sorted(reasons.items(), key=lambda kv: (-kv[1], str(kv[0])))),
     }
 
@@ -31,9 +35,10 @@ def format_table(summary: dict[str, Any], hand: str, protocol: str) -> str:
         f"{'protocol':<28}{protocol}",
         f"{'grasps':<28}{summary['grasps']}",
         f"{'success rate':<28}{100 * summary['success_rate']:.2f} %",
-        f"{'mean Q1':<28}{summary['mean_q1']:.4f}",
-        f"{'mean max penetration':<28}{summary['mean_max_penetration_cm']:.3f} cm",
     ]
+    q1, pen = summary["mean_q1"], summary["mean_max_penetration_cm"]
+    lines.append(f"{'mean Q1':<28}" + (f"{q1:.4f}" if q1 is not None else "not computed"))
+    lines.append(f"{'mean max penetration':<28}" + (f"{pen:.3f} cm" if pen is not None else "not computed"))
     for reason, count in summary["failures"].items():
         lines.append(f"{'  failed: ' + str(reason):<28}{count}")
     width = max(len(s) for s in lines)

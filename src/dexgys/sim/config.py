@@ -62,9 +62,9 @@ class GraspPhases:
 
 @dataclass(frozen=True)
 class FcTest:
-    """DexGraspBench's force-closure test: six pushes of force_factor x weight."""
+    """DexGraspBench's force-closure test: six pushes of push_acceleration x mass (N), one at a time."""
 
-    force_factor: float
+    push_acceleration: float
     push_time: float
     max_translation: float
     max_rotation: float
@@ -133,6 +133,11 @@ class SimConfig:
 def _section(cls: type, raw: dict[str, Any], name: str, source: str) -> Any:
     if not isinstance(raw, dict):
         raise SimConfigError(f"{source}: [{name}] must be a table")
+    if name == "fc" and "force_factor" in raw:
+        # Before 2026-12-19 the push was force_factor x the weight, 10 x 9.81 x mass: ten times DexGraspBench's.
+        raise SimConfigError(f"{source}: [fc] force_factor (a multiple of the weight) was replaced by "
+                             f"push_acceleration (m/s^2; force = push_acceleration x mass): "
+                             f"DexGraspBench's push is push_acceleration = 10.0, i.e. 10 x mass newtons")
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(raw) - names)
     if unknown:
@@ -166,6 +171,8 @@ def _check(cfg: SimConfig) -> None:
         raise SimConfigError(f"{src}: object.decomposition {cfg.object.decomposition!r} is not coacd/hull")
     if cfg.object.mass <= 0:
         raise SimConfigError(f"{src}: object.mass must be > 0, got {cfg.object.mass}")
+    if cfg.fc.push_acceleration < 0:
+        raise SimConfigError(f"{src}: fc.push_acceleration must be >= 0, got {cfg.fc.push_acceleration}")
     if cfg.gravity6.aggregate not in ("any", "all"):
         raise SimConfigError(f"{src}: gravity6.aggregate {cfg.gravity6.aggregate!r} is not any/all")
     for name, g in cfg.hands.items():

@@ -19,7 +19,6 @@ DIRECTIONS: dict[str, tuple[float, float, float]] = {
     "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
     "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
 }
-G = 9.81
 
 # Failure reasons (the record's `failure_reason`; None on success).
 PENETRATION = "penetration"       # grasp or pregrasp deeper than grasp.max_penetration in the simulated object
@@ -302,7 +301,7 @@ class GraspSimulator:
         cfg, m, d = self.cfg, self.model, self.data
         fc = cfg.fc
         mujoco.mj_copyData(self._saved, m, d)
-        force = fc.force_factor * cfg.object.mass * G
+        force = fc.push_acceleration * cfg.object.mass
         steps = cfg.steps(fc.push_time)
         ob = self.scene.obj_body
         for name, direction in DIRECTIONS.items():

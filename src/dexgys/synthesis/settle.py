@@ -51,6 +51,12 @@ class SettleConfig:
     lambda_spen: float = 10.0
     lambda_fc: float = 10.0         # 0.3 -> 10 with soft normals: gravity6 yield 39 -> 50 % (docs/synthesis.md)
     fc_tau: float = 0.004           # m: > 0 takes contact normals as a softmax over part samples (with a gradient)
+    # How the balance term weighs each finger's normal: "unit" (every contact pushes alike) or "squeeze" (as
+    # the simulator's squeeze will: a joint-servoed contact pressed a fixed depth pushes with kp x depth /
+    # (|J_n|^2 + fc_damping^2), J_n the contact normal's row of the finger Jacobian; fingertips push softer
+    # than proximal phalanges).
+    fc_weights: str = "unit"
+    fc_damping: float = 0.01        # m: the simulator's pregrasp damping (grasp.damping), bounds the weights
     lambda_joint: float = 10.0
     lambda_reg_t: float = 1.0       # per cm^2 of root displacement
     lambda_reg_r: float = 1.0       # per rad^2 of axis-angle change
@@ -225,6 +231,8 @@ class ContactSettler:
         self.cfg = config or SettleConfig()
         if self.cfg.contact not in ("core", "anchor"):
             raise ValueError(f"SettleConfig.contact must be 'core' or 'anchor', got {self.cfg.contact!r}")
+        if self.cfg.fc_weights not in ("unit", "squeeze"):
+            raise ValueError(f"SettleConfig.fc_weights must be 'unit' or 'squeeze', got {self.cfg.fc_weights!r}")
         fingers = [f for f in dict.fromkeys(hand.anchor_fingers) if f != "palm"]
         self.fingers = fingers
         self._collision = (collision_surface_points(hand, self.cfg.collision_points)
@@ -283,6 +291,19 @@ class ContactSettler:
                 ti = self.fingers.index("thumb")
                 active[:, ti] |= best[:, ti] <= self.cfg.thumb_threshold
         return anchor, fpart, active
+
+    def squeeze_weights(self, pose: Tensor, anchor: Tensor, normals: Tensor, active: Tensor) -> Tensor:
+        """Relative normal force of each settled finger under a fixed-depth squeeze [B, F] (mean 1 over active)."""
+        with torch.enable_grad():
+            x = pose.detach().clone().requires_grad_()
+            a = torch.gather(self.hand.contact_anchors(x), 1, anchor[..., None].expand(-1, -1, 3))
+            s = (a * normals.detach()).sum(-1)                                           # [B, F]
+            # Each row of the batch depends on its own pose only: one backward per finger gives every J_n.
+            rows = [torch.autograd.grad(s[:, f].sum(), x, retain_graph=f + 1 < s.shape[1])[0][:, 6:]
+                    for f in range(s.shape[1])]
+        jn2 = torch.stack(rows, 1).pow(2).sum(-1)                                        # [B, F]
+        c = 1.0 / (jn2 + self.cfg.fc_damping ** 2) * active
+        return c / (c.sum(1, keepdim=True) / active.sum(1, keepdim=True).clamp(min=1)).clamp(min=1e-12)
 
     def settle(self, pose: Tensor, obj, seed: int = 0) -> Tensor:  # type: ignore[no-untyped-def]
         """Settled poses [B, 6 + J] for grasps `pose` [B, 6 + J] of `obj` (an ObjectAsset)."""
@@ -364,8 +385,13 @@ class ContactSettler:
             # Distance to the nearest sample of the part, with a graph only through that sample.
             dpart = (a - part_pts[nearest]).norm(dim=-1)
             l_part = (w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
-            f = (n_a * w[..., None]).sum(1)
-            tau = (torch.cross(a - a.mean(1, keepdim=True), n_a, dim=-1) * w[..., None]).sum(1) / 0.05
+            if cfg.fc_weights == "squeeze":
+                if it % cfg.refresh_every == 0:
+                    wf = self.squeeze_weights(x, anchor, n_a, w)
+            else:
+                wf = w
+            f = (n_a * wf[..., None]).sum(1)
+            tau = (torch.cross(a - a.mean(1, keepdim=True), n_a, dim=-1) * wf[..., None]).sum(1) / 0.05
             l_fc = (f ** 2).sum(-1) + (tau ** 2).sum(-1)
             l_joint = joint_limit_energy(x[:, 6:], lo, hi)
             l_spen = hand.self_penetration(x)

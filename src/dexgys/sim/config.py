@@ -130,14 +130,21 @@ class SimConfig:
         return max(1, int(round(seconds / self.physics.timestep)))
 
 
+# Keys of earlier configs whose meaning changed: reading them under a new name would silently change the test.
+_REPLACED_KEYS: dict[tuple[str, str], str] = {
+    # Before 2026-12-19 the push was force_factor x the weight, 10 x 9.81 x mass: ten times DexGraspBench's.
+    ("fc", "force_factor"): "force_factor (a multiple of the weight) was replaced by push_acceleration (m/s^2; "
+                            "force = push_acceleration x mass): DexGraspBench's push is push_acceleration = "
+                            "10.0, i.e. 10 x mass newtons",
+}
+
+
 def _section(cls: type, raw: dict[str, Any], name: str, source: str) -> Any:
     if not isinstance(raw, dict):
         raise SimConfigError(f"{source}: [{name}] must be a table")
-    if name == "fc" and "force_factor" in raw:
-        # Before 2026-12-19 the push was force_factor x the weight, 10 x 9.81 x mass: ten times DexGraspBench's.
-        raise SimConfigError(f"{source}: [fc] force_factor (a multiple of the weight) was replaced by "
-                             f"push_acceleration (m/s^2; force = push_acceleration x mass): "
-                             f"DexGraspBench's push is push_acceleration = 10.0, i.e. 10 x mass newtons")
+    for key in raw:
+        if (name, key) in _REPLACED_KEYS:
+            raise SimConfigError(f"{source}: [{name}] {_REPLACED_KEYS[name, key]}")
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(raw) - names)
     if unknown:

@@ -10,6 +10,7 @@ import pytest
 
 from dexgys.cli.main import main
 from dexgys.data.records import read_records
+from dexgys.training.trainer import latest_checkpoint, load_checkpoint
 
 TEXT = "To use the mug, pinch its handle with the thumb and index finger."
 
@@ -60,6 +61,13 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     assert (run / "qgc_pairs.pt").is_file() and (run / "summary.json").is_file()
     assert main(["export", str(run), "--out", str(model)]) == 0
     assert "IDGC + QGC, float32" in capsys.readouterr().out
+    tuned = tmp_path / "tuned"  # fine-tuning from the exported folder: both stages start from its weights
+    assert main(["train", "all", "--data", str(toy_data), "--config", "toy", "--out", str(tuned), "--no-progress",
+                 "--max-steps", "1", "--init", str(model)]) == 0
+    for stage in ("idgc", "qgc"):
+        meta = load_checkpoint(latest_checkpoint(tuned / stage))["meta"]
+        assert meta["init"]["from"] == f"{model.resolve()} ({stage}, float32)"
+    capsys.readouterr()
     scores = tmp_path / "scores.json"
     assert main(["evaluate-model", "--data", str(toy_data), "--model", str(model), "-n", "2", "--max-queries", "1",
                  "--protocol", "fc", "--protocol", "gravity6", "--out", str(scores), "--no-progress"]) == 0

@@ -131,3 +131,31 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
     click.echo(f"objects {c['objects']} -> human grasps {c['human']} -> robot grasps {c['robot']} -> "
                f"passed quality {c['passed_quality']} -> with guidance {c['described']}")
     click.echo(f"wrote {out / 'train.json'} ({summary['train']}) and {out / 'test.json'} ({summary['test']})")
+
+
+@data.command("filter")
+@click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--scores", "scores", multiple=True, required=True, metavar="SPLIT=FILE",
+              help="evaluate-grasps results of a split (e.g. train=train.eval.json); repeatable")
+@click.option("--hand", type=click.Choice(["shadow", "allegro", "leap"]), default="shadow", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+def filter_cmd(root: Path, scores: tuple[str, ...], hand: str, out: Path) -> None:
+    """Keep only the records that passed a simulated test; other splits are copied, objects linked."""
+    from dexgys.data.filter import filter_dataset
+    from dexgys.data.records import RecordError
+    from dexgys.hands import load_hand
+
+    table: dict[str, str] = {}
+    for item in scores:
+        split, sep, file = item.partition("=")
+        if not sep or split not in ("train", "test", "val") or not file:
+            raise click.BadParameter(f"expected SPLIT=FILE with SPLIT train, test or val, got {item!r}",
+                                     param_hint="--scores")
+        table[split] = file
+    try:
+        res = filter_dataset(root, out, table, dof=load_hand(hand).dof)
+    except RecordError as e:
+        raise click.UsageError(str(e)) from None
+    for split, (k, n) in res.kept.items():
+        click.echo(f"{split}: kept {k} of {n} records ({k / max(n, 1):.1%})")
+    click.echo(f"wrote {out}")

@@ -17,7 +17,7 @@ def _is_main() -> bool:
 
 
 def _config(config: str | None, out: Path, resume: bool, data: Path | None, objects: Path | None,
-            device: str | None, max_steps: int | None, num_workers: int | None):
+            device: str | None, max_steps: int | None, num_workers: int | None, init: str | None = None):
     """The config to train with: --config, else (on --resume) the run's saved one, else cpu_small."""
     from dexgys.training.config import from_dict, load_train_config
     from dexgys.training.run import CONFIG_FILE
@@ -30,13 +30,27 @@ def _config(config: str | None, out: Path, resume: bool, data: Path | None, obje
     # Absolute paths: a resumed run may start from another working folder.
     cfg = cfg.with_overrides(root=data.resolve() if data else None, objects=objects.resolve() if objects else None,
                              device=device, max_steps=max_steps,
-                             num_workers=num_workers)
+                             num_workers=num_workers, init=_init_path(init))
     if _is_main():
         click.echo(f"config {cfg.source}", err=True)
     return cfg
 
 
+def _init_path(init: str | None) -> str | None:
+    """--init as an absolute path; `pretrained` names the shipped model folder."""
+    if init is None:
+        return None
+    if init == "pretrained":
+        from dexgys.inference.generator import PRETRAINED_DIR
+
+        return str(PRETRAINED_DIR)
+    return str(Path(init).resolve())
+
+
 def _common(f):
+    f = click.option("--init", default=None, metavar="PATH",
+                     help="Fine-tune: start from these weights (a model folder, `pretrained` for the shipped one, "
+                          "a run or trainer folder, or a checkpoint) [default: the config's stage init].")(f)
     f = click.option("--no-progress", is_flag=True, help="No progress bar.")(f)
     f = click.option("--num-workers", type=click.IntRange(min=0), default=None,
                      help="DataLoader workers [default: the config's].")(f)
@@ -74,11 +88,11 @@ def train() -> None:
 
 @train.command("idgc")
 @_common
-def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress) -> None:
+def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init) -> None:
     """Train IDGC into OUT."""
     from dexgys.training.run import train_idgc
 
-    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers)
+    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     _report("idgc", train_idgc(cfg, out, resume=resume, progress=not no_progress))
 
 
@@ -86,21 +100,22 @@ def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_wo
 @_common
 @click.option("--idgc", "idgc", type=click.Path(exists=True, path_type=Path), required=True,
               help="Trained IDGC: a checkpoint file or its run folder (best.pt is used when present).")
-def train_qgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, idgc) -> None:
+def train_qgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init,
+                  idgc) -> None:
     """Make QGC's training pairs with a trained IDGC, then train QGC into OUT."""
     from dexgys.training.run import train_qgc
 
-    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers)
+    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     _report("qgc", train_qgc(cfg, out, idgc, resume=resume, progress=not no_progress))
 
 
 @train.command("all")
 @_common
-def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress) -> None:
+def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init) -> None:
     """IDGC, QGC pairs, QGC: into OUT/idgc, OUT/qgc_pairs.pt, OUT/qgc."""
     from dexgys.training.run import train_all
 
-    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers)
+    cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     s = train_all(cfg, out, resume=resume, progress=not no_progress)
     _report("idgc", s["idgc"])
     if s["qgc"] is not None:

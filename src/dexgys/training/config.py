@@ -5,6 +5,7 @@ Layout::
     [data]          root, objects, hand, n_points, val_fraction, num_workers
     [run]           seed, device, checkpoint_every, log_every, val_every, val_batches, keep_checkpoints, tensorboard
     [idgc.model]    passed through to dexgys.models.IDGCConfig (keys checked against it)
+    [idgc]          init: weights to start from ("" = a fresh, seeded initialisation)
     [idgc.optim]    lr, lr_min, weight_decay, batch_size, epochs, max_steps, grad_clip, warmup_steps
     [qgc.model]     passed through to dexgys.models.QGCConfig
     [qgc.optim]     as [idgc.optim]
@@ -145,6 +146,7 @@ class StageConfig:
 
     model: dict[str, Any] = field(default_factory=dict)
     optim: OptimConfig = field(default_factory=OptimConfig)
+    init: str = ""              # start from these weights: a model folder, run folder, trainer folder or checkpoint
 
     def model_dict(self) -> dict[str, Any]:
         """A deep copy of the model table (the config itself stays unchanged)."""
@@ -175,13 +177,13 @@ class TrainConfig:
             out[name] = dataclasses.asdict(getattr(self, name))
         for name in STAGES:
             st = getattr(self, name)
-            out[name] = {"model": copy.deepcopy(st.model), "optim": dataclasses.asdict(st.optim)}
+            out[name] = {"model": copy.deepcopy(st.model), "optim": dataclasses.asdict(st.optim), "init": st.init}
         return out
 
     def with_overrides(self, root: str | Path | None = None, objects: str | Path | None = None,
                        device: str | None = None, max_steps: int | None = None,
-                       num_workers: int | None = None) -> TrainConfig:
-        """A copy with command-line overrides applied (max_steps to both stages), values checked."""
+                       num_workers: int | None = None, init: str | Path | None = None) -> TrainConfig:
+        """A copy with command-line overrides applied (max_steps and init to both stages), values checked."""
         d = self.to_dict()
         if root is not None:
             d["data"]["root"] = str(root)
@@ -194,6 +196,9 @@ class TrainConfig:
         if max_steps is not None:
             for st in STAGES:
                 d[st]["optim"]["max_steps"] = max_steps
+        if init is not None:
+            for st in STAGES:
+                d[st]["init"] = str(init)
         return from_dict(d, source=self.source or "<overrides>")
 
     def differences(self, other: TrainConfig, ignore: tuple[str, ...] = ()) -> list[str]:
@@ -303,8 +308,9 @@ def _stage(raw: Any, name: str, source: str) -> StageConfig:
         raise TrainConfigError(f"{source}: key `{name}` = {raw!r}: expected a table with [{name}.model], "
                                f"[{name}.optim]")
     for k, v in raw.items():
-        if k not in ("model", "optim"):
-            raise TrainConfigError(f"{source}: unknown key `{name}.{k}` = {v!r}; [{name}] knows: model, optim")
+        if k not in ("model", "optim", "init"):
+            raise TrainConfigError(f"{source}: unknown key `{name}.{k}` = {v!r}; [{name}] knows: model, optim, init")
+    init = _typed(raw.get("init", ""), str, f"{name}.init", source)
     model = raw.get("model", {})
     if not isinstance(model, dict):
         raise TrainConfigError(f"{source}: key `{name}.model` = {model!r}: expected a table [{name}.model]")
@@ -315,7 +321,7 @@ def _stage(raw: Any, name: str, source: str) -> StageConfig:
     if optim.epochs == 0 and optim.max_steps == 0:
         raise TrainConfigError(f"{source}: key `{name}.optim.epochs` = 0: set epochs >= 1 or max_steps >= 1")
     check_model_table(name, model, source)
-    return StageConfig(model=copy.deepcopy(model), optim=optim)
+    return StageConfig(model=copy.deepcopy(model), optim=optim, init=init)
 
 
 def from_dict(raw: dict[str, Any], source: str = "<dict>") -> TrainConfig:

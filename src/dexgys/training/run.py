@@ -130,12 +130,17 @@ def _meta(cfg: TrainConfig, stage: str, model: nn.Module, split: ObjectSplit, **
             "train_config": cfg.to_dict(), "split": split.summary(), **extra}
 
 
-def _build(cfg: TrainConfig, stage: str, device: torch.device) -> nn.Module:
+def _build(cfg: TrainConfig, stage: str, device: torch.device) -> tuple[nn.Module, dict[str, Any]]:
+    """The stage's network with its initial weights, and the metadata that says where they came from."""
     from dexgys.hands import load_hand
+    from dexgys.training.warmstart import load_initial_weights
 
     # Seeded construction: the same config gives the same initial weights on every process and rerun.
     torch.manual_seed(mix_seed(cfg.run.seed, _STAGE_TAG[stage]))
-    return build_model(stage, model_table(cfg, stage), load_hand(cfg.data.hand, device=device))
+    model = build_model(stage, model_table(cfg, stage), load_hand(cfg.data.hand, device=device))
+    init = cfg.stage(stage).init
+    # A resumed run's checkpoint replaces these weights later; loading them anyway keeps the check of the source.
+    return model, ({"init": load_initial_weights(model, init, stage)} if init else {})
 
 
 # ----- stages --------------------------------------------------------------------------------------------------
@@ -146,11 +151,11 @@ def train_idgc(cfg: TrainConfig, out: str | Path, resume: bool = False, progress
     _prepare_dir(out, cfg, resume)
     device = resolve_device(cfg.run.device, dist_info().local_rank)
     train, val, split = _datasets(cfg)
-    model = _build(cfg, "idgc", device)
+    model, init = _build(cfg, "idgc", device)
     trainer = Trainer(model, IndexSubset(train, split.train), out, cfg.idgc.optim, cfg.run,
                       IndexSubset(val, split.val), name="idgc", num_workers=cfg.data.num_workers, resume=True,
                       device=device, stop_after=stop_after, progress=progress,
-                      meta=_meta(cfg, "idgc", model, split))
+                      meta=_meta(cfg, "idgc", model, split, **init))
     return trainer.fit()
 
 
@@ -188,12 +193,12 @@ def train_qgc(cfg: TrainConfig, out: str | Path, idgc_checkpoint: str | Path, pa
         _wait_for_pairs(pairs_path, pairs_identity(identity, cfg.pairs, len(train)))
     del idgc
     doc = load_pairs(pairs_path)
-    model = _build(cfg, "qgc", device)
+    model, init = _build(cfg, "qgc", device)
     trainer = Trainer(model, QGCPairDataset(train, doc, split.train), out, cfg.qgc.optim, cfg.run,
                       QGCPairDataset(val, doc, split.val), name="qgc", num_workers=cfg.data.num_workers,
                       resume=True, device=device, stop_after=stop_after, progress=progress,
                       meta=_meta(cfg, "qgc", model, split, idgc_checkpoint=str(idgc_file),
-                                 idgc_digest=identity["idgc"], pairs=str(pairs_path)))
+                                 idgc_digest=identity["idgc"], pairs=str(pairs_path), **init))
     return trainer.fit()
 
 

@@ -50,9 +50,12 @@ def test_evaluate_grasps_end_to_end(tmp_path: Path, objects_dir: Path, capsys) -
 def test_no_metrics_says_not_computed(tmp_path: Path, objects_dir: Path, capsys) -> None:
     grasps = tmp_path / "g.json"
     grasps.write_text(json.dumps(_records(["wrap"])))
+    out = tmp_path / "res.json"
     assert main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir), "--workers", "1",
-                 "--no-metrics"]) == 0
+                 "--no-metrics", "--out", str(out)]) == 0
     text = capsys.readouterr().out
+    row = json.loads(out.read_text())[0]
+    assert row["success"] and row["q1"] is None and row["max_penetration"] is None
     # Q1 and penetration were skipped: no made-up 0 or nan in their place.
     assert "100.00 %" in text and "nan" not in text
     assert [line.split()[-2:] for line in text.splitlines() if line.startswith("mean")] == [["not", "computed"]] * 2

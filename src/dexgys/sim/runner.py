@@ -98,7 +98,8 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
     for t in tasks:
         try:
             res = sim.run(np.asarray(t.pose, dtype=float), protocol, stop_early).to_dict()
-            row = {"index": t.index, "obj_id": obj_id, **res, "q1": 0.0, "max_penetration": None}
+            # None until computed: a skipped metric (--no-metrics, invalid pose) must not read as Q1 = 0.
+            row = {"index": t.index, "obj_id": obj_id, **res, "q1": None, "max_penetration": None}
         except Exception as exc:  # one bad grasp must never stop the batch
             row = failed_record(t.index, obj_id, ERROR, f"{type(exc).__name__}: {exc}", protocol)
             row["traceback"] = traceback.format_exc(limit=3)

@@ -107,3 +107,57 @@ def test_self_penetration():
     for name in ("allegro", "leap", "human"):
         h = load_hand(name, dtype=torch.float64)
         assert float(h.self_penetration(h.open_pose())[0]) == 0.0, name
+
+
+@pytest.mark.parametrize("name", ["shadow", "allegro"])
+def test_self_collision_pairs_are_those_mujoco_collides(name):
+    """Every overlap our cores see on an allowed pair MuJoCo reports too, and MuJoCo's deep ones are allowed."""
+    import mujoco
+
+    from dexgys.hands.collision import self_collision_pairs
+    from dexgys.objects import make_object
+    from dexgys.sim.config import load_sim_config
+    from dexgys.sim.protocol import GraspSimulator
+    from dexgys.synthesis.settle import collision_skeleton
+
+    hand = load_hand(name)
+    allowed = self_collision_pairs(hand.mj_model)
+    assert (allowed == allowed.T).all() and not allowed.diagonal().any()
+    core, radius, geom = collision_skeleton(hand)
+    i, j = torch.triu_indices(len(geom), len(geom), 1)
+    keep = torch.as_tensor(allowed)[geom[i], geom[j]]
+    i, j = i[keep], j[keep]
+    sim = GraspSimulator(hand, make_object("mug", 0), load_sim_config(None), "hull")
+    m, d = sim.model, sim.data
+    pose = hand.random_pose(40, generator=torch.Generator().manual_seed(0))
+    pose[:, :3] += 1.0  # a metre from the object: only the hand touches itself
+    world = core.transform(*hand.forward_kinematics(pose))
+    gap = (world[:, i] - world[:, j]).norm(dim=-1) - radius[i] - radius[j]
+    links = hand.link_names
+    ours_n = mujoco_n = 0
+    for b in range(len(pose)):
+        ph = sim.phases(pose[b].double().numpy())
+        sim._set(ph["t"], ph["quat"], ph["q"])
+        theirs: dict[frozenset, float] = {}
+        for c in d.contact[:d.ncon]:
+            b1, b2 = sim._geom_body[c.geom[0]], sim._geom_body[c.geom[1]]
+            if sim._hand_body[b1] and sim._hand_body[b2]:
+                key = frozenset(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, x) for x in (b1, b2))
+                theirs[key] = min(theirs.get(key, 0.0), float(c.dist))
+        ours = {frozenset((links[int(core.link[i[k]])], links[int(core.link[j[k]])])): float(gap[b, k])
+                for k in torch.nonzero(gap[b] < -0.002).flatten().tolist()}
+        assert set(ours) <= set(theirs), f"pose {b}: {set(ours) - set(theirs)} overlap here, not in MuJoCo"
+        # The rules admit every pair MuJoCo collides deeply (what the cores miss is their sampling's).
+        deep = {k for k, v in theirs.items() if v < -0.004}
+        assert all(_any_allowed(k, core, geom, allowed, links) for k in deep), f"pose {b}: {deep}"
+        ours_n += len(ours)
+        mujoco_n += len(deep & set(ours))
+    assert ours_n > 10 and mujoco_n > 5  # random poses do overlap their fingers
+
+
+def _any_allowed(pair, core, geom, allowed, links) -> bool:
+    """Whether some geom pair of these two bodies may collide (the pair is then ours to miss, not to forbid)."""
+    a, b = tuple(pair)
+    ga = {int(g) for g, lk in zip(geom, core.link) if links[int(lk)] == a}
+    gb = {int(g) for g, lk in zip(geom, core.link) if links[int(lk)] == b}
+    return any(allowed[x, y] for x in ga for y in gb)

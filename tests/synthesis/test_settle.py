@@ -183,3 +183,29 @@ def test_squeeze_weights_follow_the_contact_jacobian():
     assert float(c[1, 0]) == 0.0 and torch.allclose(c.sum(1), active.sum(1))
     with pytest.raises(ValueError, match="fc_weights"):
         ContactSettler(hand, SettleConfig(fc_weights="equal"))
+
+
+def test_settling_pulls_overlapping_fingers_apart_with_lambda_self():
+    """Index and middle crossed into each other: the simulator's geoms overlap; lambda_self removes it."""
+    hand = load_hand("shadow")
+    obj, pose = _cube_at_index(hand, 0.004)
+    names = hand.joint_names
+    pose = pose.clone()
+    # Spread the index towards the middle finger and the middle towards the index (abduction joints).
+    lo, hi = hand.joint_limits
+    for finger, side in (("FFJ3", hi), ("MFJ3", lo)):
+        k = next(i for i, n in enumerate(names) if n.endswith(finger))
+        pose[0, 6 + k] = side[k]
+    plain = ContactSettler(hand, SettleConfig(iterations=60))
+    fixed = ContactSettler(hand, SettleConfig(iterations=60, lambda_self=300.0))
+    pairs = fixed._self_pairs
+    assert plain._self_pairs is None and pairs is not None
+
+    def overlap(p):
+        core = fixed._skeleton.transform(*hand.forward_kinematics(p))
+        return float(fixed.self_overlap(core, pairs)[0])
+
+    before = overlap(pose)
+    assert before > 0.01  # several core pairs overlap by millimetres
+    assert overlap(plain.settle(pose, obj)) > 0.5 * before  # DexGYS's keypoint term alone leaves most of it
+    assert overlap(fixed.settle(pose, obj)) < 0.1 * before

@@ -26,6 +26,45 @@ def collision_geom_ids(model: mujoco.MjModel) -> np.ndarray:
     return np.nonzero((model.geom_contype != 0) | (model.geom_conaffinity != 0))[0]
 
 
+def self_collision_pairs(model: mujoco.MjModel, root_free: bool = True) -> np.ndarray:
+    """Which pairs of the collision geoms (`collision_geom_ids` order) MuJoCo collides with each other [G, G].
+
+    MuJoCo's rules: contype/conaffinity, no contact within one weld group (bodies joined without a joint),
+    none between a body and its parent (filterparent, unless the parent is the world) and none for an <exclude>d
+    pair. `root_free`: the root body moves on a free joint, as in the simulator's scene (`dexgys.sim.scene`).
+    """
+    ids = collision_geom_ids(model)
+    nb = model.nbody
+
+    def weld(b: int) -> int:
+        while b > 0 and model.body_jntnum[b] == 0 and not (root_free and b == 1):
+            b = int(model.body_parentid[b])
+        return b
+
+    welds = np.array([weld(b) for b in range(nb)])
+    excluded = {int(sig) for sig in model.exclude_signature[:model.nexclude]}
+    filter_parent = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+    body = model.geom_bodyid[ids]
+    out = np.zeros((len(ids), len(ids)), dtype=bool)
+    for i, gi in enumerate(ids):
+        for j in range(i + 1, len(ids)):
+            gj = ids[j]
+            if not ((model.geom_contype[gi] & model.geom_conaffinity[gj])
+                    or (model.geom_contype[gj] & model.geom_conaffinity[gi])):
+                continue
+            wi, wj = welds[body[i]], welds[body[j]]
+            if wi == wj:
+                continue
+            if filter_parent and ((wi > 0 and welds[model.body_parentid[wi]] == wj and welds[model.body_parentid[wi]] > 0)
+                                  or (wj > 0 and welds[model.body_parentid[wj]] == wi and wi > 0)):
+                continue
+            bi, bj = int(body[i]), int(body[j])
+            if ((bi << 16) + bj) in excluded or ((bj << 16) + bi) in excluded:
+                continue
+            out[i, j] = out[j, i] = True
+    return out
+
+
 def _safe_norm(x: Tensor, dim: int = -1) -> Tensor:
     # sqrt has an infinite gradient at 0; the epsilon keeps gradients finite on the medial axis.
     return torch.sqrt((x * x).sum(dim) + 1e-18)

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.hands.collision import self_collision_pairs
 from dexgys.synthesis.energy import joint_limit_energy
 from dexgys.synthesis.geometry import FingerSurfaces, RoundedBoxSDF, link_points
 
@@ -49,6 +50,11 @@ class SettleConfig:
     lambda_part: float = 3.0        # keeps a contact on its part (distance to the part's samples)
     part_slack: float = 0.005       # m: the part term only acts beyond this (samples lie on the mesh, not the hulls)
     lambda_spen: float = 10.0
+    # Finger-finger overlap of the simulator's collision geoms (their cores, as for the object): DexGYS's
+    # keypoint spheres (lambda_spen) miss most of it, and MuJoCo then pushes neighbouring fingers apart during
+    # the test. 0 keeps the dataset builds as they were; generated grasps use it (dexgys.inference.contact).
+    lambda_self: float = 0.0
+    self_clearance: float = 0.0     # m: geoms of different fingers should stay this far apart
     lambda_fc: float = 10.0         # 0.3 -> 10 with soft normals: gravity6 yield 39 -> 50 % (docs/synthesis.md)
     fc_tau: float = 0.004           # m: > 0 takes contact normals as a softmax over part samples (with a gradient)
     # How the balance term weighs each finger's normal: "unit" (every contact pushes alike) or "squeeze" (as
@@ -238,6 +244,13 @@ class ContactSettler:
         self._collision = (collision_surface_points(hand, self.cfg.collision_points)
                            if self.cfg.collision_points > 0 else None)
         self._skeleton, self._skeleton_radius, core_geom = collision_skeleton(hand, self.cfg.skeleton_spacing)
+        # Core-point pairs [2, P] on geoms that the simulator collides with each other (i < j).
+        self._self_pairs: Tensor | None = None
+        if self.cfg.lambda_self > 0:
+            collide = torch.as_tensor(self_collision_pairs(hand.mj_model), device=hand.device)
+            i, j = torch.triu_indices(len(core_geom), len(core_geom), 1, device=hand.device)
+            keep = collide[core_geom[i], core_geom[j]]
+            self._self_pairs = torch.stack([i[keep], j[keep]])
         surfaces = FingerSurfaces(hand)
         # Which core points belong to each settled finger (its links and their descendants) [F, S].
         self._finger_core = torch.stack([torch.isin(core_geom, surfaces.geoms[surfaces.names.index(f)])
@@ -273,6 +286,24 @@ class ContactSettler:
             d = union.signed_distance(surf)
             k = min(self.cfg.near_collision_points, surf.shape[1])
             return d.topk(k, dim=1, largest=False).indices
+
+    def _near_self_pairs(self, core: Tensor) -> Tensor:
+        """Core-point pairs [2, K] within 1 cm of touching in some grasp of the batch (of `_self_pairs`)."""
+        pairs = self._self_pairs
+        assert pairs is not None
+        r = self._skeleton_radius
+        with torch.no_grad():
+            near = torch.zeros(pairs.shape[1], dtype=torch.bool, device=core.device)
+            for row in core:  # one grasp at a time: a LEAP hand has millions of pairs
+                gap = (row[pairs[0]] - row[pairs[1]]).norm(dim=-1) - r[pairs[0]] - r[pairs[1]]
+                near |= gap < self.cfg.self_clearance + 0.01
+        return pairs[:, near]
+
+    def self_overlap(self, core: Tensor, pairs: Tensor) -> Tensor:
+        """Overlap (m) of the collision geoms of different fingers, summed over core-point pairs [B]."""
+        r = self._skeleton_radius
+        d = (core[:, pairs[0]] - core[:, pairs[1]]).norm(dim=-1)
+        return torch.relu(self.cfg.self_clearance + r[pairs[0]] + r[pairs[1]] - d).sum(1)
 
     def targets(self, pose: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int
                 ) -> tuple[Tensor, Tensor, Tensor]:
@@ -343,6 +374,8 @@ class ContactSettler:
             if surf is not None:
                 surf_c = torch.gather(surf, 1, near_c[..., None].expand(-1, -1, 3))
             core = self._skeleton.transform(pos, rot)                                   # [B, S, 3]
+            if self._self_pairs is not None and it % cfg.refresh_every == 0:
+                self_pairs = self._near_self_pairs(core.detach())
             if it % cfg.refresh_every == 0 or it % cfg.plane_every == 0:
                 # Between these, a sample keeps its plane: the hand moves a fraction of a millimetre per step.
                 if surf is not None:
@@ -395,14 +428,17 @@ class ContactSettler:
             l_fc = (f ** 2).sum(-1) + (tau ** 2).sum(-1)
             l_joint = joint_limit_energy(x[:, 6:], lo, hi)
             l_spen = hand.self_penetration(x)
+            l_self = self.self_overlap(core, self_pairs) if self._self_pairs is not None else torch.zeros_like(l_spen)
             l_reg = (cfg.lambda_reg_t * ((x[:, :3] - pose0[:, :3]) ** 2).sum(-1) / 1e-4
                      + cfg.lambda_reg_r * ((x[:, 3:6] - pose0[:, 3:6]) ** 2).sum(-1)
                      + cfg.lambda_reg_q * ((x[:, 6:] - pose0[:, 6:]) ** 2).sum(-1))
             loss = (cfg.lambda_pen * l_pen + cfg.lambda_contact * l_contact + cfg.lambda_part * l_part
-                    + cfg.lambda_fc * l_fc + cfg.lambda_joint * l_joint + cfg.lambda_spen * l_spen + l_reg)
+                    + cfg.lambda_fc * l_fc + cfg.lambda_joint * l_joint + cfg.lambda_spen * l_spen
+                    + cfg.lambda_self * l_self + l_reg)
             if self.trace is not None:
                 self.trace.append({k: float(v.detach().sum()) for k, v in dict(
-                    pen=l_pen, contact=l_contact, part=l_part, fc=l_fc, joint=l_joint, spen=l_spen, reg=l_reg).items()})
+                    pen=l_pen, contact=l_contact, part=l_part, fc=l_fc, joint=l_joint, spen=l_spen, self=l_self,
+                    reg=l_reg).items()})
             opt.zero_grad(set_to_none=True)
             loss.sum().backward()
             opt.step()

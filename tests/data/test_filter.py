@@ -65,9 +65,9 @@ def test_scores_of_another_file_are_refused(tmp_path):
     partial.write_text(json.dumps([{"index": 0, "obj_id": "train0", "success": True}]))
     with pytest.raises(RecordError, match="no verdict for 4 of 5 records"):
         filter_dataset(tmp_path / "src", tmp_path / "b", {"train": partial}, dof=DOF)
+    doubled = _scores(tmp_path / "t.json", recs["train"] * 2, {0})
     with pytest.raises(RecordError, match="outside the 5 records"):
-        filter_dataset(tmp_path / "src", tmp_path / "c", {"train": _scores(tmp_path / "t.json", recs["train"] * 2, {0})},
-                       dof=DOF)
+        filter_dataset(tmp_path / "src", tmp_path / "c", {"train": doubled}, dof=DOF)
 
 
 def test_cli(tmp_path, capsys):

@@ -42,6 +42,7 @@ def self_collision_pairs(model: mujoco.MjModel, root_free: bool = True) -> np.nd
         return b
 
     welds = np.array([weld(b) for b in range(nb)])
+    parent_weld = welds[model.body_parentid[welds]]   # the weld group of each weld group's parent
     excluded = {int(sig) for sig in model.exclude_signature[:model.nexclude]}
     filter_parent = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     body = model.geom_bodyid[ids]
@@ -55,8 +56,8 @@ def self_collision_pairs(model: mujoco.MjModel, root_free: bool = True) -> np.nd
             wi, wj = welds[body[i]], welds[body[j]]
             if wi == wj:
                 continue
-            if filter_parent and ((wi > 0 and welds[model.body_parentid[wi]] == wj and welds[model.body_parentid[wi]] > 0)
-                                  or (wj > 0 and welds[model.body_parentid[wj]] == wi and wi > 0)):
+            # MuJoCo's filterparent: a group and its parent group do not collide unless one is the world.
+            if filter_parent and wi > 0 and wj > 0 and (parent_weld[body[i]] == wj or parent_weld[body[j]] == wi):
                 continue
             bi, bj = int(body[i]), int(body[j])
             if ((bi << 16) + bj) in excluded or ((bj << 16) + bi) in excluded:

@@ -300,7 +300,7 @@ class ContactSettler:
         return pairs[:, near]
 
     def self_overlap(self, core: Tensor, pairs: Tensor) -> Tensor:
-        """Overlap (m) of the collision geoms of different fingers, summed over core-point pairs [B]."""
+        """Overlap (m) of hand collision geoms that MuJoCo collides with each other, summed over core pairs [B]."""
         r = self._skeleton_radius
         d = (core[:, pairs[0]] - core[:, pairs[1]]).norm(dim=-1)
         return torch.relu(self.cfg.self_clearance + r[pairs[0]] + r[pairs[1]] - d).sum(1)

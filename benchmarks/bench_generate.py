@@ -10,7 +10,8 @@ untrained QGC is the identity but costs a full forward pass).
 Timings (one warm-up, then the median of --repeats, seed = repeat index): 8 grasps of one object ("mug", a
 procedural object made from the seed, as `Generator.generate("mug", ...)` does) and one sentence, refined and
 not (their difference is QGC's time), with DDPM (all T steps) and DDIM (--ddim-steps); and DDIM with contact
-settling (`settle=True`) against without, on one mug (--no-settle skips it). Goals (the issue):
+settling (`settle=True`) against without, and against settling without the finger-overlap term
+(lambda_self = 0), on one mug (--no-settle skips it). Goals (the issue):
 DDPM-100 <= 1 s and DDIM (<= 10 steps) <= 0.3 s for 8 refined grasps on 2 cores. Batched: --batch refined
 DDIM grasps in one call, grasps/s. Training: one IDGC and one QGC optimiser step (forward, backward, gradient
 clipping, Adam) at --train-batch on synthetic inputs (procedural object clouds of the config's n_points,
@@ -132,14 +133,22 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
         # Settling on one object (its convex pieces made in the warm-up), against DDIM without it on the same one.
         from dexgys.objects import make_object
 
+        from dexgys.inference.contact import settle_config
+
         obj = make_object("mug", 0)
-        for key, settle in (("ddim_refined_mug0", False), ("ddim_settled", True)):
+        # The finger-overlap term (lambda_self) timed against settling without it, side by side.
+        no_self = settle_config({"lambda_self": 0.0})
+        for key, settle, scfg in (("ddim_refined_mug0", False, None), ("ddim_settled", True, None),
+                                  ("ddim_settled_no_self", True, no_self)):
             med, times = median_s(lambda k: gen.generate(obj, SENTENCE, n=args.n, seed=k, sampler="ddim",
-                                                         steps=args.ddim_steps, settle=settle), args.repeats)
+                                                         steps=args.ddim_steps, settle=settle, settle_config=scfg),
+                                  args.repeats)
             out[key + "_s"], out[key + "_times"] = med, times
             print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
         out["settle_s"] = out["ddim_settled_s"] - out["ddim_refined_mug0_s"]
-        print(f"  settling {args.n} grasps: {out['settle_s']:.3f} s", flush=True)
+        out["settle_no_self_s"] = out["ddim_settled_no_self_s"] - out["ddim_refined_mug0_s"]
+        print(f"  settling {args.n} grasps: {out['settle_s']:.3f} s (without lambda_self "
+              f"{out['settle_no_self_s']:.3f} s)", flush=True)
     reps = max(1, min(args.repeats, 3))
     med, times = median_s(lambda k: gen.generate("mug", SENTENCE, n=args.batch, seed=k, sampler="ddim",
                                                  steps=args.ddim_steps), reps)

@@ -11,7 +11,8 @@ Timings (one warm-up, then the median of --repeats, seed = repeat index): 8 gras
 procedural object made from the seed, as `Generator.generate("mug", ...)` does) and one sentence, refined and
 not (their difference is QGC's time), with DDPM (all T steps) and DDIM (--ddim-steps); and DDIM with contact
 settling (`settle=True`) against without, and against settling without the finger-overlap term
-(lambda_self = 0), on one mug (--no-settle skips it). Goals (the issue):
+(lambda_self = 0), and settling followed by simulated relaxation (`relax=True`, MuJoCo, default rounds), on
+one mug (--no-settle skips them). Goals (the issue):
 DDPM-100 <= 1 s and DDIM (<= 10 steps) <= 0.3 s for 8 refined grasps on 2 cores. Batched: --batch refined
 DDIM grasps in one call, grasps/s. Training: one IDGC and one QGC optimiser step (forward, backward, gradient
 clipping, Adam) at --train-batch on synthetic inputs (procedural object clouds of the config's n_points,
@@ -138,17 +139,20 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
         obj = make_object("mug", 0)
         # The finger-overlap term (lambda_self) timed against settling without it, side by side.
         no_self = settle_config({"lambda_self": 0.0})
-        for key, settle, scfg in (("ddim_refined_mug0", False, None), ("ddim_settled", True, None),
-                                  ("ddim_settled_no_self", True, no_self)):
+        for key, settle, scfg, relax in (("ddim_refined_mug0", False, None, False),
+                                         ("ddim_settled", True, None, False),
+                                         ("ddim_settled_no_self", True, no_self, False),
+                                         ("ddim_settled_relaxed", True, None, True)):
             med, times = median_s(lambda k: gen.generate(obj, SENTENCE, n=args.n, seed=k, sampler="ddim",
-                                                         steps=args.ddim_steps, settle=settle, settle_config=scfg),
-                                  args.repeats)
+                                                         steps=args.ddim_steps, settle=settle, settle_config=scfg,
+                                                         relax=relax), args.repeats)
             out[key + "_s"], out[key + "_times"] = med, times
             print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
         out["settle_s"] = out["ddim_settled_s"] - out["ddim_refined_mug0_s"]
         out["settle_no_self_s"] = out["ddim_settled_no_self_s"] - out["ddim_refined_mug0_s"]
+        out["relax_s"] = out["ddim_settled_relaxed_s"] - out["ddim_settled_s"]
         print(f"  settling {args.n} grasps: {out['settle_s']:.3f} s (without lambda_self "
-              f"{out['settle_no_self_s']:.3f} s)", flush=True)
+              f"{out['settle_no_self_s']:.3f} s); then simulated relaxation {out['relax_s']:.3f} s", flush=True)
     reps = max(1, min(args.repeats, 3))
     med, times = median_s(lambda k: gen.generate("mug", SENTENCE, n=args.batch, seed=k, sampler="ddim",
                                                  steps=args.ddim_steps), reps)

@@ -226,6 +226,36 @@ def test_evaluate_model_settled_row(trained, gen):
                        cfg=EvalConfig(settle=True, settle_overrides={"x": "1"}, **kw))
 
 
+def test_relaxed_grasps_and_row(trained, gen):
+    """relax: the settled grasps closed on in MuJoCo; a fourth row; each grasp is its input or a relaxation of it."""
+    from dexgys.inference import InferenceError
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
+
+    res = gen.generate("mug", TEXT, n=2, seed=1, settle=True, relax=True, relax_rounds=1)
+    assert res.unrelaxed is not None and res.unrelaxed.shape == res.poses.shape
+    chosen = res.extra["relax"]["chosen"]
+    assert len(chosen) == 2 and set(chosen) <= {0, 1}
+    for j, c in enumerate(chosen):
+        same = torch.equal(res.poses[j], res.unrelaxed[j])
+        assert same == (c == 0)
+    settled = gen.generate("mug", TEXT, n=2, seed=1, settle=True)
+    assert torch.equal(settled.poses, res.unrelaxed)
+    with pytest.raises(InferenceError, match="relax needs the object's mesh"):
+        gen.generate(np.random.default_rng(0).normal(size=(256, 3)) * 0.03, TEXT, relax=True)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(InferenceError, match="relax_rounds must be an integer >= 0"):
+            gen.generate("mug", TEXT, relax=True, relax_rounds=bad)
+
+    data = trained[0] / "data"
+    kw = dict(n=2, max_queries=1, simulate=False)
+    out = evaluate_model(gen, data, "test", objects=data / "objects",
+                         cfg=EvalConfig(settle=True, relax=True, relax_rounds=1, **kw))
+    assert list(out["stages"]) == ["idgc", "idgc+qgc", "idgc+qgc+settle", "idgc+qgc+settle+relax"]
+    assert "| IDGC + QGC + settling + sim relaxation |" in format_table(out)
+    with pytest.raises(InferenceError, match="relax scores the settled grasps"):
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(relax=True, **kw))
+
+
 def test_evaluate_model_counts_why_grasps_fail(trained, gen):
     from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
 

@@ -52,12 +52,18 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
               help="Change a setting of the settling (a SettleConfig field, e.g. contact_threshold=0.04); "
                    "repeat it; implies --settle.")
+@click.option("--relax", is_flag=True,
+              help="Also score the settled grasps after simulated relaxation (MuJoCo closes the hand; "
+                   "dexgys.sim.relax); implies --settle.")
+@click.option("--relax-rounds", type=click.IntRange(min=0), default=3, show_default=True,
+              help="Relaxations tried per grasp after the first closing.")
 @click.option("--no-progress", is_flag=True, help="No progress bars (for logs).")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
                    n: int, sampler: str, steps: int | None, refine_step: float | None,
                    protocols: tuple[str, ...], grouping: str,
                    max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None,
-                   settle: bool, settle_set: tuple[str, ...], no_progress: bool) -> None:
+                   settle: bool, settle_set: tuple[str, ...], relax: bool, relax_rounds: int,
+                   no_progress: bool) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
     from tqdm import tqdm
 
@@ -76,7 +82,8 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
     gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
     cfg = EvalConfig(n=n, sampler=sampler, steps=steps, protocols=tuple(protocols), grouping=grouping, seed=seed,
                      max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step,
-                     settle=settle or bool(overrides), settle_overrides=overrides or None)
+                     settle=settle or bool(overrides) or relax, settle_overrides=overrides or None,
+                     relax=relax, relax_rounds=relax_rounds)
     objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"
     bars: dict[str, tqdm] = {}
 

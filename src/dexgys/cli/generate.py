@@ -40,12 +40,15 @@ def objects_dir_for(out: Path) -> Path:
                    "[default: the model's].")
 @click.option("--settle", is_flag=True,
               help="Then put the fingers onto the object's surface (contact settling; about 0.2 s a grasp).")
+@click.option("--relax", is_flag=True,
+              help="Then let MuJoCo close the hand on the object and keep the grasp it disturbs least "
+                   "(simulated relaxation, dexgys.sim.relax; about 0.07 s a grasp).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--render", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write a PNG sheet of the grasps.")
 def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | None, run_dir: Path | None,
              scale: float | None, category: str | None, action_id: str, seed: int, sampler: str,
-             steps: int | None, no_refine: bool, refine_step: float | None, settle: bool, device: str,
+             steps: int | None, no_refine: bool, refine_step: float | None, settle: bool, relax: bool, device: str,
              render: Path | None) -> None:
     """Generate grasps for OBJECT following TEXT; writes records that `dexgys evaluate-grasps` reads.
 
@@ -61,7 +64,7 @@ def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | 
     gen = Generator.from_run(run_dir, device=device) if run_dir is not None else \
         Generator.from_pretrained(model, device=device)
     res = gen.generate(obj, list(texts), n=n, seed=seed, sampler=sampler, steps=steps, refine=not no_refine,
-                       scale=scale, refine_step=refine_step, settle=settle)
+                       scale=scale, refine_step=refine_step, settle=settle, relax=relax)
     asset = res.object
     if category is not None:
         asset.category = category

@@ -22,7 +22,9 @@ from torch import Tensor
 
 STAGES = ("idgc", "idgc+qgc")
 SETTLED = "idgc+qgc+settle"
-STAGE_NAMES = {"idgc": "IDGC", "idgc+qgc": "IDGC + QGC", SETTLED: "IDGC + QGC + settling"}
+RELAXED = "idgc+qgc+settle+relax"
+STAGE_NAMES = {"idgc": "IDGC", "idgc+qgc": "IDGC + QGC", SETTLED: "IDGC + QGC + settling",
+               RELAXED: "IDGC + QGC + settling + sim relaxation"}
 
 
 @dataclass
@@ -43,6 +45,8 @@ class EvalConfig:
     refine_step: float | None = None  # QGC residual scale (Generator.generate's; None: the model's)
     settle: bool = False              # also score the refined grasps after contact settling
     settle_overrides: dict[str, Any] | None = None  # changes to GENERATED_SETTLE (dexgys.inference.contact)
+    relax: bool = False               # also score the settled grasps after simulated relaxation (dexgys.sim.relax)
+    relax_rounds: int = 3
 
 
 def queries(ds: Any, grouping: str = "official") -> list[tuple[int, str, list[int]]]:
@@ -98,6 +102,8 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         raise InferenceError(f"protocols must be 'fc' and/or 'gravity6', got {list(cfg.protocols)!r}")
     if cfg.settle_overrides and not cfg.settle:
         raise InferenceError("settle_overrides are given but settle is off")
+    if cfg.relax and not cfg.settle:
+        raise InferenceError("relax scores the settled grasps: it needs settle on")
     settle_cfg = None
     if cfg.settle:
         from dexgys.inference.contact import settle_config
@@ -121,7 +127,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     qs = subsample(qs, cfg.max_queries)
     if not qs:
         raise InferenceError(f"{ds.path}: no records to evaluate")
-    active = STAGES + ((SETTLED,) if cfg.settle else ())
+    active = STAGES + ((SETTLED,) if cfg.settle else ()) + ((RELAXED,) if cfg.relax else ())
     per: dict[str, dict[str, list[float]]] = {s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": []} for s in active}
     div: dict[str, dict[str, list[float]]] = {s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []}
                                               for s in active}
@@ -138,8 +144,9 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         assets[rec.obj_id] = prev = obj
         res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps,
                            refine_step=cfg.refine_step, settle=cfg.settle,
-                           settle_config=settle_cfg)
-        stage_poses = (res.coarse, res.poses) if not cfg.settle else (res.coarse, res.unsettled, res.poses)
+                           settle_config=settle_cfg, relax=cfg.relax, relax_rounds=cfg.relax_rounds)
+        stage_poses = ((res.coarse, res.poses) if not cfg.settle else (res.coarse, res.unsettled, res.poses)
+                       if not cfg.relax else (res.coarse, res.unsettled, res.unrelaxed, res.poses))
         with torch.no_grad():
             targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
             t_pts = hand.surface_points(targets, n=cfg.hand_points)
@@ -213,7 +220,7 @@ def compare(result: dict[str, Any], stage: str = "idgc+qgc", base: str = "idgc")
 
 
 def format_table(result: dict[str, Any]) -> str:
-    """The rows (IDGC, IDGC + QGC[, + settling]) as a Markdown table, and the relative changes."""
+    """The rows (IDGC, IDGC + QGC[, + settling[, + sim relaxation]]) as a Markdown table, and the relative changes."""
     sims = [(f"success_{p}", f"Success ({p})", "{:.1%}") for p in dict.fromkeys(result["config"]["protocols"])]
     cols = [("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), *sims, ("q1", "Q1", "{:.3f}"),
             ("pen_cm", "Pen. (cm)", "{:.3f}"), ("div_translation_cm", "dt (cm)", "{:.2f}"),
@@ -231,6 +238,9 @@ def format_table(result: dict[str, Any]) -> str:
     if SETTLED in result["stages"]:
         c = compare(result, SETTLED, "idgc+qgc")
         lines.append(f"settling vs QGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
+    if RELAXED in result["stages"]:
+        c = compare(result, RELAXED, SETTLED)
+        lines.append(f"sim relaxation vs settling: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
     for stage in present:
         for protocol, reasons in result.get("failures", {}).get(stage, {}).items():
             why = ", ".join(f"{k} {v:.1%}" for k, v in reasons.items()) or "none"

@@ -6,6 +6,7 @@
     res.poses          # [8, 6 + J] dex_grasp (t m, axis-angle rad, q rad), the object's frame
     res.to_records()   # DexGYSNet records, ready for `dexgys evaluate-grasps`
     gen.generate("mug", "...", settle=True)   # then put the fingers onto the surface (dexgys.inference.contact)
+    gen.generate("mug", "...", settle=True, relax=True)  # and let MuJoCo close the hand (dexgys.sim.relax)
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ class InferenceError(RuntimeError):
 class GraspResult:
     """Generated grasps of one object: final `poses` and IDGC's `coarse` ones, [M, 6 + J] each.
 
-    With settling, `unsettled` holds the grasps before it (QGC's, or IDGC's without refinement).
+    With settling, `unsettled` holds the grasps before it (QGC's, or IDGC's without refinement); with
+    relaxation, `unrelaxed` those before that.
     """
 
     poses: Tensor
@@ -44,6 +46,7 @@ class GraspResult:
     refined: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
     unsettled: Tensor | None = None
+    unrelaxed: Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -208,13 +211,16 @@ class Generator:
     def generate(self, object: Any, text: str | Sequence[str], n: int = 8, seed: int = 0, sampler: str = "ddim",
                  steps: int | None = None, refine: bool = True, n_points: int | None = None,
                  scale: float | None = None, batch_size: int = 64, refine_step: float | None = None,
-                 settle: bool = False, settle_config: Any = None) -> GraspResult:
+                 settle: bool = False, settle_config: Any = None, relax: bool = False,
+                 relax_rounds: int = 3) -> GraspResult:
         """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
 
         `refine_step` scales QGC's residual (1: the trained refinement; smaller keeps grasps nearer IDGC's,
         with more penetration left: docs/grasping.md has the measured trade-off); None: the model's setting.
         `settle` then puts the fingers onto the object's surface (`dexgys.inference.contact`, a
         `SettleConfig` in `settle_config`, default `GENERATED_SETTLE`); it needs a mesh, not bare points.
+        `relax` then closes the hand on the object in MuJoCo and keeps, per grasp, the one among it and its
+        first `relax_rounds` relaxations that the closing disturbs least (`dexgys.sim.relax`; a mesh too).
         """
         sentences = [text] if isinstance(text, str) else list(text)
         if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
@@ -236,6 +242,11 @@ class Generator:
         if settle and asset is None:
             raise InferenceError("settle needs the object's mesh (its surface and convex pieces): pass a mesh "
                                  "file, a category name or an ObjectAsset instead of bare points")
+        if relax and asset is None:
+            raise InferenceError("relax needs the object's mesh (it is simulated): pass a mesh file, a category "
+                                 "name or an ObjectAsset instead of bare points")
+        if relax and (isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0):
+            raise InferenceError(f"relax_rounds must be an integer >= 0, got {relax_rounds!r}")
         settler = self._settler(settle_config) if settle else None
         pts = pts.to(self.device)
         cloud = pts[None].expand(len(sentences), -1, -1)
@@ -261,6 +272,14 @@ class Generator:
         if settler is not None:
             unsettled = poses.float().cpu()
             poses = settler(poses, asset, seed=int(seed), batch_size=batch_size)
+        unrelaxed, chosen = None, None
+        if relax:
+            from dexgys.sim.relax import relax_grasps
+
+            unrelaxed = poses.float().cpu()
+            relaxed, info = relax_grasps(self.hand, asset, poses.double().cpu().numpy(), rounds=relax_rounds)
+            chosen = [r.chosen for r in info]
+            poses = torch.as_tensor(relaxed, dtype=poses.dtype, device=poses.device)
         hand_pts = torch.cat([self.hand.surface_points(p, n=1024) for p in poses.split(batch_size)])
         names = list(self.hand.joint_names)
         poses_cpu = poses.float().cpu()
@@ -269,10 +288,11 @@ class Generator:
                            guidance=[s for s in sentences for _ in range(n)], joint_names=names,
                            joint_values=joints, hand_points=hand_pts.float().cpu(), points=(pts.cpu() + offset.cpu()),
                            object=asset, hand_name=self.hand.name, refined=refine,
-                           unsettled=unsettled,
+                           unsettled=unsettled, unrelaxed=unrelaxed,
                            extra={"seed": seed, "sampler": sampler, "steps": steps,
                                   "refine_step": float(refine_step) if refine else None,
-                                  "settle": asdict(settler.config) if settler is not None else None})
+                                  "settle": asdict(settler.config) if settler is not None else None,
+                                  "relax": {"rounds": relax_rounds, "chosen": chosen} if relax else None})
 
     def _settler(self, config: Any = None) -> Any:
         """The GraspSettler for `config` (None: GENERATED_SETTLE), made once per config."""

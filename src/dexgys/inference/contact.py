@@ -22,9 +22,11 @@ from dexgys.synthesis.settle import ContactSettler, SettleConfig
 # A generated finger may start further from its part than a retargeted one (HOIR leaves millimetres): with
 # the dataset's 2 cm fewer fingers join and fewer grasps hold. Generated grasps also cross neighbouring
 # fingers into each other by millimetres in the simulator's geometry (median 5-9 mm), which MuJoCo resolves
-# by pushing them off their contacts: lambda_self removes that overlap. Both chosen on held-out training
-# objects (docs/grasping.md).
-GENERATED_SETTLE = replace(SettleConfig(), contact_threshold=0.05, thumb_threshold=0.08, lambda_self=3000.0)
+# by pushing them off their contacts: lambda_self removes that overlap. And they start further from a
+# settled pose, so they get more steps (150: fewer left too deep for the simulator, and fewer touching
+# nothing). All chosen on held-out training objects (docs/grasping.md).
+GENERATED_SETTLE = replace(SettleConfig(), contact_threshold=0.05, thumb_threshold=0.08, lambda_self=3000.0,
+                           iterations=150)
 
 
 def settle_config(overrides: Mapping[str, Any] | None = None) -> SettleConfig:

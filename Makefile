@@ -14,7 +14,7 @@ DEMO_TEXT ?= To use a mug, wrap around the handle with your forefinger, middle f
 
 demo: setup
 	@source scripts/env.sh && .venv/bin/dexgys generate --object mug --text "$(DEMO_TEXT)" -n 8 --seed 0 \
-		--settle --out out/demo/grasps.json --render out/demo/grasps.png
+		--settle --relax --out out/demo/grasps.json --render out/demo/grasps.png
 
 gallery: setup
 	@source scripts/env.sh && .venv/bin/dexgys hands gallery --out out/gallery

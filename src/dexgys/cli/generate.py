@@ -39,10 +39,10 @@ def objects_dir_for(out: Path) -> Path:
               help="Scale of QGC's residual (1: the trained refinement; smaller stays nearer IDGC's grasps) "
                    "[default: the model's].")
 @click.option("--settle", is_flag=True,
-              help="Then put the fingers onto the object's surface (contact settling; about 0.2 s a grasp).")
+              help="Then put the fingers onto the object's surface (contact settling; about 0.7 s a grasp).")
 @click.option("--relax", is_flag=True,
               help="Then let MuJoCo close the hand on the object and keep the grasp it disturbs least "
-                   "(simulated relaxation, dexgys.sim.relax; about 0.07 s a grasp).")
+                   "(simulated relaxation, dexgys.sim.relax; about 0.1 s a grasp).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--render", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write a PNG sheet of the grasps.")

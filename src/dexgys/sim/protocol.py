@@ -247,11 +247,8 @@ class GraspSimulator:
         ph = self.phases(pose)
         limit = cfg.grasp.max_penetration
 
-        self._set(ph["t"], ph["quat"], ph["q"])
-        _, depth = self._hand_object_contacts()
+        depth, depth_pre = self.static_depths(ph)
         res.sim_penetration = depth
-        self._set(ph["t_pre"], ph["quat"], ph["q_pre"])
-        _, depth_pre = self._hand_object_contacts()
         if depth > limit or depth_pre > limit:
             res.failure_reason = PENETRATION
             which = "grasp" if depth >= depth_pre else "pregrasp"
@@ -260,7 +257,7 @@ class GraspSimulator:
 
         m.opt.gravity[:] = 0.0
         self._diverged: list[str] = []
-        if not self._drive(cfg.steps(cfg.grasp.approach_time), ph["t_pre"], ph["t"], ph["q_pre"], ph["q"]):
+        if not self.approach(ph):
             return self._unstable(res, "approach")
         # Whether the closed hand touches the object at all, before any load: under gravity6 an object that
         # drops out during the squeeze leaves no contact behind, yet it was touched (a slip, not a miss).
@@ -291,6 +288,19 @@ class GraspSimulator:
                 res.detail = "object left the tolerance under " + ", ".join(
                     f"{k} ({100 * res.translation[k]:.1f} cm, {res.rotation[k]:.1f} deg)" for k in failed)
         return res
+
+    def static_depths(self, ph: dict[str, np.ndarray]) -> tuple[float, float]:
+        """Deepest hand-object contact (m) of the grasp and of the pregrasp of `phases` output `ph`, static."""
+        self._set(ph["t"], ph["quat"], ph["q"])
+        _, depth = self._hand_object_contacts()
+        self._set(ph["t_pre"], ph["quat"], ph["q_pre"])
+        _, depth_pre = self._hand_object_contacts()
+        return depth, depth_pre
+
+    def approach(self, ph: dict[str, np.ndarray]) -> bool:
+        """Drive pregrasp -> grasp of `ph` from the pregrasp state (after `static_depths`); False if diverged."""
+        cfg = self.cfg
+        return self._drive(cfg.steps(cfg.grasp.approach_time), ph["t_pre"], ph["t"], ph["q_pre"], ph["q"])
 
     def _unstable(self, res: SimResult, phase: str) -> SimResult:
         res.failure_reason = UNSTABLE

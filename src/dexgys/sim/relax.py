@@ -57,16 +57,13 @@ def close_grasp(sim: GraspSimulator, pose: np.ndarray) -> Closing:
     if pose.shape[0] != 6 + sim.hand.dof or not np.isfinite(pose).all():
         return Closing(inf, inf, [], inf, None, inf)
     ph = sim.phases(pose)
-    sim._set(ph["t"], ph["quat"], ph["q"])
-    _, depth = sim._hand_object_contacts()
-    sim._set(ph["t_pre"], ph["quat"], ph["q_pre"])
-    depth = max(depth, sim._hand_object_contacts()[1])
+    depth = max(sim.static_depths(ph))  # leaves the pregrasp state, where the approach starts
     if depth > cfg.grasp.max_penetration:
         return Closing(inf, inf, [], depth, None, inf)
     gravity = m.opt.gravity.copy()
     m.opt.gravity[:] = 0.0
     try:
-        ok = sim._drive(cfg.steps(cfg.grasp.approach_time), ph["t_pre"], ph["t"], ph["q_pre"], ph["q"])
+        ok = sim.approach(ph)
         ok = ok and sim._drive(cfg.steps(cfg.grasp.squeeze_time), None, None, ph["q"], ph["q_squeeze"])
     finally:
         m.opt.gravity[:] = gravity

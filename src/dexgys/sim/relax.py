@@ -23,6 +23,8 @@ from scipy.spatial.transform import Rotation
 
 from dexgys.sim.protocol import GraspSimulator
 
+DEFAULT_ROUNDS = 3  # relaxations tried after the first closing (chosen on held-out queries, docs/grasping.md)
+
 
 @dataclass
 class Closing:
@@ -81,7 +83,7 @@ def close_grasp(sim: GraspSimulator, pose: np.ndarray) -> Closing:
     return Closing(dt, dr, contacts, depth, relaxed, score)
 
 
-def relax_grasp(sim: GraspSimulator, pose: np.ndarray, rounds: int = 2) -> RelaxResult:
+def relax_grasp(sim: GraspSimulator, pose: np.ndarray, rounds: int = DEFAULT_ROUNDS) -> RelaxResult:
     """The grasp among `pose` and its first `rounds` relaxations whose closing moves the object least."""
     if rounds < 0:
         raise ValueError(f"rounds must be >= 0, got {rounds}")
@@ -98,7 +100,7 @@ def relax_grasp(sim: GraspSimulator, pose: np.ndarray, rounds: int = 2) -> Relax
     return RelaxResult(pose=candidates[chosen].copy(), chosen=chosen, closings=closings)
 
 
-def relax_grasps(hand: Any, obj: Any, poses: np.ndarray, rounds: int = 2, cfg: Any = None,
+def relax_grasps(hand: Any, obj: Any, poses: np.ndarray, rounds: int = DEFAULT_ROUNDS, cfg: Any = None,
                  decomposition: str | None = None) -> tuple[np.ndarray, list[RelaxResult]]:
     """Relaxed grasps [M, 6 + J] of `obj` (an ObjectAsset) and each one's RelaxResult; one model for all."""
     from dexgys.sim.config import load_sim_config

@@ -145,8 +145,9 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps,
                            refine_step=cfg.refine_step, settle=cfg.settle,
                            settle_config=settle_cfg, relax=cfg.relax, relax_rounds=cfg.relax_rounds)
-        stage_poses = ((res.coarse, res.poses) if not cfg.settle else (res.coarse, res.unsettled, res.poses)
-                       if not cfg.relax else (res.coarse, res.unsettled, res.unrelaxed, res.poses))
+        # Each stage's grasps are the input of the next one; the last active stage's are res.poses.
+        chain = (res.coarse, res.unsettled, res.unrelaxed)
+        stage_poses = (*chain[:len(active) - 1], res.poses)
         with torch.no_grad():
             targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
             t_pts = hand.surface_points(targets, n=cfg.hand_points)

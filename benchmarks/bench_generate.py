@@ -117,7 +117,8 @@ def load_generator(args: argparse.Namespace) -> tuple[Any, str, bool]:
 def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
     """Median seconds of object preparation, condition encoding and generate() for each sampler and mode."""
     t_steps = int(gen.idgc.cfg.steps)
-    out: dict[str, Any] = {"ddpm_steps": t_steps, "ddim_steps": args.ddim_steps}
+    out: dict[str, Any] = {"ddpm_steps": t_steps, "ddim_steps": args.ddim_steps,
+                           "ddim_eta": float(gen.sampler_defaults.get("eta", 0.0))}  # generate()'s default
     out["object_s"], _ = median_s(lambda k: gen.object_points("mug", seed=k), args.repeats)
     _, pts, _ = gen.object_points("mug", seed=0)
     with torch.no_grad():
@@ -309,8 +310,8 @@ def report(summary: dict[str, Any]) -> None:
     print(f"DDPM-{T}, {n} refined grasps: {ddpm:.3f} s (goal <= {GOAL_DDPM_S:g} s) {verdict(ddpm <= GOAL_DDPM_S)}")
     print(f"   IDGC only {g['ddpm_coarse_s']:.3f} s, QGC {difference(ddpm, g['ddpm_coarse_s'])}")
     ddim_ok = ddim <= GOAL_DDIM_S and S <= GOAL_DDIM_MAX_STEPS
-    print(f"DDIM-{S}, {n} refined grasps: {ddim:.3f} s (goal <= {GOAL_DDIM_S:g} s at <= {GOAL_DDIM_MAX_STEPS} "
-          f"steps) {verdict(ddim_ok)}")
+    print(f"DDIM-{S} (eta {g.get('ddim_eta', 0.0):g}), {n} refined grasps: {ddim:.3f} s "
+          f"(goal <= {GOAL_DDIM_S:g} s at <= {GOAL_DDIM_MAX_STEPS} steps) {verdict(ddim_ok)}")
     print(f"   IDGC only {g['ddim_coarse_s']:.3f} s, QGC {difference(ddim, g['ddim_coarse_s'])}")
     per_step = (g["ddpm_coarse_s"] - g["ddim_coarse_s"]) / max(T - S, 1)
     step_s = f"~{per_step * 1e3:.1f} ms" if per_step > 0 else "n/a (noisy runs)"

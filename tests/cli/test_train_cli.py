@@ -88,11 +88,17 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(out), "--model", str(model),
                  "--render", str(tmp_path / "grasps.png"), "--seed", "3"]) == 0
     printed = capsys.readouterr().out
-    for name, extra in (("coarse.json", ["--no-refine"]), ("step0.json", ["--refine-step", "0"])):
+    for name, extra in (("coarse.json", ["--no-refine"]), ("step0.json", ["--refine-step", "0"]),
+                        ("eta0.json", ["--no-refine", "--eta", "0"]), ("eta1.json", ["--no-refine", "--eta", "1"])):
         assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(tmp_path / name),
                      "--model", str(model), "--seed", "3", *extra]) == 0
-    coarse, step0 = (read_records(tmp_path / name, dof=22) for name in ("coarse.json", "step0.json"))
+    coarse, step0, eta0, eta1 = (read_records(tmp_path / name, dof=22)
+                                 for name in ("coarse.json", "step0.json", "eta0.json", "eta1.json"))
     assert np.allclose([r.dex_grasp for r in step0], [r.dex_grasp for r in coarse], atol=1e-5)
+    assert not np.allclose([r.dex_grasp for r in eta1], [r.dex_grasp for r in eta0], atol=1e-5)
+    assert main(["generate", "--object", "mug", "--text", TEXT, "--out", str(tmp_path / "x.json"),
+                 "--eta", "2"]) == 2
+    assert "--eta" in capsys.readouterr().err
     assert main(["generate", "--object", "mug", "--text", TEXT, "--out", str(tmp_path / "x.json"),
                  "--refine-step", "-1"]) == 2
     capsys.readouterr()

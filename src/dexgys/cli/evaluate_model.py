@@ -37,6 +37,8 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("-n", "n", type=click.IntRange(min=2), default=8, show_default=True, help="Grasps per query.")
 @click.option("--sampler", type=click.Choice(["ddim", "ddpm"]), default="ddim", show_default=True)
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="Sampler steps [default: the model's].")
+@click.option("--eta", type=click.FloatRange(0.0, 1.0), default=None,
+              help="DDIM's noise (0: deterministic, 1: ancestral) [default: the model's].")
 @click.option("--refine-step", type=click.FloatRange(min=0.0), default=None,
               help="Scale of QGC's residual (1: the trained refinement, 0: IDGC's grasps) [default: the model's].")
 @click.option("--protocol", "protocols", type=click.Choice(["fc", "gravity6"]), multiple=True, default=("fc",),
@@ -59,7 +61,7 @@ def _command_line(ctx: click.Context) -> str:
               help="Relaxations tried per grasp after the first closing.")
 @click.option("--no-progress", is_flag=True, help="No progress bars (for logs).")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
-                   n: int, sampler: str, steps: int | None, refine_step: float | None,
+                   n: int, sampler: str, steps: int | None, eta: float | None, refine_step: float | None,
                    protocols: tuple[str, ...], grouping: str,
                    max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None,
                    settle: bool, settle_set: tuple[str, ...], relax: bool, relax_rounds: int,
@@ -80,8 +82,8 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
             raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--settle-set")
         overrides[key.strip()] = value.strip()
     gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
-    cfg = EvalConfig(n=n, sampler=sampler, steps=steps, protocols=tuple(protocols), grouping=grouping, seed=seed,
-                     max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step,
+    cfg = EvalConfig(n=n, sampler=sampler, steps=steps, eta=eta, protocols=tuple(protocols), grouping=grouping,
+                     seed=seed, max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step,
                      settle=settle or bool(overrides) or relax, settle_overrides=overrides or None,
                      relax=relax, relax_rounds=relax_rounds)
     objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"

@@ -34,6 +34,8 @@ def objects_dir_for(out: Path) -> Path:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--sampler", type=click.Choice(["ddim", "ddpm"]), default="ddim", show_default=True)
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="Sampler steps [default: the model's].")
+@click.option("--eta", type=click.FloatRange(0.0, 1.0), default=None,
+              help="DDIM's noise (0: deterministic, 1: ancestral) [default: the model's].")
 @click.option("--no-refine", is_flag=True, help="Skip QGC: keep IDGC's coarse grasps.")
 @click.option("--refine-step", type=click.FloatRange(min=0.0), default=None,
               help="Scale of QGC's residual (1: the trained refinement; smaller stays nearer IDGC's grasps) "
@@ -48,8 +50,8 @@ def objects_dir_for(out: Path) -> Path:
               help="Also write a PNG sheet of the grasps.")
 def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | None, run_dir: Path | None,
              scale: float | None, category: str | None, action_id: str, seed: int, sampler: str,
-             steps: int | None, no_refine: bool, refine_step: float | None, settle: bool, relax: bool, device: str,
-             render: Path | None) -> None:
+             steps: int | None, eta: float | None, no_refine: bool, refine_step: float | None, settle: bool,
+             relax: bool, device: str, render: Path | None) -> None:
     """Generate grasps for OBJECT following TEXT; writes records that `dexgys evaluate-grasps` reads.
 
     The object is also written, bbox-centred as the grasps expect, to an OakInk-style folder next to OUT
@@ -63,8 +65,8 @@ def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | 
         raise click.UsageError("give --model or --run, not both")
     gen = Generator.from_run(run_dir, device=device) if run_dir is not None else \
         Generator.from_pretrained(model, device=device)
-    res = gen.generate(obj, list(texts), n=n, seed=seed, sampler=sampler, steps=steps, refine=not no_refine,
-                       scale=scale, refine_step=refine_step, settle=settle, relax=relax)
+    res = gen.generate(obj, list(texts), n=n, seed=seed, sampler=sampler, steps=steps, eta=eta,
+                       refine=not no_refine, scale=scale, refine_step=refine_step, settle=settle, relax=relax)
     asset = res.object
     if category is not None:
         asset.category = category

@@ -34,6 +34,7 @@ class EvalConfig:
     n: int = 8                        # grasps per query (the paper's 8 samples per object and guidance)
     sampler: str = "ddim"
     steps: int | None = None          # None: the model's default for the sampler
+    eta: float | None = None          # DDIM's noise (0: deterministic); None: the model's default
     protocols: tuple[str, ...] = ("fc",)  # simulated success tests (dexgys.sim); the first is "success"
     grouping: str = "official"        # target groups: "official" or "paper"
     seed: int = 0
@@ -143,7 +144,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             prev.release()
         assets[rec.obj_id] = prev = obj
         res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps,
-                           refine_step=cfg.refine_step, settle=cfg.settle,
+                           eta=cfg.eta, refine_step=cfg.refine_step, settle=cfg.settle,
                            settle_config=settle_cfg, relax=cfg.relax, relax_rounds=cfg.relax_rounds)
         # Each stage's grasps are the input of the next one; the last active stage's are res.poses.
         chain = (res.coarse, res.unsettled, res.unrelaxed)

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -212,9 +213,10 @@ class Generator:
                  steps: int | None = None, refine: bool = True, n_points: int | None = None,
                  scale: float | None = None, batch_size: int = 64, refine_step: float | None = None,
                  settle: bool = False, settle_config: Any = None, relax: bool = False,
-                 relax_rounds: int = 3) -> GraspResult:
+                 relax_rounds: int = 3, eta: float | None = None) -> GraspResult:
         """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
 
+        `steps` and `eta` (DDIM's noise, 0: deterministic given the seed) default to the model's for its sampler.
         `refine_step` scales QGC's residual (1: the trained refinement; smaller keeps grasps nearer IDGC's,
         with more penetration left: docs/grasping.md has the measured trade-off); None: the model's setting.
         `settle` then puts the fingers onto the object's surface (`dexgys.inference.contact`, a
@@ -238,6 +240,11 @@ class Generator:
             raise InferenceError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
         if steps is None and sampler == self.sampler_defaults.get("sampler"):
             steps = self.sampler_defaults.get("steps")
+        if eta is None:
+            own = sampler == self.sampler_defaults.get("sampler")
+            eta = float(self.sampler_defaults.get("eta", 0.0)) if own else 0.0
+        if isinstance(eta, bool) or not isinstance(eta, numbers.Real) or not 0.0 <= eta <= 1.0:
+            raise InferenceError(f"eta must be a number in [0, 1], got {eta!r}")
         asset, pts, offset = self.object_points(object, seed, n_points, scale)
         if settle and asset is None:
             raise InferenceError("settle needs the object's mesh (its surface and convex pieces): pass a mesh "
@@ -252,7 +259,8 @@ class Generator:
         cloud = pts[None].expand(len(sentences), -1, -1)
         # A CPU generator: the diffusion draws its noise there, so a seed gives the same grasps on any device.
         g = torch.Generator().manual_seed(int(seed))
-        coarse = self.idgc.sample(cloud, sentences, n=n, sampler=sampler, steps=steps, generator=g)
+        coarse = self.idgc.sample(cloud, sentences, n=n, sampler=sampler, steps=steps,
+                                 eta=float(eta), generator=g)
         coarse = coarse.reshape(len(sentences) * n, -1)
         poses = coarse
         if refine:
@@ -290,6 +298,7 @@ class Generator:
                            object=asset, hand_name=self.hand.name, refined=refine,
                            unsettled=unsettled, unrelaxed=unrelaxed,
                            extra={"seed": seed, "sampler": sampler, "steps": steps,
+                                  "eta": float(eta) if sampler == "ddim" else None,
                                   "refine_step": float(refine_step) if refine else None,
                                   "settle": asdict(settler.config) if settler is not None else None,
                                   "relax": {"rounds": relax_rounds, "chosen": chosen} if relax else None})

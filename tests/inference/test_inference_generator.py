@@ -104,6 +104,24 @@ def test_shapes_names_and_seeds(gen):
     assert torch.allclose(unrefined.poses, res.coarse, atol=1e-5) and torch.equal(unrefined.coarse, res.coarse)
 
 
+def test_ddim_eta(gen):
+    default = gen.generate("mug", TEXT, n=3, seed=1, refine=False)
+    assert default.extra["eta"] == gen.sampler_defaults["eta"] == 1.0  # model.json "sampler"
+    base = gen.generate("mug", TEXT, n=3, seed=1, refine=False, eta=0.0)
+    assert torch.equal(gen.generate("mug", TEXT, n=3, seed=1, refine=False, eta=0.0).poses, base.poses)
+    noisy = gen.generate("mug", TEXT, n=3, seed=1, refine=False, eta=1.0)
+    assert noisy.extra["eta"] == 1.0 and not torch.equal(noisy.poses, base.poses)
+    assert torch.equal(noisy.poses, default.poses)
+    assert torch.equal(gen.generate("mug", TEXT, n=3, seed=1, refine=False, eta=1.0).poses, noisy.poses)
+    ddpm = gen.generate("mug", TEXT, n=1, seed=1, refine=False, sampler="ddpm", eta=1.0)
+    assert ddpm.extra["eta"] is None  # DDPM has no eta
+    from dexgys.inference import InferenceError
+
+    for bad in (-0.1, 1.5, float("nan"), "1", True):
+        with pytest.raises(InferenceError, match="eta must be a number in"):
+            gen.generate("mug", TEXT, n=1, eta=bad)
+
+
 def test_object_inputs(gen, tmp_path):
     asset = make_object("mug", 4)
     by_asset = gen.generate(asset, TEXT, n=2, seed=4)

@@ -23,7 +23,7 @@ from dexgys.training.errors import ExportError
 MODEL_FORMAT = "dexgys-model"
 MODEL_VERSION = 1
 MODEL_FILE = "model.json"
-DEFAULT_SAMPLER = {"sampler": "ddim", "steps": 10, "eta": 0.0}
+DEFAULT_SAMPLER = {"sampler": "ddim", "steps": 10, "eta": 1.0}
 _DTYPES = {"float32": torch.float32, "float16": torch.float16}
 
 

@@ -98,13 +98,15 @@ class Generator:
 
     def __init__(self, idgc: nn.Module, qgc: nn.Module | None, meta: dict[str, Any],
                  device: str | torch.device = "cpu") -> None:
+        from dexgys.training.export import DEFAULT_SAMPLER
+
         self.device = torch.device(device)
         self.idgc = idgc.to(self.device).eval()
         self.qgc = qgc.to(self.device).eval() if qgc is not None else None
         self.meta = meta
         self.hand = idgc.hand
         self.n_points = int(meta.get("n_points", 4096))
-        self.sampler_defaults = dict(meta.get("sampler") or {"sampler": "ddim", "steps": 10, "eta": 0.0})
+        self.sampler_defaults = dict(meta.get("sampler") or DEFAULT_SAMPLER)
         self.refine_step = float(meta.get("refine_step", 1.0))  # `dexgys export --refine-step`
         self._settlers: dict[Any, Any] = {}
 

@@ -17,7 +17,9 @@ def generated():
 
     gen = Generator.from_pretrained()
     obj = make_object("mug", 0)
-    return gen, obj, gen.generate(obj, TEXT, n=4, seed=3)
+    # The grasps these checks were written on (DDIM eta 0, the default until 2026-12-20): refined grasps that
+    # still enter the mug by about a centimetre, which settling must take out.
+    return gen, obj, gen.generate(obj, TEXT, n=4, seed=3, eta=0.0)
 
 
 def _touching_fingers(hand, poses, obj, tol: float = 0.004) -> float:
@@ -76,7 +78,7 @@ def test_generate_with_settle(generated):
     from dexgys.inference import InferenceError
 
     gen, obj, res = generated
-    settled = gen.generate(obj, TEXT, n=4, seed=3, settle=True)
+    settled = gen.generate(obj, TEXT, n=4, seed=3, eta=0.0, settle=True)
     assert torch.equal(settled.unsettled, res.poses) and torch.equal(settled.coarse, res.coarse)
     assert not torch.equal(settled.poses, res.poses) and res.unsettled is None
     assert settled.extra["settle"]["contact_threshold"] == 0.05 and res.extra["settle"] is None

@@ -263,12 +263,20 @@ def test_relaxed_grasps_and_row(trained, gen):
     for bad in (-1, 1.5, True):
         with pytest.raises(InferenceError, match="relax_rounds must be an integer >= 0"):
             gen.generate("mug", TEXT, relax=True, relax_rounds=bad)
+    from dexgys.sim.relax import DEFAULT_ROUNDS
+
+    assert res.extra["relax"]["rounds"] == 1
+    assert gen.generate("mug", TEXT, n=1, seed=1, settle=True, relax=True).extra["relax"]["rounds"] == DEFAULT_ROUNDS
 
     data = trained[0] / "data"
     kw = dict(n=2, max_queries=1, simulate=False)
     out = evaluate_model(gen, data, "test", objects=data / "objects",
                          cfg=EvalConfig(settle=True, relax=True, relax_rounds=1, **kw))
     assert list(out["stages"]) == ["idgc", "idgc+qgc", "idgc+qgc+settle", "idgc+qgc+settle+relax"]
+    assert out["config"]["relax_rounds"] == 1
+    # No rounds given: the scores record the default that was run.
+    assert evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(
+        settle=True, relax=True, **dict(kw, n=1)))["config"]["relax_rounds"] == DEFAULT_ROUNDS
     assert "| IDGC + QGC + settling + sim relaxation |" in format_table(out)
     with pytest.raises(InferenceError, match="relax scores the settled grasps"):
         evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(relax=True, **kw))

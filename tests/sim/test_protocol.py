@@ -66,6 +66,23 @@ def test_same_input_same_result(simulators) -> None:
     assert a == b and a["success"]
 
 
+def test_approach_then_squeeze_drive_the_hand_to_the_phase_targets(simulators) -> None:
+    """The two closing phases that `fc` and the relaxation share: the hand ends near grasp, then squeeze targets."""
+    sim = simulators("shadow", "R_cylinder")
+    ph = sim.phases(_ref("shadow", "R_cylinder", "wrap"))
+    sim.static_depths(ph)
+    qadr = sim.scene.hand_qadr
+    assert sim.approach(ph)
+    np.testing.assert_allclose(sim.data.ctrl, ph["q"])
+    q_grasp = sim.data.qpos[qadr].copy()
+    assert sim.squeeze(ph)
+    np.testing.assert_allclose(sim.data.ctrl, ph["q_squeeze"])
+    # The squeeze presses further: the joints move towards its targets (the object stops them short).
+    moved = sim.data.qpos[qadr] - q_grasp
+    toward = ph["q_squeeze"] - ph["q"]
+    assert float(moved @ toward) > 0.1 * float(toward @ toward)  # about 0.3 on this wrap
+
+
 def test_fc_push_is_dexgraspbench_s(simulators, sim_config, ref_objects, monkeypatch) -> None:
     from dexgys.hands import load_hand
     from dexgys.sim.protocol import GraspSimulator

@@ -57,14 +57,14 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--relax", is_flag=True,
               help="Also score the settled grasps after simulated relaxation (MuJoCo closes the hand; "
                    "dexgys.sim.relax); implies --settle.")
-@click.option("--relax-rounds", type=click.IntRange(min=0), default=3, show_default=True,
-              help="Relaxations tried per grasp after the first closing.")
+@click.option("--relax-rounds", type=click.IntRange(min=0), default=None,
+              help="Relaxations tried per grasp after the first closing [default: dexgys.sim.relax.DEFAULT_ROUNDS, 3].")
 @click.option("--no-progress", is_flag=True, help="No progress bars (for logs).")
 def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None, run_dir: Path | None, split: str,
                    n: int, sampler: str, steps: int | None, eta: float | None, refine_step: float | None,
                    protocols: tuple[str, ...], grouping: str,
                    max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None,
-                   settle: bool, settle_set: tuple[str, ...], relax: bool, relax_rounds: int,
+                   settle: bool, settle_set: tuple[str, ...], relax: bool, relax_rounds: int | None,
                    no_progress: bool) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
     from tqdm import tqdm

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +47,7 @@ class EvalConfig:
     settle: bool = False              # also score the refined grasps after contact settling
     settle_overrides: dict[str, Any] | None = None  # changes to GENERATED_SETTLE (dexgys.inference.contact)
     relax: bool = False               # also score the settled grasps after simulated relaxation (dexgys.sim.relax)
-    relax_rounds: int = 3
+    relax_rounds: int | None = None   # relaxations after the first closing (None: dexgys.sim.relax.DEFAULT_ROUNDS)
 
 
 def queries(ds: Any, grouping: str = "official") -> list[tuple[int, str, list[int]]]:
@@ -105,6 +105,10 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         raise InferenceError("settle_overrides are given but settle is off")
     if cfg.relax and not cfg.settle:
         raise InferenceError("relax scores the settled grasps: it needs settle on")
+    if cfg.relax and cfg.relax_rounds is None:
+        from dexgys.sim.relax import DEFAULT_ROUNDS
+
+        cfg = replace(cfg, relax_rounds=DEFAULT_ROUNDS)  # the scores record the rounds that were run
     settle_cfg = None
     if cfg.settle:
         from dexgys.inference.contact import settle_config

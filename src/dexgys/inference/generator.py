@@ -215,7 +215,7 @@ class Generator:
                  steps: int | None = None, refine: bool = True, n_points: int | None = None,
                  scale: float | None = None, batch_size: int = 64, refine_step: float | None = None,
                  settle: bool = False, settle_config: Any = None, relax: bool = False,
-                 relax_rounds: int = 3, eta: float | None = None) -> GraspResult:
+                 relax_rounds: int | None = None, eta: float | None = None) -> GraspResult:
         """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
 
         `steps` and `eta` (DDIM's noise, 0: deterministic given the seed) default to the model's for its sampler.
@@ -224,7 +224,8 @@ class Generator:
         `settle` then puts the fingers onto the object's surface (`dexgys.inference.contact`, a
         `SettleConfig` in `settle_config`, default `GENERATED_SETTLE`); it needs a mesh, not bare points.
         `relax` then closes the hand on the object in MuJoCo and keeps, per grasp, the one among it and its
-        first `relax_rounds` relaxations that the closing disturbs least (`dexgys.sim.relax`; a mesh too).
+        first `relax_rounds` relaxations that the closing disturbs least (`dexgys.sim.relax`, whose
+        `DEFAULT_ROUNDS` None stands for; a mesh too).
         """
         sentences = [text] if isinstance(text, str) else list(text)
         if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
@@ -254,7 +255,8 @@ class Generator:
         if relax and asset is None:
             raise InferenceError("relax needs the object's mesh (it is simulated): pass a mesh file, a category "
                                  "name or an ObjectAsset instead of bare points")
-        if relax and (isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0):
+        bad_rounds = isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0
+        if relax and relax_rounds is not None and bad_rounds:
             raise InferenceError(f"relax_rounds must be an integer >= 0, got {relax_rounds!r}")
         settler = self._settler(settle_config) if settle else None
         pts = pts.to(self.device)
@@ -284,8 +286,9 @@ class Generator:
             poses = settler(poses, asset, seed=int(seed), batch_size=batch_size)
         unrelaxed, chosen = None, None
         if relax:
-            from dexgys.sim.relax import relax_grasps
+            from dexgys.sim.relax import DEFAULT_ROUNDS, relax_grasps
 
+            relax_rounds = DEFAULT_ROUNDS if relax_rounds is None else relax_rounds
             unrelaxed = poses.float().cpu()
             relaxed, info = relax_grasps(self.hand, asset, poses.double().cpu().numpy(), rounds=relax_rounds)
             chosen = [r.chosen for r in info]

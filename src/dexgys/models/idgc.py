@@ -16,6 +16,7 @@ from torch import Tensor, nn
 
 from dexgys.models._config import strict_from_dict
 from dexgys.models.blocks import PoseDecoder
+from dexgys.models.decoder_step import DecoderStep
 from dexgys.models.diffusion import GaussianDiffusion, randn
 from dexgys.models.losses import chamfer_loss, object_penetration, self_penetration
 from dexgys.models.pose import PoseCodec
@@ -190,15 +191,18 @@ class IDGC(nn.Module):
             # on one copy per condition, and repeated (b-major, like Condition.repeat).
             kv = [(k.repeat_interleave(n, dim=0), v.repeat_interleave(n, dim=0))
                   for k, v in self.decoder.context_kv(once.tokens)]
-            tokens, pad = cond.tokens, cond.pad_mask
+            pad = cond.pad_mask
             ref = cond.object_tokens
             shape = (ref.shape[0], self.codec.dim)
             # The time MLPs' outputs depend on t alone: one pass over all T timesteps replaces one per step.
             steps_all = torch.arange(self.diffusion.steps, device=ref.device)
             table = self.decoder.time_terms(steps_all, ref.dtype)
 
+            # The pose is one token: the decoder's 2-D pass gives the same bits in about 2/3 of the time on a CPU.
+            step = DecoderStep(self.decoder)
+
             def fn(x_t: Tensor, t: Tensor) -> Tensor:
-                return self.decoder(x_t, t, tokens, pad, kv=kv, terms=[term[t] for term in table])
+                return step(x_t, kv, pad, [term[t] for term in table])
 
             x_T = randn(shape, generator, ref)
             # The loop's tensors never leave it (x is copied out), so it can skip autograd's bookkeeping; the

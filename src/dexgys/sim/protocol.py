@@ -262,15 +262,14 @@ class GraspSimulator:
         # Whether the closed hand touches the object at all, before any load: under gravity6 an object that
         # drops out during the squeeze leaves no contact behind, yet it was touched (a slip, not a miss).
         touched = bool(self._hand_object_contacts()[0])
-        n_squeeze = cfg.steps(cfg.grasp.squeeze_time)
         if protocol == "fc":
-            if not self._drive(n_squeeze, None, None, ph["q"], ph["q_squeeze"]):
+            if not self.squeeze(ph):
                 return self._unstable(res, "squeeze")
             res.contacts, _ = self._hand_object_contacts()
             res.n_contacts = len(res.contacts)
             self._run_fc(res, stop_early)
         else:
-            self._run_gravity6(res, ph, n_squeeze, stop_early)
+            self._run_gravity6(res, ph, stop_early)
         ok = list(res.direction_success.values())
         res.success_all = bool(all(ok))
         res.success_any = bool(any(ok))
@@ -302,6 +301,10 @@ class GraspSimulator:
         cfg = self.cfg
         return self._drive(cfg.steps(cfg.grasp.approach_time), ph["t_pre"], ph["t"], ph["q_pre"], ph["q"])
 
+    def squeeze(self, ph: dict[str, np.ndarray]) -> bool:
+        """Drive the joints grasp -> squeeze targets of `ph` (root held, after `approach`); False if diverged."""
+        return self._drive(self.cfg.steps(self.cfg.grasp.squeeze_time), None, None, ph["q"], ph["q_squeeze"])
+
     def _unstable(self, res: SimResult, phase: str) -> SimResult:
         res.failure_reason = UNSTABLE
         res.detail = f"simulation diverged during the {phase}"
@@ -327,8 +330,7 @@ class GraspSimulator:
             if stop_early and not ok:
                 break
 
-    def _run_gravity6(self, res: SimResult, ph: dict[str, np.ndarray], n_squeeze: int,
-                      stop_early: bool = False) -> None:
+    def _run_gravity6(self, res: SimResult, ph: dict[str, np.ndarray], stop_early: bool = False) -> None:
         cfg, m, d = self.cfg, self.model, self.data
         g6 = cfg.gravity6
         mujoco.mj_copyData(self._saved, m, d)
@@ -338,7 +340,7 @@ class GraspSimulator:
             for name, direction in DIRECTIONS.items():
                 mujoco.mj_copyData(d, m, self._saved)
                 m.opt.gravity[:] = g6.gravity * np.asarray(direction)
-                if not self._drive(n_squeeze, None, None, ph["q"], ph["q_squeeze"]):
+                if not self.squeeze(ph):
                     ok, dt, dr = False, float("nan"), float("nan")
                 else:
                     links, _ = self._hand_object_contacts()

@@ -66,7 +66,7 @@ def close_grasp(sim: GraspSimulator, pose: np.ndarray) -> Closing:
     m.opt.gravity[:] = 0.0
     try:
         ok = sim.approach(ph)
-        ok = ok and sim._drive(cfg.steps(cfg.grasp.squeeze_time), None, None, ph["q"], ph["q_squeeze"])
+        ok = ok and sim.squeeze(ph)
     finally:
         m.opt.gravity[:] = gravity
     if not ok:

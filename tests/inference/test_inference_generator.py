@@ -115,6 +115,7 @@ def test_ddim_eta(gen):
     assert torch.equal(gen.generate("mug", TEXT, n=3, seed=1, refine=False, eta=1.0).poses, noisy.poses)
     ddpm = gen.generate("mug", TEXT, n=1, seed=1, refine=False, sampler="ddpm", eta=1.0)
     assert ddpm.extra["eta"] is None  # DDPM has no eta
+    assert ddpm.extra["steps"] == gen.idgc.diffusion.steps and default.extra["steps"] >= 1  # the steps that ran
     from dexgys.inference import InferenceError
 
     for bad in (-0.1, 1.5, float("nan"), "1", True):
@@ -214,6 +215,15 @@ def test_evaluate_model_rows(trained, gen):
         assert row["div_rotation_deg"] > 0  # three different samples
     table = format_table(res)
     assert "| IDGC + QGC |" in table and "2 queries x 3 grasps" in table
+    # The run records what the model's defaults resolved to (its config keeps None for them).
+    own = gen.sampler_defaults
+    want_eta = float(own.get("eta", 0.0)) if own.get("sampler") == "ddim" else 0.0
+    assert res["config"]["eta"] is None and res["sampling"]["eta"] == want_eta
+    want_steps = own.get("steps") if own.get("sampler") == "ddim" else None
+    assert res["sampling"]["sampler"] == "ddim" and res["sampling"]["steps"] == (want_steps or 10)
+    assert f"(test split, DDIM-{res['sampling']['steps']} eta {want_eta:g})" in table
+    old = {k: v for k, v in res.items() if k != "sampling"}  # a score file from before the record
+    assert "2 queries x 3 grasps (test split)" in format_table(old)
 
 
 def test_evaluate_model_settled_row(trained, gen):

@@ -150,6 +150,9 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps,
                            eta=cfg.eta, refine_step=cfg.refine_step, settle=cfg.settle,
                            settle_config=settle_cfg, relax=cfg.relax, relax_rounds=cfg.relax_rounds)
+        if k == 0:
+            # What the model's defaults resolved to (cfg keeps None for "the model's"): the record of the run.
+            sampling = {key: res.extra[key] for key in ("sampler", "steps", "eta", "refine_step")}
         # Each stage's grasps are the input of the next one; the last active stage's are res.poses.
         chain = (res.coarse, res.unsettled, res.unrelaxed)
         stage_poses = (*chain[:len(active) - 1], res.poses)
@@ -208,7 +211,8 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     # Poses are bit-reproducible for one torch thread count only (summation order): a borderline verdict can
     # flip between runs with different counts, so the count is part of the record.
     out = {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
-           "grasps": len(qs) * cfg.n, "torch_threads": torch.get_num_threads(), "stages": stages}
+           "grasps": len(qs) * cfg.n, "sampling": sampling, "torch_threads": torch.get_num_threads(),
+           "stages": stages}
     if failures:
         out["failures"] = failures  # {stage: {protocol: {reason: fraction of all grasps}}}
     return out
@@ -239,7 +243,10 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(f"| {STAGE_NAMES[stage]} | " + " | ".join(fmt.format(row[k]) for k, _, fmt in cols) + " |")
     c = compare(result)
     lines.append("")
-    lines.append(f"{result['queries']} queries x {result['config']['n']} grasps ({result['split']} split); "
+    how, samp = "", result.get("sampling")  # absent from score files written before it was recorded
+    if samp:
+        how = f", DDIM-{samp['steps']} eta {samp['eta']:g}" if samp["sampler"] == "ddim" else f", {samp['sampler'].upper()}"
+    lines.append(f"{result['queries']} queries x {result['config']['n']} grasps ({result['split']} split{how}); "
                  f"QGC vs IDGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
     if SETTLED in result["stages"]:
         c = compare(result, SETTLED, "idgc+qgc")

@@ -234,6 +234,7 @@ class Generator:
             raise InferenceError(f"n must be >= 1, got {n}")
         if refine and self.qgc is None:
             raise InferenceError("this model has no QGC (refinement); pass refine=False (CLI --no-refine)")
+        from dexgys.models.idgc import DDIM_STEPS
         from dexgys.models.qgc import is_valid_step
 
         refine_step = self.refine_step if refine_step is None else refine_step
@@ -302,7 +303,9 @@ class Generator:
                            joint_values=joints, hand_points=hand_pts.float().cpu(), points=(pts.cpu() + offset.cpu()),
                            object=asset, hand_name=self.hand.name, refined=refine,
                            unsettled=unsettled, unrelaxed=unrelaxed,
-                           extra={"seed": seed, "sampler": sampler, "steps": steps,
+                           extra={"seed": seed, "sampler": sampler,
+                                  # The steps that ran: all T for DDPM, IDGC's default for DDIM without any.
+                                  "steps": self.idgc.diffusion.steps if sampler == "ddpm" else (steps or DDIM_STEPS),
                                   "eta": float(eta) if sampler == "ddim" else None,
                                   "refine_step": float(refine_step) if refine else None,
                                   "settle": asdict(settler.config) if settler is not None else None,

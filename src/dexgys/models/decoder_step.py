@@ -98,7 +98,7 @@ class _Transformer:
 
 
 class DecoderStep:
-    """`decoder(x, t, context, pad_mask, kv=kv, terms=terms)` for x [B, D], frozen for one sampling call.
+    """`decoder(x, t, context, pad_mask, kv=kv, terms=terms)` for x [B, D]; built once per sampling call.
 
     Holds the decoder's own weight tensors (in-place updates are seen; a replaced parameter is not: build a
     new one then). The cross-attention keys and values `kv` are the decoder's `context_kv`.

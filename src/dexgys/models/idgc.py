@@ -26,6 +26,8 @@ from dexgys.models.text import TextEncoder
 if TYPE_CHECKING:
     from dexgys.hands import HandModel
 
+DDIM_STEPS = 10  # DDIM's steps when a caller gives none
+
 
 @dataclass
 class IDGCConfig:
@@ -211,7 +213,7 @@ class IDGC(nn.Module):
                 if sampler == "ddpm":
                     x = self.diffusion.ddpm_sample(fn, shape, generator, clip_x0=clip, x_T=x_T)
                 else:
-                    x = self.diffusion.ddim_sample(fn, shape, steps or 10, eta, generator, clip_x0=clip, x_T=x_T)
+                    x = self.diffusion.ddim_sample(fn, shape, steps or DDIM_STEPS, eta, generator, clip_x0=clip, x_T=x_T)
             x = x.clone()
         finally:
             self.train(was_training)

@@ -11,7 +11,8 @@ Timings (one warm-up, then the median of --repeats, seed = repeat index): 8 gras
 procedural object made from the seed, as `Generator.generate("mug", ...)` does) and one sentence, refined and
 not (their difference is QGC's time), with DDPM (all T steps) and DDIM (--ddim-steps); and DDIM with contact
 settling (`settle=True`) against without, and against settling without the finger-overlap term
-(lambda_self = 0), and settling followed by simulated relaxation (`relax=True`, MuJoCo, default rounds), on
+(lambda_self = 0), and settling followed by simulated relaxation (`relax=True`, MuJoCo, default rounds; the
+relaxation also timed alone, `relax_grasps` on each seed's settled grasps), on
 one mug (--no-settle skips them). Goals (the issue):
 DDPM-100 <= 1 s and DDIM (<= 10 steps) <= 0.3 s for 8 refined grasps on 2 cores. Batched: --batch refined
 DDIM grasps in one call, grasps/s. Training: one IDGC and one QGC optimiser step (forward, backward, gradient
@@ -151,7 +152,14 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
             print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
         out["settle_s"] = out["ddim_settled_s"] - out["ddim_refined_mug0_s"]
         out["settle_no_self_s"] = out["ddim_settled_no_self_s"] - out["ddim_refined_mug0_s"]
-        out["relax_s"] = out["ddim_settled_relaxed_s"] - out["ddim_settled_s"]
+        # The relaxation timed by itself on each seed's settled grasps: a difference of two medians of
+        # multi-second runs is mostly their noise (it came out negative once).
+        from dexgys.sim.relax import relax_grasps
+
+        settled = [gen.generate(obj, SENTENCE, n=args.n, seed=k, sampler="ddim", steps=args.ddim_steps,
+                                settle=True).poses.double().numpy() for k in range(args.repeats)]
+        out["relax_s"], out["relax_times"] = median_s(lambda k: relax_grasps(gen.hand, obj, settled[k]),
+                                                      args.repeats)
         print(f"  settling {args.n} grasps: {out['settle_s']:.3f} s (without lambda_self "
               f"{out['settle_no_self_s']:.3f} s); then simulated relaxation {out['relax_s']:.3f} s", flush=True)
     reps = max(1, min(args.repeats, 3))

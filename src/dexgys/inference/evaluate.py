@@ -245,7 +245,8 @@ def format_table(result: dict[str, Any]) -> str:
     lines.append("")
     how, samp = "", result.get("sampling")  # absent from score files written before it was recorded
     if samp:
-        how = f", DDIM-{samp['steps']} eta {samp['eta']:g}" if samp["sampler"] == "ddim" else f", {samp['sampler'].upper()}"
+        ddim = samp["sampler"] == "ddim"
+        how = f", DDIM-{samp['steps']} eta {samp['eta']:g}" if ddim else f", {samp['sampler'].upper()}"
     lines.append(f"{result['queries']} queries x {result['config']['n']} grasps ({result['split']} split{how}); "
                  f"QGC vs IDGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
     if SETTLED in result["stages"]:

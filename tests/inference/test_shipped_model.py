@@ -53,3 +53,20 @@ def test_generates_seeded_grasps_within_limits(gen):
     assert bool(((q >= lo - 1e-3) & (q <= hi + 1e-3)).all())
     # The palm is near the object (the model learnt grasps, not noise): within 20 cm of its centre.
     assert float(a.poses[:, :3].norm(dim=1).max()) < 0.2
+
+
+def test_sampler_step_is_the_shipped_decoder_bit_for_bit(gen):
+    """DecoderStep on the shipped IDGC's sizes and a real condition: the decoder's own output, to the bit."""
+    from dexgys.models.decoder_step import DecoderStep
+
+    idgc = gen.idgc.eval()
+    _, pts, _ = gen.object_points("mug", seed=0)
+    with torch.no_grad():
+        cond = idgc.encode_condition(pts[None].to(gen.device), [TEXT]).repeat(8)
+        dec = idgc.decoder
+        kv = dec.context_kv(cond.tokens)
+        x = torch.randn(8, idgc.codec.dim, generator=torch.Generator().manual_seed(0)).to(cond.tokens)
+        t = torch.tensor([99, 80, 60, 40, 20, 10, 1, 0])
+        terms = [term[t] for term in dec.time_terms(torch.arange(idgc.diffusion.steps), cond.tokens.dtype)]
+        want = dec(x, None, cond.tokens, cond.pad_mask, kv=kv, terms=terms)
+        assert torch.equal(DecoderStep(dec)(x, kv, cond.pad_mask, terms), want)

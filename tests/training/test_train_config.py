@@ -83,3 +83,44 @@ def test_missing_file_and_unknown_preset(tmp_path):
         load_train_config(tmp_path / "nope.toml")
     with pytest.raises(TrainConfigError, match="not a preset"):
         load_train_config("gpu_huge")
+
+
+def test_extends_lays_a_variant_over_its_base(tmp_path):
+    base = load_train_config("cpu_default")
+    p = tmp_path / "variant.toml"
+    p.write_text('extends = "cpu_default"\n[run]\nval_every = 7\n[qgc.optim]\nlr = 1e-5\nlr_min = 1e-6\n')
+    cfg = load_train_config(p)
+    assert cfg.source == str(p)
+    assert cfg.run.val_every == 7 and cfg.run.log_every == base.run.log_every  # a table merges key by key
+    assert (cfg.qgc.optim.lr, cfg.qgc.optim.max_steps) == (1e-5, base.qgc.optim.max_steps)
+    assert cfg.idgc == base.idgc and cfg.qgc.model == base.qgc.model and cfg.data == base.data
+    # A path is read from the extending file's folder; a chain of them works.
+    (tmp_path / "sub").mkdir()
+    q = tmp_path / "sub" / "more.toml"
+    q.write_text('extends = "../variant.toml"\n[run]\nseed = 3\n')
+    more = load_train_config(q)
+    assert (more.run.seed, more.run.val_every, more.qgc.optim.lr) == (3, 7, 1e-5)
+
+
+def test_finetune_preset_is_cpu_default_with_its_own_schedule():
+    # --init loads the shipped weights: the networks must be cpu_default's, only the optimisation differs.
+    ft, base = load_train_config("cpu_finetune"), load_train_config("cpu_default")
+    assert ft.idgc.model == base.idgc.model and ft.qgc.model == base.qgc.model and ft.pairs == base.pairs
+    assert ft.data == base.data
+    for stage in ("idgc", "qgc"):
+        o = getattr(ft, stage).optim
+        assert (o.lr, o.lr_min, o.max_steps, o.warmup_steps) == (1e-4, 1e-5, 1500, 50)
+    assert (ft.run.checkpoint_every, ft.run.val_every) == (250, 250)
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ('extends = 3\n', r"key `extends` = 3: expected a preset name"),
+    ('extends = "nope.toml"\n', r"nope.toml: no such config file \(from `extends` in .*a.toml\)"),
+    ('extends = "a.toml"\n', r"`extends` goes round in a circle: .*a.toml -> .*a.toml"),
+    ('extends = "cpu_default"\nbogus = 1\n', r"unknown key `bogus`"),
+])
+def test_bad_extends_is_named(tmp_path, text, match):
+    p = tmp_path / "a.toml"
+    p.write_text(text)
+    with pytest.raises(TrainConfigError, match=match):
+        load_train_config(p)

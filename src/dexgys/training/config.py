@@ -360,19 +360,52 @@ def preset_path(name: str) -> Path:
     return Path(str(resources.files("dexgys.training") / "configs" / f"{name}.toml"))
 
 
-def load_train_config(path_or_preset: str | Path) -> TrainConfig:
-    """Read a training config from a TOML file or a preset name (`paper`, `cpu_small`)."""
+def _config_file(path_or_preset: str | Path, relative_to: Path | None = None) -> Path:
+    """The file of a config: a path (relative to `relative_to`'s folder when given and not absolute) or a preset."""
     p = Path(path_or_preset)
-    if not p.is_file():
-        if str(path_or_preset) in preset_names():
-            p = preset_path(str(path_or_preset))
-        else:
-            raise TrainConfigError(f"{path_or_preset}: no such config file, and not a preset "
-                                   f"(presets: {', '.join(preset_names())})")
+    if relative_to is not None and not p.is_absolute():
+        p = relative_to.parent / p
+    if p.is_file():
+        return p
+    if str(path_or_preset) in preset_names():
+        return preset_path(str(path_or_preset))
+    where = f" (from `extends` in {relative_to})" if relative_to is not None else ""
+    raise TrainConfigError(f"{path_or_preset}: no such config file{where}, and not a preset "
+                           f"(presets: {', '.join(preset_names())})")
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """`base` with `over` on top: tables merge key by key, anything else in `over` replaces `base`'s."""
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
+def _read_raw(p: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The plain data of config file `p`, with the file it `extends` (a preset name or a path) underneath."""
+    if p.resolve() in chain:
+        cycle = " -> ".join(str(c) for c in (*chain, p.resolve()))
+        raise TrainConfigError(f"{p}: `extends` goes round in a circle: {cycle}")
     try:
         raw = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise TrainConfigError(f"{p}: not valid TOML ({exc})") from exc
     except OSError as exc:
         raise TrainConfigError(f"{p}: cannot read ({exc})") from exc
-    return from_dict(raw, source=str(p))
+    base = raw.pop("extends", None)
+    if base is None:
+        return raw
+    if not isinstance(base, str) or not base.strip():
+        raise TrainConfigError(f"{p}: key `extends` = {base!r}: expected a preset name or a config file path")
+    return _merge(_read_raw(_config_file(base, relative_to=p), (*chain, p.resolve())), raw)
+
+
+def load_train_config(path_or_preset: str | Path) -> TrainConfig:
+    """Read a training config from a TOML file or a preset name (`paper`, `cpu_small`).
+
+    A top-level `extends = "PRESET_OR_FILE"` reads that config first (a relative path from this file's folder)
+    and lays this file's keys over it, table by table: a variant names only what it changes.
+    """
+    p = _config_file(path_or_preset)
+    return from_dict(_read_raw(p), source=str(p))

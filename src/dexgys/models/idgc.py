@@ -213,7 +213,8 @@ class IDGC(nn.Module):
                 if sampler == "ddpm":
                     x = self.diffusion.ddpm_sample(fn, shape, generator, clip_x0=clip, x_T=x_T)
                 else:
-                    x = self.diffusion.ddim_sample(fn, shape, steps or DDIM_STEPS, eta, generator, clip_x0=clip, x_T=x_T)
+                    x = self.diffusion.ddim_sample(fn, shape, steps or DDIM_STEPS, eta, generator, clip_x0=clip,
+                                                   x_T=x_T)
             x = x.clone()
         finally:
             self.train(was_training)

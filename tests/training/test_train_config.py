@@ -61,6 +61,11 @@ def test_round_trip_and_overrides():
     ("data = 3", r"key `data` = 3: expected a table"),
     ("[data]\nhand = \"allegro\"\n[idgc.model]\nhand = \"shadow\"", r"`idgc.model.hand` = 'shadow': differs"),
     ("[data\n", r"not valid TOML"),
+    # `extends`: a bad value, a missing base, a cycle, and the merged result still checked
+    ('extends = 3\n', r"key `extends` = 3: expected a preset name"),
+    ('extends = "nope.toml"\n', r"nope.toml: no such config file \(from `extends` in .*bad.toml\)"),
+    ('extends = "bad.toml"\n', r"`extends` goes round in a circle: .*bad.toml -> .*bad.toml"),
+    ('extends = "cpu_default"\nbogus = 1\n', r"unknown key `bogus`"),
 ])
 def test_bad_values_name_file_key_value(tmp_path, text, match):
     p = tmp_path / "bad.toml"
@@ -112,15 +117,3 @@ def test_finetune_preset_is_cpu_default_with_its_own_schedule():
         assert (o.lr, o.lr_min, o.max_steps, o.warmup_steps) == (1e-4, 1e-5, 1500, 50)
     assert (ft.run.checkpoint_every, ft.run.val_every) == (250, 250)
 
-
-@pytest.mark.parametrize(("text", "match"), [
-    ('extends = 3\n', r"key `extends` = 3: expected a preset name"),
-    ('extends = "nope.toml"\n', r"nope.toml: no such config file \(from `extends` in .*a.toml\)"),
-    ('extends = "a.toml"\n', r"`extends` goes round in a circle: .*a.toml -> .*a.toml"),
-    ('extends = "cpu_default"\nbogus = 1\n', r"unknown key `bogus`"),
-])
-def test_bad_extends_is_named(tmp_path, text, match):
-    p = tmp_path / "a.toml"
-    p.write_text(text)
-    with pytest.raises(TrainConfigError, match=match):
-        load_train_config(p)

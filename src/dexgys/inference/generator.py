@@ -242,10 +242,12 @@ class Generator:
             raise InferenceError(f"refine_step must be a finite number >= 0, got {refine_step!r}")
         if sampler not in ("ddpm", "ddim"):
             raise InferenceError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
-        if steps is None and sampler == self.sampler_defaults.get("sampler"):
-            steps = self.sampler_defaults.get("steps")
+        own = sampler == self.sampler_defaults.get("sampler")
+        if steps is None:
+            steps = self.sampler_defaults.get("steps") if own else None
+            if sampler == "ddim" and steps is None:
+                steps = DDIM_STEPS
         if eta is None:
-            own = sampler == self.sampler_defaults.get("sampler")
             eta = float(self.sampler_defaults.get("eta", 0.0)) if own else 0.0
         if isinstance(eta, bool) or not isinstance(eta, numbers.Real) or not 0.0 <= eta <= 1.0:
             raise InferenceError(f"eta must be a number in [0, 1], got {eta!r}")
@@ -304,8 +306,7 @@ class Generator:
                            object=asset, hand_name=self.hand.name, refined=refine,
                            unsettled=unsettled, unrelaxed=unrelaxed,
                            extra={"seed": seed, "sampler": sampler,
-                                  # The steps that ran: all T for DDPM, IDGC's default for DDIM without any.
-                                  "steps": self.idgc.diffusion.steps if sampler == "ddpm" else (steps or DDIM_STEPS),
+                                  "steps": self.idgc.diffusion.steps if sampler == "ddpm" else steps,  # that ran
                                   "eta": float(eta) if sampler == "ddim" else None,
                                   "refine_step": float(refine_step) if refine else None,
                                   "settle": asdict(settler.config) if settler is not None else None,

@@ -116,4 +116,3 @@ def test_finetune_preset_is_cpu_default_with_its_own_schedule():
         o = getattr(ft, stage).optim
         assert (o.lr, o.lr_min, o.max_steps, o.warmup_steps) == (1e-4, 1e-5, 1500, 50)
     assert (ft.run.checkpoint_every, ft.run.val_every) == (250, 250)
-

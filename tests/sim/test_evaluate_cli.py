@@ -88,3 +88,37 @@ def test_many_grasps(tmp_path: Path, objects_dir: Path, capsys) -> None:
     rows = json.loads(grasps.with_suffix(".eval.json").read_text())
     assert len(rows) == n and all({"success", "q1", "max_penetration", "failure_reason"} <= set(r) for r in rows)
     assert "success rate" in capsys.readouterr().out
+
+
+def test_settle_tests_the_settled_grasp(tmp_path: Path, objects_dir: Path, ref_objects) -> None:
+    """--settle: each row's pose is SettleStep's output for the record, and the verdict is that pose's."""
+    import pickle
+
+    from dexgys.hands import load_hand
+    from dexgys.inference.contact import SettleStep
+    from dexgys.sim.config import load_sim_config
+    from dexgys.sim.protocol import GraspSimulator
+
+    rec = _records(["fingertip"])[0]
+    grasps = tmp_path / "g.json"
+    grasps.write_text(json.dumps([rec]))
+    out = tmp_path / "res.json"
+    assert main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir), "--workers", "1", "--no-metrics",
+                 "--settle", "--settle-set", "iterations=20", "--out", str(out)]) == 0
+    row = json.loads(out.read_text())[0]
+    assert row["input_pose"] == rec["dex_grasp"]
+    hand, obj = load_hand("shadow"), ref_objects["R_cylinder"]
+    step = pickle.loads(pickle.dumps(SettleStep((("iterations", "20"),))))  # it travels to worker processes
+    want = step(hand, obj, np.asarray([rec["dex_grasp"]]))[0]
+    np.testing.assert_allclose(row["pose"], want, atol=1e-6)
+    assert np.abs(want - np.asarray(rec["dex_grasp"])).max() > 1e-4  # settling moved it
+    sim = GraspSimulator(hand, obj, load_sim_config())
+    assert row["success"] == sim.run(np.asarray(row["pose"]), "fc").success
+
+
+def test_settle_set_names_a_bad_setting(tmp_path: Path, objects_dir: Path, capsys) -> None:
+    grasps = tmp_path / "g.json"
+    grasps.write_text(json.dumps(_records(["wrap"])))
+    code = main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir), "--settle-set", "iteratoins=5"])
+    assert code == 2
+    assert "iteratoins" in capsys.readouterr().err

@@ -59,9 +59,14 @@ def format_table(summary: dict[str, Any], hand: str, protocol: str) -> str:
 @click.option("--decomposition", type=click.Choice(["coacd", "hull"]), default=None,
               help="Object collision shape [default: the config's].")
 @click.option("--no-metrics", is_flag=True, help="Skip Q1 and penetration (simulation only).")
+@click.option("--settle", is_flag=True,
+              help="Settle each grasp onto its object first (the contact settling of generated grasps, "
+                   "dexgys.inference.contact) and test the settled grasp; rows keep the input as input_pose.")
+@click.option("--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
+              help="Change a setting of the settling (a SettleConfig field); repeat it; implies --settle.")
 def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, out: Path | None,
                     workers: int | None, config_path: Path | None, decomposition: str | None,
-                    no_metrics: bool) -> None:
+                    no_metrics: bool, settle: bool, settle_set: tuple[str, ...]) -> None:
     """Simulate every grasp of GRASPS (DexGYSNet records) and report success, Q1 and penetration."""
     from tqdm import tqdm
 
@@ -71,6 +76,14 @@ def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, o
     from dexgys.sim.runner import INVALID_RECORD, GraspTask, evaluate_tasks, failed_record
 
     load_sim_config(config_path)  # a bad config fails here, before any work
+    prepare = None
+    if settle or settle_set:
+        from dexgys.cli.settle_options import parse_settle_set
+        from dexgys.inference.contact import SettleStep
+        try:
+            prepare = SettleStep(tuple(sorted(parse_settle_set(settle_set).items())))
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--settle-set") from exc
     model = load_hand(hand)
     try:
         parsed = read_records_lenient(grasps, dof=model.dof)
@@ -83,9 +96,10 @@ def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, o
             rows[i] = failed_record(i, None, INVALID_RECORD, str(rec), protocol)
         else:
             tasks.append(GraspTask(i, rec.obj_id, rec.dex_grasp))
-    with tqdm(total=len(tasks), desc=f"{protocol} {hand}", unit="grasp", file=sys.stderr) as bar:
+    desc = f"{protocol} {hand}" + (" settled" if prepare is not None else "")
+    with tqdm(total=len(tasks), desc=desc, unit="grasp", file=sys.stderr) as bar:
         results = evaluate_tasks(hand, tasks, objects_dir, protocol, workers, config_path, decomposition,
-                                 metrics=not no_metrics, progress=bar.update)
+                                 metrics=not no_metrics, progress=bar.update, prepare=prepare)
     for row in results:
         rows[row["index"]] = row
     final = [r for r in rows if r is not None]

@@ -70,17 +70,13 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
     from tqdm import tqdm
 
     from dexgys.atomic import write_json_atomic
+    from dexgys.cli.settle_options import parse_settle_set
     from dexgys.inference.evaluate import EvalConfig, evaluate_model as run_eval, format_table
     from dexgys.inference.generator import Generator
 
     if model is not None and run_dir is not None:
         raise click.UsageError("give --model or --run, not both")
-    overrides = {}
-    for item in settle_set:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--settle-set")
-        overrides[key.strip()] = value.strip()
+    overrides = parse_settle_set(settle_set)
     gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
     cfg = EvalConfig(n=n, sampler=sampler, steps=steps, eta=eta, protocols=tuple(protocols), grouping=grouping,
                      seed=seed, max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step,

@@ -11,9 +11,10 @@ such stage; its effect on intent (CD) and success is measured in docs/grasping.m
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -67,3 +68,29 @@ class GraspSettler:
         # Settling optimises the pose: gradients are needed even when the caller generates under no_grad.
         with torch.enable_grad():
             return torch.cat([self._settler.settle(chunk, asset, seed=seed) for chunk in poses.split(batch_size)])
+
+
+_SETTLERS: dict[tuple[str, tuple[tuple[str, str], ...]], GraspSettler] = {}
+
+
+@dataclass(frozen=True)
+class SettleStep:
+    """Settling as a picklable step before a simulated test (`dexgys.sim.runner.evaluate_tasks(prepare=...)`).
+
+    `overrides` are `settle_config`'s (field, value) pairs; `seed` fixes the object samples settling uses.
+    """
+
+    overrides: tuple[tuple[str, str], ...] = ()
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        settle_config(dict(self.overrides))  # a bad setting fails where the step is made, not in a worker
+
+    def __call__(self, hand: Any, asset: Any, poses: np.ndarray) -> np.ndarray:
+        """Settled poses [M, 6 + J] (float64) of grasps `poses` [M, 6 + J] of `asset`."""
+        key = (hand.name, self.overrides)
+        # One settler per worker and hand: building the hand's collision cores costs about a second.
+        if key not in _SETTLERS or _SETTLERS[key].hand is not hand:
+            _SETTLERS[key] = GraspSettler(hand, settle_config(dict(self.overrides)))
+        x = torch.as_tensor(np.asarray(poses, dtype=float), dtype=hand.dtype, device=hand.device)
+        return _SETTLERS[key](x, asset, seed=self.seed).double().cpu().numpy()

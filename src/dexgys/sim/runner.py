@@ -70,10 +70,19 @@ def _is_missing(message: str) -> bool:
     return any(h in message for h in _MISSING_HINTS)
 
 
+# A step run on one object's grasps before they are simulated, in the worker: (hand, object asset, poses
+# [M, 6 + J]) -> poses [M, 6 + J], e.g. `dexgys.inference.contact.SettleStep`. It must pickle (a top-level
+# class instance), since it travels to the worker processes.
+Prepare = Callable[[Any, Any, np.ndarray], np.ndarray]
+
+
 def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTask], protocol: str,
               config_path: str | None, decomposition: str | None, metrics: bool,
-              stop_early: bool = False) -> list[dict[str, Any]]:
-    """Simulate the grasps of one object; every failure becomes a record, none escapes."""
+              stop_early: bool = False, prepare: Prepare | None = None) -> list[dict[str, Any]]:
+    """Simulate the grasps of one object; every failure becomes a record, none escapes.
+
+    With `prepare`, each grasp is first replaced by its output (the row keeps the input as `input_pose`).
+    """
     import torch
 
     from dexgys.objects import ObjectError
@@ -94,8 +103,22 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
         return [failed_record(t.index, obj_id, OBJECT_ERROR, str(exc), protocol) for t in tasks]
     except Exception as exc:  # anything else about this object fails its grasps only
         return [failed_record(t.index, obj_id, OBJECT_ERROR, f"{type(exc).__name__}: {exc}", protocol) for t in tasks]
+    inputs = None
+    if prepare is not None:
+        inputs = [list(t.pose) for t in tasks]
+        try:
+            poses = np.asarray(prepare(hand, obj, np.asarray(inputs, dtype=float)), dtype=float)
+            if poses.shape != (len(tasks), 6 + hand.dof):
+                raise ValueError(f"returned shape {poses.shape}, expected {(len(tasks), 6 + hand.dof)}")
+        except Exception as exc:  # the object's grasps fail, the batch goes on
+            rows = [failed_record(t.index, obj_id, ERROR, f"preparing the grasps failed: {type(exc).__name__}: "
+                                  f"{exc}", protocol) for t in tasks]
+            for row, pose in zip(rows, inputs):
+                row["input_pose"] = pose
+            return rows
+        tasks = [GraspTask(t.index, t.obj_id, [float(x) for x in p]) for t, p in zip(tasks, poses)]
     out = []
-    for t in tasks:
+    for k, t in enumerate(tasks):
         try:
             res = sim.run(np.asarray(t.pose, dtype=float), protocol, stop_early).to_dict()
             # None until computed: a skipped metric (--no-metrics, invalid pose) must not read as Q1 = 0.
@@ -105,6 +128,8 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
             row["traceback"] = traceback.format_exc(limit=3)
             out.append(row)
             continue
+        if inputs is not None:
+            row["input_pose"], row["pose"] = inputs[k], t.pose
         if metrics and row["failure_reason"] != "invalid_pose":
             try:
                 from dexgys.metrics import grasp_q1, max_penetration
@@ -141,10 +166,13 @@ def _only(source: Any, obj_id: str) -> Any:
 def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, protocol: str = "fc",
                    workers: int | None = None, config_path: str | Path | None = None,
                    decomposition: str | None = None, metrics: bool = True,
-                   progress: Callable[[int], None] | None = None, stop_early: bool = False) -> list[dict[str, Any]]:
+                   progress: Callable[[int], None] | None = None, stop_early: bool = False,
+                   prepare: Prepare | None = None) -> list[dict[str, Any]]:
     """Results for every task, in the order given; `source` is an objects folder, {obj_id: asset} or an asset.
 
     `stop_early` ends each test once its verdict is known (`GraspSimulator.run`): for callers that need only it.
+    `prepare` changes each object's grasps before the test (`run_group`); its rows then carry `pose` (what was
+    tested) and `input_pose`.
     """
     workers = workers if workers is not None else (os.cpu_count() or 1)
     cfg = str(config_path) if config_path is not None else None
@@ -152,7 +180,8 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
     results: dict[int, dict[str, Any]] = {}
     if workers <= 1 or len(pieces) <= 1:
         for obj_id, group in pieces:
-            for row in run_group(hand_name, source, obj_id, group, protocol, cfg, decomposition, metrics, stop_early):
+            for row in run_group(hand_name, source, obj_id, group, protocol, cfg, decomposition, metrics, stop_early,
+                                 prepare):
                 results[row["index"]] = row
             if progress:
                 progress(len(group))
@@ -161,7 +190,8 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             # Each job gets only its own object: the whole {obj_id: asset} map would be pickled once per job.
             pending = {pool.submit(run_group, hand_name, _only(source, obj_id), obj_id, group, protocol, cfg,
-                                   decomposition, metrics, stop_early): (obj_id, group) for obj_id, group in pieces}
+                                   decomposition, metrics, stop_early, prepare): (obj_id, group)
+                       for obj_id, group in pieces}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:

@@ -1,0 +1,16 @@
+"""The `--settle-set KEY=VALUE` option that evaluate-model and evaluate-grasps share."""
+
+from __future__ import annotations
+
+import click
+
+
+def parse_settle_set(items: tuple[str, ...]) -> dict[str, str]:
+    """{field: value} from --settle-set items; a malformed item is a usage error that names it."""
+    overrides: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--settle-set")
+        overrides[key.strip()] = value.strip()
+    return overrides

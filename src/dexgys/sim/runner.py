@@ -119,6 +119,7 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
         tasks = [GraspTask(t.index, t.obj_id, [float(x) for x in p]) for t, p in zip(tasks, poses)]
     out = []
     for k, t in enumerate(tasks):
+        crashed = False
         try:
             res = sim.run(np.asarray(t.pose, dtype=float), protocol, stop_early).to_dict()
             # None until computed: a skipped metric (--no-metrics, invalid pose) must not read as Q1 = 0.
@@ -126,10 +127,12 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
         except Exception as exc:  # one bad grasp must never stop the batch
             row = failed_record(t.index, obj_id, ERROR, f"{type(exc).__name__}: {exc}", protocol)
             row["traceback"] = traceback.format_exc(limit=3)
-            out.append(row)
-            continue
+            crashed = True
         if inputs is not None:
             row["input_pose"], row["pose"] = inputs[k], t.pose
+        if crashed:
+            out.append(row)
+            continue
         if metrics and row["failure_reason"] != "invalid_pose":
             try:
                 from dexgys.metrics import grasp_q1, max_penetration

@@ -118,8 +118,7 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
             return rows
         tasks = [GraspTask(t.index, t.obj_id, [float(x) for x in p]) for t, p in zip(tasks, poses)]
     out = []
-    for k, t in enumerate(tasks):
-        crashed = False
+    for t in tasks:
         try:
             res = sim.run(np.asarray(t.pose, dtype=float), protocol, stop_early).to_dict()
             # None until computed: a skipped metric (--no-metrics, invalid pose) must not read as Q1 = 0.
@@ -127,10 +126,6 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
         except Exception as exc:  # one bad grasp must never stop the batch
             row = failed_record(t.index, obj_id, ERROR, f"{type(exc).__name__}: {exc}", protocol)
             row["traceback"] = traceback.format_exc(limit=3)
-            crashed = True
-        if inputs is not None:
-            row["input_pose"], row["pose"] = inputs[k], t.pose
-        if crashed:
             out.append(row)
             continue
         if metrics and row["failure_reason"] != "invalid_pose":
@@ -143,6 +138,9 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
             except Exception as exc:  # the simulation result stands; say why the metrics are missing
                 row["metrics_error"] = f"{type(exc).__name__}: {exc}"
         out.append(row)
+    if inputs is not None:  # one row per task, in task order
+        for row, pose, t in zip(out, inputs, tasks):
+            row["input_pose"], row["pose"] = pose, t.pose
     return out
 
 

@@ -2,7 +2,7 @@
 
 Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_generate.py [--model MODEL_DIR | --untrained cpu]
      [--repeats 5] [--threads 2] [--ddim-steps 10] [--batch 64] [--train-config cpu_small] [--train-batch 16]
-     [--train-steps 3] [--quality] [--quality-objects 4] [--no-settle] [--out benchmarks/out/generate.json]
+     [--train-steps 3] [--quality] [--quality-objects 4] [--no-settle] [--candidates 16] [--out benchmarks/out/generate.json]
 
 Model: --model DIR (a `dexgys export` folder, or a `dexgys train all` run folder); by default the model shipped in
 dexgys/pretrained/shadow when there is one, else untrained IDGC + QGC of `--untrained PRESET` (timing only: an
@@ -12,8 +12,8 @@ procedural object made from the seed, as `Generator.generate("mug", ...)` does) 
 not (their difference is QGC's time), with DDPM (all T steps) and DDIM (--ddim-steps); and DDIM with contact
 settling (`settle=True`) against without, and against settling without the finger-overlap term
 (lambda_self = 0), and settling followed by simulated relaxation (`relax=True`, MuJoCo, default rounds; the
-relaxation also timed alone, `relax_grasps` on each seed's settled grasps), on
-one mug (--no-settle skips them). Goals (the issue):
+relaxation also timed alone, `relax_grasps` on each seed's settled grasps), and the n kept of --candidates
+settled grasps (`candidates=`, default 2n), on one mug (--no-settle skips them). Goals (the issue):
 DDPM-100 <= 1 s and DDIM (<= 10 steps) <= 0.3 s for 8 refined grasps on 2 cores. Batched: --batch refined
 DDIM grasps in one call, grasps/s. Training: one IDGC and one QGC optimiser step (forward, backward, gradient
 clipping, Adam) at --train-batch on synthetic inputs (procedural object clouds of the config's n_points,
@@ -141,13 +141,16 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
         obj = make_object("mug", 0)
         # The finger-overlap term (lambda_self) timed against settling without it, side by side.
         no_self = settle_config({"lambda_self": 0.0})
-        for key, settle, scfg, relax in (("ddim_refined_mug0", False, None, False),
-                                         ("ddim_settled", True, None, False),
-                                         ("ddim_settled_no_self", True, no_self, False),
-                                         ("ddim_settled_relaxed", True, None, True)):
+        candidates = args.candidates or 2 * args.n
+        out["candidates"] = candidates
+        for key, settle, scfg, relax, cand in (("ddim_refined_mug0", False, None, False, None),
+                                               ("ddim_settled", True, None, False, None),
+                                               ("ddim_settled_no_self", True, no_self, False, None),
+                                               ("ddim_settled_relaxed", True, None, True, None),
+                                               ("ddim_selected", True, None, False, candidates)):
             med, times = median_s(lambda k: gen.generate(obj, SENTENCE, n=args.n, seed=k, sampler="ddim",
                                                          steps=args.ddim_steps, settle=settle, settle_config=scfg,
-                                                         relax=relax), args.repeats)
+                                                         relax=relax, candidates=cand), args.repeats)
             out[key + "_s"], out[key + "_times"] = med, times
             print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
         out["settle_s"] = out["ddim_settled_s"] - out["ddim_refined_mug0_s"]
@@ -161,7 +164,8 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
         out["relax_s"], out["relax_times"] = median_s(lambda k: relax_grasps(gen.hand, obj, settled[k]),
                                                       args.repeats)
         print(f"  settling {args.n} grasps: {out['settle_s']:.3f} s (without lambda_self "
-              f"{out['settle_no_self_s']:.3f} s); then simulated relaxation {out['relax_s']:.3f} s", flush=True)
+              f"{out['settle_no_self_s']:.3f} s); then simulated relaxation {out['relax_s']:.3f} s; "
+              f"{args.n} of {candidates} settled: {out['ddim_selected_s']:.3f} s", flush=True)
     reps = max(1, min(args.repeats, 3))
     med, times = median_s(lambda k: gen.generate("mug", SENTENCE, n=args.batch, seed=k, sampler="ddim",
                                                  steps=args.ddim_steps), reps)
@@ -362,6 +366,7 @@ def main() -> None:
     ap.add_argument("--ddim-steps", type=int, default=10)
     ap.add_argument("--batch", type=int, default=64, help="grasps of the batched DDIM generation")
     ap.add_argument("--no-settle", action="store_true", help="skip the contact-settling timing")
+    ap.add_argument("--candidates", type=int, default=0, help="settled candidates the n are kept from (0: 2n)")
     ap.add_argument("--train-config", default="cpu_small")
     ap.add_argument("--train-batch", type=int, default=0, help="0: the config's batch_size")
     ap.add_argument("--train-steps", type=int, default=3, help="timed optimiser steps per stage (0: skip)")

@@ -108,6 +108,15 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
                  "--model", str(model), "--seed", "3", "--settle"]) == 0
     settled = read_records(tmp_path / "settled.json", dof=22)
     assert len(settled) == 2 and not np.allclose([r.dex_grasp for r in settled], [r.dex_grasp for r in recs])
+    # Two of three settled candidates; without --settle there is no energy to rank them by (a usage error).
+    assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(tmp_path / "picked.json"),
+                 "--model", str(model), "--seed", "3", "--settle", "--candidates", "3"]) == 0
+    assert len(read_records(tmp_path / "picked.json", dof=22)) == 2
+    capsys.readouterr()
+    assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(tmp_path / "x.json"),
+                 "--model", str(model), "--candidates", "3"]) != 0
+    assert "they need settle on" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
     objects = tmp_path / "grasps_objects"
     assert (objects / "metaV2" / "object_id.json").is_file() and f"--objects {objects}" in printed
     assert (tmp_path / "grasps.png").stat().st_size > 1000

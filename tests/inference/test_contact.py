@@ -33,7 +33,7 @@ def _touching_fingers(hand, poses, obj, tol: float = 0.004) -> float:
 
 
 def test_settling_removes_penetration_and_adds_contacts(generated):
-    from dexgys.inference.contact import GraspSettler
+    from dexgys.inference.contact import GraspSettler, settle_config
     from dexgys.metrics import max_penetration
 
     gen, obj, res = generated
@@ -50,6 +50,10 @@ def test_settling_removes_penetration_and_adds_contacts(generated):
     # The pose stays near the generated one: the palm moves millimetres to a few centimetres, not across.
     assert float((after[:, :3] - before[:, :3]).norm(dim=1).max()) < 0.05
     assert torch.equal(after, settler(before, obj, seed=0))          # deterministic
+    again, energy = settler(before, obj, seed=0, return_energy=True)
+    assert torch.equal(again, after) and energy.shape == (4,) and bool(torch.isfinite(energy).all())
+    _, start = GraspSettler(gen.hand, settle_config({"iterations": "0"}))(before, obj, return_energy=True)
+    assert float(energy.sum()) < float(start.sum())  # settling lowers what it minimises
     # Chunks settle independently. Checked on one thread: with two, BLAS splits its work by batch size, and a
     # last-bit difference can flip a discrete choice (nearest samples, active planes) and move one grasp by
     # millimetres (2.3 mm on an AVX2 EPYC).
@@ -106,3 +110,19 @@ def test_settle_config_overrides():
     with pytest.raises(ValueError, match="settling setting iterations: 2.5 is not a int"):
         settle_config({"iterations": 2.5})
     assert settle_config({"iterations": 3.0}).iterations == 3
+
+
+def test_select_lowest():
+    from dexgys.inference.contact import select_lowest
+
+    e = torch.tensor([3.0, 1.0, 2.0, 1.0, 5.0, 0.5, 4.0, 0.5])
+    # Two groups of four: lowest first, a tie in the order sampled.
+    assert select_lowest(e, 2, 2).tolist() == [1, 3, 5, 7]
+    assert select_lowest(e, 2, 4).tolist() == [1, 3, 2, 0, 5, 7, 6, 4]
+    assert select_lowest(e, 1, 1).tolist() == [5]
+    with pytest.raises(ValueError, match="keep must be between 1 and the 4 candidates per group, got 5"):
+        select_lowest(e, 2, 5)
+    with pytest.raises(ValueError, match=r"energy must be \[groups \* candidates\]"):
+        select_lowest(e, 3, 1)
+    with pytest.raises(ValueError, match="keep must be between 1"):
+        select_lowest(e, 2, 0)

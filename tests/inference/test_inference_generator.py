@@ -292,6 +292,51 @@ def test_relaxed_grasps_and_row(trained, gen):
         evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(relax=True, **kw))
 
 
+def test_candidates_keep_the_lowest_settling_energy(trained, gen):
+    """candidates=K: K grasps drawn and settled per sentence, the n lowest-energy ones kept, lowest first."""
+    from dexgys.inference import InferenceError
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
+
+    texts = [TEXT, "Hold the mug by its body."]
+    every = gen.generate("mug", texts, n=3, seed=2, settle=True)
+    assert every.settle_energy is not None and every.settle_energy.shape == (6,)
+    picked = gen.generate("mug", texts, n=2, seed=2, settle=True, candidates=3)
+    assert len(picked) == 4 and picked.extra["candidates"] == 3 and every.extra["candidates"] is None
+    for s in range(2):  # per sentence, the two lowest of its three, lowest first
+        e = every.settle_energy[3 * s:3 * s + 3]
+        order = torch.argsort(e, stable=True)[:2] + 3 * s
+        assert torch.equal(picked.poses[2 * s:2 * s + 2], every.poses[order])
+        assert torch.equal(picked.coarse[2 * s:2 * s + 2], every.coarse[order])
+        assert torch.equal(picked.unsettled[2 * s:2 * s + 2], every.unsettled[order])
+        assert torch.equal(picked.settle_energy[2 * s:2 * s + 2], e.sort(stable=True).values[:2])
+    assert picked.guidance == [TEXT, TEXT, texts[1], texts[1]]
+    for bad in (1, 2.5, True):
+        with pytest.raises(InferenceError, match=r"candidates must be an integer >= n \(2\)"):
+            gen.generate("mug", TEXT, n=2, settle=True, candidates=bad)
+    with pytest.raises(InferenceError, match="they need settle on"):
+        gen.generate("mug", TEXT, n=2, candidates=3)
+
+    data = trained[0] / "data"
+    kw = dict(n=2, max_queries=1, simulate=False)
+    res = evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(settle=True, candidates=3, **kw))
+    assert list(res["stages"]) == ["idgc", "idgc+qgc", "idgc+qgc+settle", "idgc+qgc+settle+select"]
+    assert res["grasps"] == 2 and res["config"]["candidates"] == 3
+    table = format_table(res)
+    assert "| IDGC + QGC + settling + selection |" in table and "selection (3 candidates) vs settling" in table
+    relaxed = evaluate_model(gen, data, "test", objects=data / "objects",
+                             cfg=EvalConfig(settle=True, candidates=3, relax=True, relax_rounds=0, **kw))
+    assert list(relaxed["stages"])[-1] == "idgc+qgc+settle+select+relax"
+    # No rounds: relaxation keeps the selected grasps (a closing is never kept over its input), so its row is
+    # the selection's.
+    assert relaxed["stages"]["idgc+qgc+settle+select+relax"] == relaxed["stages"]["idgc+qgc+settle+select"]
+    for stage in res["stages"]:
+        assert relaxed["stages"][stage] == res["stages"][stage]
+    with pytest.raises(InferenceError, match="they need settle on"):
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(candidates=3, **kw))
+    with pytest.raises(InferenceError, match=r"candidates must be an integer >= n \(2\)"):
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(settle=True, candidates=1, **kw))
+
+
 def test_evaluate_model_counts_why_grasps_fail(trained, gen):
     from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
 

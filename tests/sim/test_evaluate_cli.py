@@ -91,7 +91,7 @@ def test_many_grasps(tmp_path: Path, objects_dir: Path, capsys) -> None:
 
 
 def test_settle_tests_the_settled_grasp(tmp_path: Path, objects_dir: Path, ref_objects) -> None:
-    """--settle: each row's pose is SettleStep's output for the record, and the verdict is that pose's."""
+    """--settle: each row's pose is SettleStep's output for the record (its seed too), and the verdict is that pose's."""
     import pickle
 
     from dexgys.hands import load_hand
@@ -104,13 +104,16 @@ def test_settle_tests_the_settled_grasp(tmp_path: Path, objects_dir: Path, ref_o
     grasps.write_text(json.dumps([rec]))
     out = tmp_path / "res.json"
     assert main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir), "--workers", "1", "--no-metrics",
-                 "--settle", "--settle-set", "iterations=20", "--out", str(out)]) == 0
+                 "--settle", "--settle-set", "iterations=20", "--settle-seed", "1", "--out", str(out)]) == 0
     row = json.loads(out.read_text())[0]
     assert row["input_pose"] == rec["dex_grasp"]
     hand, obj = load_hand("shadow"), ref_objects["R_cylinder"]
-    step = pickle.loads(pickle.dumps(SettleStep((("iterations", "20"),))))  # it travels to worker processes
+    step = pickle.loads(pickle.dumps(SettleStep((("iterations", "20"),), seed=1)))  # it travels to workers
     want = step(hand, obj, np.asarray([rec["dex_grasp"]]))[0]
-    np.testing.assert_allclose(row["pose"], want, atol=1e-6)
+    # Float32 settling in another process: the same pose to a few micro-units (7e-6 rad seen), not bit for bit.
+    np.testing.assert_allclose(row["pose"], want, atol=5e-5)
+    seed0 = SettleStep((("iterations", "20"),))(hand, obj, np.asarray([rec["dex_grasp"]]))[0]
+    assert np.abs(seed0 - want).max() > 1e-3  # the seed reached the settling
     assert np.abs(want - np.asarray(rec["dex_grasp"])).max() > 1e-4  # settling moved it
     sim = GraspSimulator(hand, obj, load_sim_config())
     assert row["success"] == sim.run(np.asarray(row["pose"]), "fc").success

@@ -86,6 +86,37 @@ def test_settling_puts_a_finger_on_the_surface_without_penetration(gap):
     assert torch.isfinite(out).all() and out.shape == pose.shape
 
 
+def test_settling_energy_is_what_is_left_at_the_returned_pose():
+    """return_energy keeps the poses and gives the objective without the pull to the start, at the result."""
+    hand = load_hand("shadow")
+    obj, pose = _cube_at_index(hand, -0.003)
+    pose = pose.expand(2, -1).clone()
+    pose[1, :3] += 0.004 * torch.tensor(hand.config.palm_normal)  # pushed a further 4 mm into the cube
+    settler = ContactSettler(hand, SettleConfig(iterations=40))
+    out = settler.settle(pose, obj)
+    again, energy = settler.settle(pose, obj, return_energy=True)
+    assert torch.equal(out, again) and energy.shape == (2,) and bool((energy >= 0).all())
+    # No steps: the energy of the starting poses, which are inside the cube; the deeper one has more.
+    start_settler = ContactSettler(hand, SettleConfig(iterations=0))
+    same, start = start_settler.settle(pose, obj, return_energy=True)
+    assert torch.equal(same, pose) and float(start[1]) > float(start[0])
+    assert bool((energy < start).all())
+    # The same number from the terms a one-step run records at its start (weighted, the pull left out); the
+    # extra evaluation records no iteration of its own.
+    cfg = SettleConfig(iterations=1)
+    one = ContactSettler(hand, cfg)
+    one.trace = []
+    one.settle(pose, obj, return_energy=True)
+    assert len(one.trace) == 1
+    t = one.trace[0]
+    weighted = (cfg.lambda_pen * t["pen"] + cfg.lambda_contact * t["contact"] + cfg.lambda_part * t["part"]
+                + cfg.lambda_fc * t["fc"] + cfg.lambda_joint * t["joint"] + cfg.lambda_spen * t["spen"]
+                + cfg.lambda_self * t["self"])
+    assert weighted == pytest.approx(float(start.sum()), rel=1e-5)
+    empty, e0 = settler.settle(pose[:0], obj, return_energy=True)
+    assert empty.shape == (0, pose.shape[1]) and e0.shape == (0,)
+
+
 def test_convex_union_matches_brute_force_on_pieces_of_different_sizes():
     pieces = [_box(), trimesh.creation.icosphere(subdivisions=2, radius=0.02).apply_translation((0.03, 0, 0)),
               trimesh.creation.cylinder(radius=0.01, height=0.05, sections=7).apply_translation((0, 0.03, 0))]

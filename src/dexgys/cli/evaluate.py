@@ -9,6 +9,8 @@ from typing import Any
 
 import click
 
+from dexgys.cli.settle_options import parse_settle_set, settle_set_option
+
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Success rate, mean Q1, mean max penetration (cm) and failure counts of result rows.
@@ -62,11 +64,12 @@ def format_table(summary: dict[str, Any], hand: str, protocol: str) -> str:
 @click.option("--settle", is_flag=True,
               help="Settle each grasp onto its object first (the contact settling of generated grasps, "
                    "dexgys.inference.contact) and test the settled grasp; rows keep the input as input_pose.")
-@click.option("--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
-              help="Change a setting of the settling (a SettleConfig field); repeat it; implies --settle.")
+@settle_set_option
+@click.option("--settle-seed", type=int, default=0, show_default=True,
+              help="Seed of the object samples the settling uses.")
 def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, out: Path | None,
                     workers: int | None, config_path: Path | None, decomposition: str | None,
-                    no_metrics: bool, settle: bool, settle_set: tuple[str, ...]) -> None:
+                    no_metrics: bool, settle: bool, settle_set: tuple[str, ...], settle_seed: int) -> None:
     """Simulate every grasp of GRASPS (DexGYSNet records) and report success, Q1 and penetration."""
     from tqdm import tqdm
 
@@ -78,10 +81,9 @@ def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, o
     load_sim_config(config_path)  # a bad config fails here, before any work
     prepare = None
     if settle or settle_set:
-        from dexgys.cli.settle_options import parse_settle_set
         from dexgys.inference.contact import SettleStep
         try:
-            prepare = SettleStep(tuple(sorted(parse_settle_set(settle_set).items())))
+            prepare = SettleStep(tuple(sorted(parse_settle_set(settle_set).items())), seed=settle_seed)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint="--settle-set") from exc
     model = load_hand(hand)

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from dexgys.cli.settle_options import parse_settle_set, settle_set_option
+
 
 def _command_line(ctx: click.Context) -> str:
     """The command as given (options that differ from their defaults), to print with the table."""
@@ -51,9 +53,10 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the scores as JSON here.")
 @click.option("--settle", is_flag=True, help="Also score the refined grasps after contact settling.")
-@click.option("--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
-              help="Change a setting of the settling (a SettleConfig field, e.g. contact_threshold=0.04); "
-                   "repeat it; implies --settle.")
+@settle_set_option
+@click.option("--candidates", type=click.IntRange(min=1), default=None,
+              help="Also score a selection: draw this many grasps per query, settle them, keep the -n with the "
+                   "lowest settling energy (the rows before score the first -n); implies --settle.")
 @click.option("--relax", is_flag=True,
               help="Also score the settled grasps after simulated relaxation (MuJoCo closes the hand; "
                    "dexgys.sim.relax); implies --settle.")
@@ -64,13 +67,12 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
                    n: int, sampler: str, steps: int | None, eta: float | None, refine_step: float | None,
                    protocols: tuple[str, ...], grouping: str,
                    max_queries: int | None, no_sim: bool, workers: int, seed: int, out: Path | None,
-                   settle: bool, settle_set: tuple[str, ...], relax: bool, relax_rounds: int | None,
-                   no_progress: bool) -> None:
+                   settle: bool, settle_set: tuple[str, ...], candidates: int | None, relax: bool,
+                   relax_rounds: int | None, no_progress: bool) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
     from tqdm import tqdm
 
     from dexgys.atomic import write_json_atomic
-    from dexgys.cli.settle_options import parse_settle_set
     from dexgys.inference.evaluate import EvalConfig, evaluate_model as run_eval, format_table
     from dexgys.inference.generator import Generator
 
@@ -80,8 +82,9 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
     gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
     cfg = EvalConfig(n=n, sampler=sampler, steps=steps, eta=eta, protocols=tuple(protocols), grouping=grouping,
                      seed=seed, max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step,
-                     settle=settle or bool(overrides) or relax, settle_overrides=overrides or None,
-                     relax=relax, relax_rounds=relax_rounds)
+                     settle=settle or bool(overrides) or relax or candidates is not None,
+                     settle_overrides=overrides or None, relax=relax, relax_rounds=relax_rounds,
+                     candidates=candidates)
     objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"
     bars: dict[str, tqdm] = {}
 

@@ -41,7 +41,11 @@ def objects_dir_for(out: Path) -> Path:
               help="Scale of QGC's residual (1: the trained refinement; smaller stays nearer IDGC's grasps) "
                    "[default: the model's].")
 @click.option("--settle", is_flag=True,
-              help="Then put the fingers onto the object's surface (contact settling; about 0.7 s a grasp).")
+              help="Then put the fingers onto the object's surface (contact settling; about 1.2 s a grasp on "
+                   "one core).")
+@click.option("--candidates", type=click.IntRange(min=1), default=None,
+              help="With --settle: sample and settle this many grasps per sentence and keep the -n with the "
+                   "lowest settling energy (what settling could not remove: penetration, gaps, imbalance).")
 @click.option("--relax", is_flag=True,
               help="Then let MuJoCo close the hand on the object and keep the grasp it disturbs least "
                    "(simulated relaxation, dexgys.sim.relax; about 0.1 s a grasp).")
@@ -51,7 +55,7 @@ def objects_dir_for(out: Path) -> Path:
 def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | None, run_dir: Path | None,
              scale: float | None, category: str | None, action_id: str, seed: int, sampler: str,
              steps: int | None, eta: float | None, no_refine: bool, refine_step: float | None, settle: bool,
-             relax: bool, device: str, render: Path | None) -> None:
+             candidates: int | None, relax: bool, device: str, render: Path | None) -> None:
     """Generate grasps for OBJECT following TEXT; writes records that `dexgys evaluate-grasps` reads.
 
     The object is also written, bbox-centred as the grasps expect, to an OakInk-style folder next to OUT
@@ -66,7 +70,8 @@ def generate(obj: str, texts: tuple[str, ...], n: int, out: Path, model: Path | 
     gen = Generator.from_run(run_dir, device=device) if run_dir is not None else \
         Generator.from_pretrained(model, device=device)
     res = gen.generate(obj, list(texts), n=n, seed=seed, sampler=sampler, steps=steps, eta=eta,
-                       refine=not no_refine, scale=scale, refine_step=refine_step, settle=settle, relax=relax)
+                       refine=not no_refine, scale=scale, refine_step=refine_step, settle=settle, relax=relax,
+                       candidates=candidates)
     asset = res.object
     if category is not None:
         asset.category = category

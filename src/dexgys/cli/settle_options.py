@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import click
+
+# One declaration for both commands, so their help cannot drift apart.
+settle_set_option: Callable[[Any], Any] = click.option(
+    "--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
+    help="Change a setting of the settling (a SettleConfig field, e.g. contact_threshold=0.04); repeat it; "
+         "implies --settle.")
 
 
 def parse_settle_set(items: tuple[str, ...]) -> dict[str, str]:

@@ -25,9 +25,10 @@ from dexgys.synthesis.settle import ContactSettler, SettleConfig
 # fingers into each other by millimetres in the simulator's geometry (median 5-9 mm), which MuJoCo resolves
 # by pushing them off their contacts: lambda_self removes that overlap. And they start further from a
 # settled pose, so they get more steps (150: fewer left too deep for the simulator, and fewer touching
-# nothing). All chosen on held-out training objects (docs/grasping.md).
+# nothing; 300 since 2026-12-20: fc 51.1 -> 54.4 % on 640 held-out grasps, 450 56.9 % at three times the
+# time of 150). All chosen on held-out training objects (docs/grasping.md).
 GENERATED_SETTLE = replace(SettleConfig(), contact_threshold=0.05, thumb_threshold=0.08, lambda_self=3000.0,
-                           iterations=150)
+                           iterations=300)
 
 
 def settle_config(overrides: Mapping[str, Any] | None = None) -> SettleConfig:
@@ -56,18 +57,42 @@ class GraspSettler:
         self._settler = ContactSettler(hand, self.config)
         self.hand = hand
 
-    def __call__(self, poses: Tensor, asset: Any, seed: int = 0, batch_size: int = 64) -> Tensor:
-        """Settled poses [M, 6 + J] (the hand's dtype and device) for grasps `poses` [M, 6 + J] of `asset`."""
+    def __call__(self, poses: Tensor, asset: Any, seed: int = 0, batch_size: int = 64,
+                 return_energy: bool = False) -> Any:
+        """Settled poses [M, 6 + J] (the hand's dtype and device) for grasps `poses` [M, 6 + J] of `asset`.
+
+        With `return_energy`, (poses, energy [M]): what settling left of its objective at each settled pose
+        (`ContactSettler.settle`), the score `select_lowest` ranks candidates by.
+        """
         if poses.ndim != 2 or poses.shape[1] != 6 + self.hand.dof:
             raise ValueError(f"poses must be [M, {6 + self.hand.dof}], got {tuple(poses.shape)}")
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         poses = poses.detach().to(self.hand.device, self.hand.dtype)
         if len(poses) == 0:
-            return poses.clone()
+            return (poses.clone(), poses.new_zeros(0)) if return_energy else poses.clone()
         # Settling optimises the pose: gradients are needed even when the caller generates under no_grad.
         with torch.enable_grad():
-            return torch.cat([self._settler.settle(chunk, asset, seed=seed) for chunk in poses.split(batch_size)])
+            parts = [self._settler.settle(chunk, asset, seed=seed, return_energy=return_energy)
+                     for chunk in poses.split(batch_size)]
+        if not return_energy:
+            return torch.cat(parts)
+        return torch.cat([p for p, _ in parts]), torch.cat([e for _, e in parts])
+
+
+def select_lowest(energy: Tensor, groups: int, keep: int) -> Tensor:
+    """Indices [groups * keep] of the `keep` lowest energies in each of `groups` equal consecutive blocks.
+
+    Each block's picks come lowest first; ties keep the sampling order, so the choice is deterministic.
+    """
+    if energy.ndim != 1 or groups < 1 or len(energy) % groups:
+        raise ValueError(f"energy must be [groups * candidates] with groups >= 1, got {tuple(energy.shape)} "
+                         f"for {groups} groups")
+    per = len(energy) // groups
+    if not 1 <= keep <= per:
+        raise ValueError(f"keep must be between 1 and the {per} candidates per group, got {keep}")
+    order = torch.argsort(energy.reshape(groups, per).cpu(), dim=1, stable=True)[:, :keep]
+    return (order + torch.arange(groups)[:, None] * per).reshape(-1)
 
 
 _SETTLERS: dict[tuple[str, tuple[tuple[str, str], ...]], GraspSettler] = {}

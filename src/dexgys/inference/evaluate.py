@@ -5,7 +5,9 @@ group of that query (the official grouping: same obj_id and action_id; or the pa
 parts). Per grasp: CD (hand chamfer to the nearest target), Con. (contact-map distance to the nearest target),
 max penetration, Q1 and the simulated success; per query: the diversity of its `n` grasps. The coarse grasps
 of IDGC and the refined ones of QGC come from the same samples, so the two rows differ only by QGC. With
-`settle`, a third row scores the refined grasps after contact settling (`dexgys.inference.contact`).
+`settle`, a third row scores the refined grasps after contact settling (`dexgys.inference.contact`). With
+`candidates` K, K grasps are drawn per query: the rows above score the first `n` of them, and a selection row
+the `n` of the K with the lowest settling energy (`Generator.generate(candidates=K)`'s choice).
 """
 
 from __future__ import annotations
@@ -22,9 +24,12 @@ from torch import Tensor
 
 STAGES = ("idgc", "idgc+qgc")
 SETTLED = "idgc+qgc+settle"
+SELECTED = "idgc+qgc+settle+select"
 RELAXED = "idgc+qgc+settle+relax"
+SELECTED_RELAXED = "idgc+qgc+settle+select+relax"
 STAGE_NAMES = {"idgc": "IDGC", "idgc+qgc": "IDGC + QGC", SETTLED: "IDGC + QGC + settling",
-               RELAXED: "IDGC + QGC + settling + sim relaxation"}
+               SELECTED: "IDGC + QGC + settling + selection", RELAXED: "IDGC + QGC + settling + sim relaxation",
+               SELECTED_RELAXED: "IDGC + QGC + settling + selection + sim relaxation"}
 
 
 @dataclass
@@ -48,6 +53,7 @@ class EvalConfig:
     settle_overrides: dict[str, Any] | None = None  # changes to GENERATED_SETTLE (dexgys.inference.contact)
     relax: bool = False               # also score the settled grasps after simulated relaxation (dexgys.sim.relax)
     relax_rounds: int | None = None   # relaxations after the first closing (None: dexgys.sim.relax.DEFAULT_ROUNDS)
+    candidates: int | None = None     # grasps drawn per query for the selection row (None: no selection)
 
 
 def queries(ds: Any, grouping: str = "official") -> list[tuple[int, str, list[int]]]:
@@ -75,6 +81,22 @@ def _nearest_target(pred: Tensor, targets: Tensor, fn: Callable[[Tensor, Tensor]
     a = pred[:, None].expand(n, t, *pred.shape[1:]).reshape(n * t, *pred.shape[1:])
     b = targets[None].expand(n, t, *targets.shape[1:]).reshape(n * t, *targets.shape[1:])
     return fn(a, b).reshape(n, t).min(1).values
+
+
+def _selection_stages(hand: Any, obj: Any, res: Any, cfg: EvalConfig) -> tuple[Tensor, ...]:
+    """Per active stage the grasps of one query drawn with candidates: the first n, then the selected n."""
+    from dexgys.inference.contact import select_lowest
+
+    n = cfg.n
+    assert res.unsettled is not None and res.settle_energy is not None
+    picked = res.poses[select_lowest(res.settle_energy, 1, n)]
+    out = (res.coarse[:n], res.unsettled[:n], res.poses[:n], picked)
+    if cfg.relax:
+        from dexgys.sim.relax import relax_grasps
+
+        relaxed, _ = relax_grasps(hand, obj, picked.double().numpy(), rounds=cfg.relax_rounds)
+        out += (torch.as_tensor(relaxed, dtype=picked.dtype),)
+    return out
 
 
 def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str | Path | None = None,
@@ -105,6 +127,11 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         raise InferenceError("settle_overrides are given but settle is off")
     if cfg.relax and not cfg.settle:
         raise InferenceError("relax scores the settled grasps: it needs settle on")
+    if cfg.candidates is not None:
+        if isinstance(cfg.candidates, bool) or not isinstance(cfg.candidates, int) or cfg.candidates < cfg.n:
+            raise InferenceError(f"candidates must be an integer >= n ({cfg.n}), got {cfg.candidates!r}")
+        if not cfg.settle:
+            raise InferenceError("candidates are ranked by their settling energy: they need settle on")
     if cfg.relax and cfg.relax_rounds is None:
         from dexgys.sim.relax import DEFAULT_ROUNDS
 
@@ -132,7 +159,9 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     qs = subsample(qs, cfg.max_queries)
     if not qs:
         raise InferenceError(f"{ds.path}: no records to evaluate")
-    active = STAGES + ((SETTLED,) if cfg.settle else ()) + ((RELAXED,) if cfg.relax else ())
+    select = cfg.candidates is not None
+    active = STAGES + ((SETTLED,) if cfg.settle else ()) + ((SELECTED,) if select else ()) + \
+        (((SELECTED_RELAXED if select else RELAXED),) if cfg.relax else ())
     per: dict[str, dict[str, list[float]]] = {s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": []} for s in active}
     div: dict[str, dict[str, list[float]]] = {s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []}
                                               for s in active}
@@ -147,15 +176,19 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             # would hold gigabytes until the simulation, which only needs the meshes.
             prev.release()
         assets[rec.obj_id] = prev = obj
-        res = gen.generate(obj, text, n=cfg.n, seed=cfg.seed + k, sampler=cfg.sampler, steps=cfg.steps,
-                           eta=cfg.eta, refine_step=cfg.refine_step, settle=cfg.settle,
-                           settle_config=settle_cfg, relax=cfg.relax, relax_rounds=cfg.relax_rounds)
+        res = gen.generate(obj, text, n=cfg.candidates if select else cfg.n, seed=cfg.seed + k,
+                           sampler=cfg.sampler, steps=cfg.steps, eta=cfg.eta, refine_step=cfg.refine_step,
+                           settle=cfg.settle, settle_config=settle_cfg, relax=cfg.relax and not select,
+                           relax_rounds=cfg.relax_rounds)
         if k == 0:
             # What the model's defaults resolved to (cfg keeps None for "the model's"): the record of the run.
             sampling = {key: res.extra[key] for key in ("sampler", "steps", "eta", "refine_step")}
-        # Each stage's grasps are the input of the next one; the last active stage's are res.poses.
-        chain = (res.coarse, res.unsettled, res.unrelaxed)
-        stage_poses = (*chain[:len(active) - 1], res.poses)
+        if select:
+            stage_poses = _selection_stages(hand, obj, res, cfg)
+        else:
+            # Each stage's grasps are the input of the next one; the last active stage's are res.poses.
+            chain = (res.coarse, res.unsettled, res.unrelaxed)
+            stage_poses = (*chain[:len(active) - 1], res.poses)
         with torch.no_grad():
             targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
             t_pts = hand.surface_points(targets, n=cfg.hand_points)
@@ -252,9 +285,14 @@ def format_table(result: dict[str, Any]) -> str:
     if SETTLED in result["stages"]:
         c = compare(result, SETTLED, "idgc+qgc")
         lines.append(f"settling vs QGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
-    if RELAXED in result["stages"]:
-        c = compare(result, RELAXED, SETTLED)
-        lines.append(f"sim relaxation vs settling: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
+    if SELECTED in result["stages"]:
+        c = compare(result, SELECTED, SETTLED)
+        lines.append(f"selection ({result['config']['candidates']} candidates) vs settling: "
+                     f"penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
+    for relaxed, before, name in ((RELAXED, SETTLED, "settling"), (SELECTED_RELAXED, SELECTED, "selection")):
+        if relaxed in result["stages"]:
+            c = compare(result, relaxed, before)
+            lines.append(f"sim relaxation vs {name}: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
     for stage in present:
         for protocol, reasons in result.get("failures", {}).get(stage, {}).items():
             why = ", ".join(f"{k} {v:.1%}" for k, v in reasons.items()) or "none"

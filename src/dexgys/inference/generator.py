@@ -31,8 +31,9 @@ class InferenceError(RuntimeError):
 class GraspResult:
     """Generated grasps of one object: final `poses` and IDGC's `coarse` ones, [M, 6 + J] each.
 
-    With settling, `unsettled` holds the grasps before it (QGC's, or IDGC's without refinement); with
-    relaxation, `unrelaxed` those before that.
+    With settling, `unsettled` holds the grasps before it (QGC's, or IDGC's without refinement) and
+    `settle_energy` what settling left of its objective at each grasp; with relaxation, `unrelaxed` the
+    grasps before that. With candidates, every field describes the grasps that were kept.
     """
 
     poses: Tensor
@@ -48,6 +49,7 @@ class GraspResult:
     extra: dict[str, Any] = field(default_factory=dict)
     unsettled: Tensor | None = None
     unrelaxed: Tensor | None = None
+    settle_energy: Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -215,7 +217,8 @@ class Generator:
                  steps: int | None = None, refine: bool = True, n_points: int | None = None,
                  scale: float | None = None, batch_size: int = 64, refine_step: float | None = None,
                  settle: bool = False, settle_config: Any = None, relax: bool = False,
-                 relax_rounds: int | None = None, eta: float | None = None) -> GraspResult:
+                 relax_rounds: int | None = None, eta: float | None = None,
+                 candidates: int | None = None) -> GraspResult:
         """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
 
         `steps` and `eta` (DDIM's noise, 0: deterministic given the seed) default to the model's for its sampler.
@@ -226,6 +229,8 @@ class Generator:
         `relax` then closes the hand on the object in MuJoCo and keeps, per grasp, the one among it and its
         first `relax_rounds` relaxations that the closing disturbs least (`dexgys.sim.relax`, whose
         `DEFAULT_ROUNDS` None stands for; a mesh too).
+        `candidates` (with `settle`): sample and settle this many grasps per sentence and keep the `n` with
+        the lowest settling energy, lowest first (`dexgys.inference.contact.select_lowest`); None keeps all `n`.
         """
         sentences = [text] if isinstance(text, str) else list(text)
         if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
@@ -261,14 +266,20 @@ class Generator:
         bad_rounds = isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0
         if relax and relax_rounds is not None and bad_rounds:
             raise InferenceError(f"relax_rounds must be an integer >= 0, got {relax_rounds!r}")
+        if candidates is not None:
+            if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < n:
+                raise InferenceError(f"candidates must be an integer >= n ({n}), got {candidates!r}")
+            if not settle:
+                raise InferenceError("candidates are ranked by their settling energy: they need settle on")
+        drawn = n if candidates is None else candidates
         settler = self._settler(settle_config) if settle else None
         pts = pts.to(self.device)
         cloud = pts[None].expand(len(sentences), -1, -1)
         # A CPU generator: the diffusion draws its noise there, so a seed gives the same grasps on any device.
         g = torch.Generator().manual_seed(int(seed))
-        coarse = self.idgc.sample(cloud, sentences, n=n, sampler=sampler, steps=steps,
+        coarse = self.idgc.sample(cloud, sentences, n=drawn, sampler=sampler, steps=steps,
                                  eta=float(eta), generator=g)
-        coarse = coarse.reshape(len(sentences) * n, -1)
+        coarse = coarse.reshape(len(sentences) * drawn, -1)
         poses = coarse
         if refine:
             assert self.qgc is not None
@@ -283,10 +294,17 @@ class Generator:
         poses[:, 6:] = self.hand.clamp_joints(poses[:, 6:])
         coarse[:, :3] += offset
         poses[:, :3] += offset
-        unsettled = None
+        unsettled, energy = None, None
         if settler is not None:
             unsettled = poses.float().cpu()
-            poses = settler(poses, asset, seed=int(seed), batch_size=batch_size)
+            poses, energy = settler(poses, asset, seed=int(seed), batch_size=batch_size, return_energy=True)
+            energy = energy.float().cpu()
+            if candidates is not None:
+                from dexgys.inference.contact import select_lowest
+
+                keep = select_lowest(energy, len(sentences), n)
+                on = keep.to(poses.device)
+                coarse, poses, unsettled, energy = coarse[on], poses[on], unsettled[keep], energy[keep]
         unrelaxed, chosen = None, None
         if relax:
             from dexgys.sim.relax import DEFAULT_ROUNDS, relax_grasps
@@ -304,8 +322,8 @@ class Generator:
                            guidance=[s for s in sentences for _ in range(n)], joint_names=names,
                            joint_values=joints, hand_points=hand_pts.float().cpu(), points=(pts.cpu() + offset.cpu()),
                            object=asset, hand_name=self.hand.name, refined=refine,
-                           unsettled=unsettled, unrelaxed=unrelaxed,
-                           extra={"seed": seed, "sampler": sampler,
+                           unsettled=unsettled, unrelaxed=unrelaxed, settle_energy=energy,
+                           extra={"seed": seed, "sampler": sampler, "candidates": candidates,
                                   "steps": self.idgc.diffusion.steps if sampler == "ddpm" else steps,  # that ran
                                   "eta": float(eta) if sampler == "ddim" else None,
                                   "refine_step": float(refine_step) if refine else None,

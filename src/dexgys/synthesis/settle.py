@@ -336,11 +336,18 @@ class ContactSettler:
         c = 1.0 / (jn2 + self.cfg.fc_damping ** 2) * active
         return c / (c.sum(1, keepdim=True) / active.sum(1, keepdim=True).clamp(min=1)).clamp(min=1e-12)
 
-    def settle(self, pose: Tensor, obj, seed: int = 0) -> Tensor:  # type: ignore[no-untyped-def]
-        """Settled poses [B, 6 + J] for grasps `pose` [B, 6 + J] of `obj` (an ObjectAsset)."""
+    def settle(self, pose: Tensor, obj, seed: int = 0, return_energy: bool = False):  # type: ignore[no-untyped-def]
+        """Settled poses [B, 6 + J] for grasps `pose` [B, 6 + J] of `obj` (an ObjectAsset).
+
+        With `return_energy`, also each settled grasp's energy [B]: the objective without the pull towards the
+        starting pose (penetration, contact, part, balance, joint-limit and self terms with their weights),
+        evaluated once more at the settled pose. What settling could not remove is left in it, and a grasp
+        with more left fails the simulated tests more often (docs/grasping.md), so it ranks candidates.
+        """
         cfg, hand = self.cfg, self.hand
         if pose.shape[0] == 0:
-            return pose.clone()
+            empty = pose.clone()
+            return (empty, pose.new_zeros(0)) if return_energy else empty
         pose0 = pose.detach().to(hand.device, hand.dtype)
         pts, nrm, ids = obj.sample_points(cfg.part_points, seed)
         part_nrm = torch.as_tensor(np.asarray(nrm), dtype=hand.dtype, device=hand.device)
@@ -363,7 +370,9 @@ class ContactSettler:
         union = ConvexUnion(pieces, dtype=hand.dtype, device=hand.device)
         cloud = union.surface_samples(pieces, cfg.object_points, seed + 1)
         cloud_t = torch.as_tensor(cloud, dtype=hand.dtype, device=hand.device)
-        for it in range(cfg.iterations):
+        energy: Tensor | None = None
+        # With return_energy one evaluation more, without a step: the energy of the pose returned.
+        for it in range(cfg.iterations + int(return_energy)):
             x = torch.cat([t, r, q], 1)
             pos, rot = hand.forward_kinematics(x)
             surf = self._collision.transform(pos, rot) if self._collision is not None else None  # [B, C, 3]
@@ -432,9 +441,13 @@ class ContactSettler:
             l_reg = (cfg.lambda_reg_t * ((x[:, :3] - pose0[:, :3]) ** 2).sum(-1) / 1e-4
                      + cfg.lambda_reg_r * ((x[:, 3:6] - pose0[:, 3:6]) ** 2).sum(-1)
                      + cfg.lambda_reg_q * ((x[:, 6:] - pose0[:, 6:]) ** 2).sum(-1))
-            loss = (cfg.lambda_pen * l_pen + cfg.lambda_contact * l_contact + cfg.lambda_part * l_part
-                    + cfg.lambda_fc * l_fc + cfg.lambda_joint * l_joint + cfg.lambda_spen * l_spen
-                    + cfg.lambda_self * l_self + l_reg)
+            l_quality = (cfg.lambda_pen * l_pen + cfg.lambda_contact * l_contact + cfg.lambda_part * l_part
+                         + cfg.lambda_fc * l_fc + cfg.lambda_joint * l_joint + cfg.lambda_spen * l_spen
+                         + cfg.lambda_self * l_self)
+            if it == cfg.iterations:
+                energy = l_quality.detach()
+                break
+            loss = l_quality + l_reg
             if self.trace is not None:
                 self.trace.append({k: float(v.detach().sum()) for k, v in dict(
                     pen=l_pen, contact=l_contact, part=l_part, fc=l_fc, joint=l_joint, spen=l_spen, self=l_self,
@@ -444,4 +457,8 @@ class ContactSettler:
             opt.step()
             with torch.no_grad():
                 q[:] = hand.clamp_joints(q)
-        return torch.cat([t, r, q], 1).detach()
+        out = torch.cat([t, r, q], 1).detach()
+        if return_energy:
+            assert energy is not None
+            return out, energy
+        return out

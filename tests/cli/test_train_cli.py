@@ -84,6 +84,14 @@ def test_train_export_generate_evaluate(toy_data, tmp_path, capsys):
     doc = json.loads(scores.read_text())
     row = doc["stages"]["idgc+qgc"]
     assert doc["grasps"] == 2 and 0.0 <= row["success_gravity6"] <= 1.0 and row["success"] == row["success_fc"]
+    partial = tmp_path / (scores.name + ".partial.jsonl")
+    assert not partial.exists()  # the finished queries are kept only until the scores are written
+    partial.write_text('{"stages": {}}\n')
+    assert main(["evaluate-model", "--data", str(toy_data), "--model", str(model), "-n", "2", "--max-queries", "1",
+                 "--no-sim", "--out", str(scores), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "continuing from" in err and "not a query log of `dexgys evaluate-model`" in err
+    assert json.loads(scores.read_text()) == doc  # nothing half-written over the earlier scores
     out = tmp_path / "grasps.json"
     assert main(["generate", "--object", "mug", "--text", TEXT, "-n", "2", "--out", str(out), "--model", str(model),
                  "--render", str(tmp_path / "grasps.png"), "--seed", "3"]) == 0

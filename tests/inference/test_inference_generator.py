@@ -400,3 +400,37 @@ def test_nearest_target_is_zero_on_a_target():
     assert torch.allclose(d, torch.zeros(2), atol=1e-8)  # cdist in float32: (3e-5 m)^2
     d0 = _nearest_target(pts[[0]], pts[[1, 2]], lambda a, b: hand_chamfer(a, b, reduction="mean"))
     assert float(d0) > 1e-6
+
+
+def test_evaluate_model_continues_from_its_checkpoint(trained, gen, tmp_path, monkeypatch):
+    """A run stopped after its first query and started again with the same file scores what one run does."""
+    from dexgys.inference import InferenceError
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model
+
+    data = trained[0] / "data"
+    cfg = EvalConfig(n=2, max_queries=2, protocols=("gravity6",))
+    whole = evaluate_model(gen, data, "test", objects=data / "objects", cfg=cfg)
+    log = tmp_path / "scores.json.partial.jsonl"
+
+    def stop_after_first(done: int, total: int) -> None:
+        if done == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=cfg, progress=stop_after_first,
+                       checkpoint=log)
+    assert len(log.read_text().splitlines()) == 2  # the header and the first query
+    calls = []
+    real = type(gen).generate
+    monkeypatch.setattr(type(gen), "generate", lambda self, *a, **kw: calls.append(kw["seed"]) or real(self, *a, **kw))
+    resumed = evaluate_model(gen, data, "test", objects=data / "objects", cfg=cfg, checkpoint=log)
+    assert calls == [1]  # only the second query was generated
+    assert resumed == whole
+    assert len(log.read_text().splitlines()) == 3
+    # The simulations are not in the log: another worker count or protocol may continue it.
+    fc = evaluate_model(gen, data, "test", objects=data / "objects", checkpoint=log,
+                        cfg=EvalConfig(n=2, max_queries=2, protocols=("fc",), workers=2))
+    assert calls == [1] and fc["stages"]["idgc"]["cd_cm2"] == whole["stages"]["idgc"]["cd_cm2"]
+    with pytest.raises(InferenceError, match=r"written by another run \(it differs in 'config.n'\)"):
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(n=3, max_queries=2),
+                       checkpoint=log)

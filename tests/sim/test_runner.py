@@ -1,9 +1,10 @@
-"""dexgys.sim.runner: the `prepare` step that changes each object's grasps before their test."""
+"""dexgys.sim.runner: the `prepare` step that changes each object's grasps before their test; torch threads."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from dexgys.sim.runner import ERROR, GraspTask, evaluate_tasks
 from tests.sim.conftest import load_references
@@ -56,3 +57,15 @@ def test_a_failing_prepare_fails_its_object_only(cylinder_tasks, prepare, words)
         assert not row["success"] and row["failure_reason"] == ERROR
         assert "preparing the grasps failed" in row["detail"] and words in row["detail"]
         assert row["input_pose"] == task.pose
+
+
+def test_simulating_in_process_keeps_the_callers_torch_threads(cylinder_tasks) -> None:
+    """One worker runs the groups in this process at one thread; the caller's count comes back after."""
+    tasks, source = cylinder_tasks
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        evaluate_tasks("shadow", tasks[:1], source, workers=1, metrics=False)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

@@ -10,6 +10,11 @@ import click
 from dexgys.cli.settle_options import parse_settle_set, settle_set_option
 
 
+def partial_path(out: Path) -> Path:
+    """Where a run that writes `out` keeps its finished queries until it is done."""
+    return out.with_name(out.name + ".partial.jsonl")
+
+
 def _command_line(ctx: click.Context) -> str:
     """The command as given (options that differ from their defaults), to print with the table."""
     parts = ["dexgys", "evaluate-model"]
@@ -51,7 +56,8 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Simulation processes.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Write the scores as JSON here.")
+              help="Write the scores as JSON here; until then the finished queries are kept in OUT.partial.jsonl, "
+                   "and the same command run again after a kill continues from them.")
 @click.option("--settle", is_flag=True, help="Also score the refined grasps after contact settling.")
 @settle_set_option
 @click.option("--candidates", type=click.IntRange(min=1), default=None,
@@ -95,9 +101,14 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
             bars[name].update(done - bars[name].n)
         return update
 
+    # With --out, finished queries are kept beside it, so that the same command run again after a kill
+    # continues where it stopped; the file goes once the scores are written.
+    log = partial_path(out) if out is not None else None
+    if log is not None and log.exists():
+        click.echo(f"continuing from {log} (the queries it holds are not generated again)", err=True)
     result = run_eval(gen, data_dir, split, objects=objects_dir, cfg=cfg,
                       progress=None if no_progress else follow("queries", "query"),
-                      sim_progress=None if no_progress else follow("simulations", "grasp"))
+                      sim_progress=None if no_progress else follow("simulations", "grasp"), checkpoint=log)
     for bar in bars.values():
         bar.close()
     result["command"] = _command_line(click.get_current_context())
@@ -105,4 +116,6 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
     click.echo(format_table(result))
     if out is not None:
         write_json_atomic(out, result, indent=1)
+        assert log is not None
+        log.unlink(missing_ok=True)
         click.echo(f"wrote {out}")

@@ -83,6 +83,25 @@ def _nearest_target(pred: Tensor, targets: Tensor, fn: Callable[[Tensor, Tensor]
     return fn(a, b).reshape(n, t).min(1).values
 
 
+# Settings that only change how the run is carried out, not what a query's row holds.
+_RESUMABLE = ("workers", "simulate", "protocols")
+
+
+def _weights_digest(gen: Any) -> str:
+    """SHA-256 of the generator's parameters and buffers (names, dtypes, shapes, values): which model ran."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for part, net in (("idgc", gen.idgc), ("qgc", gen.qgc)):
+        if net is None:
+            continue
+        for name, t in sorted(net.state_dict().items()):
+            t = t.detach().cpu().contiguous()
+            h.update(f"{part}.{name}:{t.dtype}:{tuple(t.shape)}".encode())
+            h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
 def _selection_stages(hand: Any, obj: Any, res: Any, cfg: EvalConfig) -> tuple[Tensor, ...]:
     """Per active stage the grasps of one query drawn with candidates: the first n, then the selected n."""
     from dexgys.inference.contact import select_lowest
@@ -101,7 +120,8 @@ def _selection_stages(hand: Any, obj: Any, res: Any, cfg: EvalConfig) -> tuple[T
 
 def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str | Path | None = None,
                    cfg: EvalConfig | None = None, progress: Callable[[int, int], None] | None = None,
-                   sim_progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+                   sim_progress: Callable[[int, int], None] | None = None,
+                   checkpoint: str | Path | None = None) -> dict[str, Any]:
     """Scores of `gen` (a dexgys Generator) on a split: {"config", "queries", "grasps", "stages": {stage: {...}}}.
 
     `split` is "test", "train", "val" (a file of the dataset) or "heldout": the records of the training file
@@ -110,6 +130,10 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     With simulation, "failures" holds per stage and protocol the fraction of grasps failing for each reason.
 
     `progress(done, total)` follows the queries, `sim_progress(done, total)` the simulations after them.
+
+    `checkpoint`: a file (`dexgys.inference.query_log`) that keeps every finished query; a run stopped during
+    the queries and started again with the same file, settings, data and weights continues after the last
+    one it finished and scores what an uninterrupted run does. The simulations, after the queries, rerun.
     """
     from dexgys.data.dataset import DexGYSDataset
     from dexgys.metrics import contact_distance, contact_map, diversity_std, grasp_q1, hand_chamfer, max_penetration
@@ -166,8 +190,32 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     div: dict[str, dict[str, list[float]]] = {s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []}
                                               for s in active}
     tasks: dict[str, list] = {s: [] for s in active}
+    threads = torch.get_num_threads()  # of the generation: poses are bit-reproducible for one count only
+    log = None
+    if checkpoint is not None:
+        from dexgys.inference.query_log import QueryLog, QueryLogError
+
+        key = {"config": {k: v for k, v in asdict(cfg).items() if k not in _RESUMABLE},
+               "split": split, "root": str(root), "objects": None if objects is None else str(objects),
+               "model": _weights_digest(gen), "torch_threads": threads,
+               "queries": [[ds.records[first].obj_id, text] for first, text, _ in qs]}
+        try:
+            log = QueryLog(checkpoint, key)
+        except QueryLogError as exc:
+            raise InferenceError(str(exc)) from None
+
+    def absorb(row: dict[str, Any], obj_id: str) -> None:
+        for stage in active:
+            for m, v in row["per"][stage].items():
+                per[stage][m] += v
+            for m, v in row["div"][stage].items():
+                div[stage][m].append(v)
+            base = len(tasks[stage])
+            tasks[stage] += [GraspTask(base + j, obj_id, p) for j, p in enumerate(row["poses"][stage])]
+
     assets: dict[str, Any] = {}
     prev = None
+    sampling = log.rows[0]["sampling"] if log is not None and log.rows else None
     for k, (first, text, idx) in enumerate(qs):
         rec = ds.records[first]
         obj = ds.object(rec.obj_id)
@@ -176,11 +224,16 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             # would hold gigabytes until the simulation, which only needs the meshes.
             prev.release()
         assets[rec.obj_id] = prev = obj
+        if log is not None and k < len(log.rows):
+            absorb(log.rows[k], rec.obj_id)  # finished before the run was stopped
+            if progress:
+                progress(k + 1, len(qs))
+            continue
         res = gen.generate(obj, text, n=cfg.candidates if select else cfg.n, seed=cfg.seed + k,
                            sampler=cfg.sampler, steps=cfg.steps, eta=cfg.eta, refine_step=cfg.refine_step,
                            settle=cfg.settle, settle_config=settle_cfg, relax=cfg.relax and not select,
                            relax_rounds=cfg.relax_rounds)
-        if k == 0:
+        if sampling is None:
             # What the model's defaults resolved to (cfg keeps None for "the model's"): the record of the run.
             sampling = {key: res.extra[key] for key in ("sampler", "steps", "eta", "refine_step")}
         if select:
@@ -189,6 +242,9 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             # Each stage's grasps are the input of the next one; the last active stage's are res.poses.
             chain = (res.coarse, res.unsettled, res.unrelaxed)
             stage_poses = (*chain[:len(active) - 1], res.poses)
+        row: dict[str, Any] = {"query": k, "per": {}, "div": {}, "poses": {}}
+        if k == 0:
+            row["sampling"] = sampling
         with torch.no_grad():
             targets = torch.tensor([ds.records[i].dex_grasp for i in idx], dtype=hand.dtype)
             t_pts = hand.surface_points(targets, n=cfg.hand_points)
@@ -204,15 +260,14 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                 con = _nearest_target(maps, t_maps, lambda a, b: contact_distance(a, b, reduction="mean"))
                 pen = max_penetration(hand, poses, obj)
                 q1 = grasp_q1(hand, poses, obj, penetration=pen)
-                per[stage]["cd_cm2"] += cd.tolist()
-                per[stage]["con"] += con.tolist()
-                per[stage]["pen_cm"] += (pen * 100).tolist()
-                per[stage]["q1"] += q1.tolist()
+                row["per"][stage] = {"cd_cm2": cd.tolist(), "con": con.tolist(), "pen_cm": (pen * 100).tolist(),
+                                     "q1": q1.tolist()}
                 d = diversity_std(poses)
-                for key in div[stage]:
-                    div[stage][key].append(float(d[key]))
-                base = len(tasks[stage])
-                tasks[stage] += [GraspTask(base + j, rec.obj_id, [float(v) for v in p]) for j, p in enumerate(poses)]
+                row["div"][stage] = {key: float(d[key]) for key in div[stage]}
+                row["poses"][stage] = [[float(v) for v in p] for p in poses]
+        if log is not None:
+            log.append(row)
+        absorb(row, rec.obj_id)
         if progress:
             progress(k + 1, len(qs))
     if prev is not None:
@@ -244,7 +299,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     # Poses are bit-reproducible for one torch thread count only (summation order): a borderline verdict can
     # flip between runs with different counts, so the count is part of the record.
     out = {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
-           "grasps": len(qs) * cfg.n, "sampling": sampling, "torch_threads": torch.get_num_threads(),
+           "grasps": len(qs) * cfg.n, "sampling": sampling, "torch_threads": threads,
            "stages": stages}
     if failures:
         out["failures"] = failures  # {stage: {protocol: {reason: fraction of all grasps}}}

@@ -85,12 +85,28 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
     """
     import torch
 
+    # One torch thread while the group runs (workers run side by side), then the caller's count again: with
+    # one worker the group runs in the caller's process, whose later torch work must not change speed or bits.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _run_group(hand_name, source, obj_id, tasks, protocol, config_path, decomposition, metrics,
+                          stop_early, prepare)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTask], protocol: str,
+               config_path: str | None, decomposition: str | None, metrics: bool,
+               stop_early: bool, prepare: Prepare | None) -> list[dict[str, Any]]:
+    """run_group's body, at one torch thread."""
+    import torch
+
     from dexgys.objects import ObjectError
     from dexgys.sim.config import load_sim_config
     from dexgys.sim.protocol import GraspSimulator
     from dexgys.sim.scene import SceneError
 
-    torch.set_num_threads(1)
     cfg = load_sim_config(config_path)
     try:
         hand = _hand(hand_name)

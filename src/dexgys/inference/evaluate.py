@@ -139,7 +139,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     from dexgys.metrics import contact_distance, contact_map, diversity_std, grasp_q1, hand_chamfer, max_penetration
     from dexgys.sim.runner import GraspTask, evaluate_tasks
 
-    from dexgys.inference.generator import InferenceError
+    from dexgys.inference.generator import InferenceError, check_candidates
 
     cfg = cfg or EvalConfig()
     if cfg.grouping not in ("official", "paper"):
@@ -151,11 +151,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         raise InferenceError("settle_overrides are given but settle is off")
     if cfg.relax and not cfg.settle:
         raise InferenceError("relax scores the settled grasps: it needs settle on")
-    if cfg.candidates is not None:
-        if isinstance(cfg.candidates, bool) or not isinstance(cfg.candidates, int) or cfg.candidates < cfg.n:
-            raise InferenceError(f"candidates must be an integer >= n ({cfg.n}), got {cfg.candidates!r}")
-        if not cfg.settle:
-            raise InferenceError("candidates are ranked by their settling energy: they need settle on")
+    check_candidates(cfg.candidates, cfg.n, cfg.settle)
     if cfg.relax and cfg.relax_rounds is None:
         from dexgys.sim.relax import DEFAULT_ROUNDS
 

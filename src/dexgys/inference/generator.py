@@ -27,6 +27,16 @@ class InferenceError(RuntimeError):
     """A model cannot be loaded or asked (missing model folder, bad object or text input)."""
 
 
+def check_candidates(candidates: Any, n: int, settle: bool) -> None:
+    """Raise InferenceError unless `candidates` is None or an integer >= n with settling on."""
+    if candidates is None:
+        return
+    if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < n:
+        raise InferenceError(f"candidates must be an integer >= n ({n}), got {candidates!r}")
+    if not settle:
+        raise InferenceError("candidates are ranked by their settling energy: they need settle on")
+
+
 @dataclass
 class GraspResult:
     """Generated grasps of one object: final `poses` and IDGC's `coarse` ones, [M, 6 + J] each.
@@ -266,11 +276,7 @@ class Generator:
         bad_rounds = isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0
         if relax and relax_rounds is not None and bad_rounds:
             raise InferenceError(f"relax_rounds must be an integer >= 0, got {relax_rounds!r}")
-        if candidates is not None:
-            if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < n:
-                raise InferenceError(f"candidates must be an integer >= n ({n}), got {candidates!r}")
-            if not settle:
-                raise InferenceError("candidates are ranked by their settling energy: they need settle on")
+        check_candidates(candidates, n, settle)
         drawn = n if candidates is None else candidates
         settler = self._settler(settle_config) if settle else None
         pts = pts.to(self.device)

@@ -11,7 +11,7 @@ import torch
 from dexgys.data.records import validate_record
 from dexgys.hands import load_hand
 from dexgys.objects import make_object
-from dexgys.objects.io import obj_bytes
+from dexgys.objects.meshfile import obj_bytes
 
 TEXT = "To use the mug, pinch its handle with the thumb and index finger."
 

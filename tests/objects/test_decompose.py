@@ -33,7 +33,8 @@ def test_mug_handle_keeps_its_hole(tmp_path):
 
 def test_written_and_reloaded_object_gets_the_same_pieces(tmp_path):
     from dexgys.objects import load_object
-    from dexgys.objects.io import as_written, write_dataset
+    from dexgys.objects.io import write_dataset
+    from dexgys.objects.meshfile import as_written
 
     o = make_object("bottle", 3)
     write_dataset([o], tmp_path / "objs")

@@ -149,9 +149,9 @@ def check_objects(objects_dir: Path, wanted: list[str], repair: str, keep: bool
 
     from dexgys.objects import ObjectError, load_object
     from dexgys.objects.decompose import is_cached
-    from dexgys.objects.loaders import _read_meta, check_units
+    from dexgys.objects.loaders import read_meta, check_units
 
-    meta = _read_meta(objects_dir)
+    meta = read_meta(objects_dir)
     names = {rec["name"]: k for k, (rec, _) in meta.items()}
     assets: dict[str, Any] = {}
     refused: dict[str, tuple[str, str]] = {}

@@ -63,9 +63,9 @@ def read_evaluation(path: Path, grasps: Path) -> dict[int, dict[str, Any]]:
 def load_grasp_object(objects_dir: Path, obj_id: str, repair: str = "auto") -> Any:
     """The object a record names, loaded and unit-checked; InputError naming it when it is missing or broken."""
     from dexgys.objects import ObjectError, load_object
-    from dexgys.objects.loaders import _read_meta, check_units
+    from dexgys.objects.loaders import read_meta, check_units
 
-    meta = _read_meta(objects_dir)
+    meta = read_meta(objects_dir)
     names = {rec["name"] for rec, _ in meta.values()}
     if obj_id not in meta and obj_id not in names:
         raise InputError(f"--objects {objects_dir}: object {obj_id!r} is not there (its metaV2/ lists "

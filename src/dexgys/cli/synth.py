@@ -16,9 +16,9 @@ def synth() -> None:
 
 
 def _ids(objects_dir: Path, categories: str | None, limit: int | None) -> list[tuple[str, str]]:
-    from dexgys.objects.loaders import _read_meta
+    from dexgys.objects.loaders import read_meta
 
-    meta = _read_meta(objects_dir)
+    meta = read_meta(objects_dir)
     if categories:
         from dexgys.objects import categories as known_categories
 

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import trimesh
 
+from .decompose import convex_decomposition
 from .errors import ObjectError
 
 if TYPE_CHECKING:
@@ -104,7 +105,7 @@ class ObjectAsset:
     def sdf(self) -> SignedDistanceField:
         """The signed-distance field of this mesh (built on first use)."""
         if self._sdf is None:
-            from .sdf import SignedDistanceField
+            from .sdf import SignedDistanceField  # torch: imported only when a field is needed (CLI start-up)
             self._sdf = SignedDistanceField(self.mesh)
         return self._sdf
 
@@ -123,6 +124,5 @@ class ObjectAsset:
     def convex_parts(self, cache_dir: str | Path | None = None, **kwargs: Any) -> list[trimesh.Trimesh]:
         """Convex pieces for simulation (CoACD, cached on disk)."""
         if self._decomp is None:
-            from .decompose import convex_decomposition
             self._decomp = convex_decomposition(self.mesh, cache_dir=cache_dir, **kwargs)
         return self._decomp

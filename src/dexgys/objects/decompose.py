@@ -8,9 +8,12 @@ import json
 from pathlib import Path
 
 import numpy as np
+import platformdirs
 import trimesh
 
-from .io import as_written, atomic_write_bytes
+from dexgys.atomic import write_bytes_atomic
+
+from .meshfile import as_written
 
 DEFAULTS = {"threshold": 0.05, "max_convex_hull": 24, "preprocess_mode": "off", "resolution": 2000,
             "mcts_iterations": 40, "mcts_nodes": 20, "mcts_max_depth": 2, "seed": 0}
@@ -18,7 +21,6 @@ DEFAULTS = {"threshold": 0.05, "max_convex_hull": 24, "preprocess_mode": "off", 
 
 def default_cache_dir() -> Path:
     """Per-user cache folder for decompositions."""
-    import platformdirs
     return Path(platformdirs.user_cache_dir("dexgys")) / "coacd"
 
 
@@ -47,7 +49,7 @@ def is_cached(mesh: trimesh.Trimesh, cache_dir: str | Path | None = None, **sett
 def convex_decomposition(mesh: trimesh.Trimesh, cache_dir: str | Path | None = None,
                          **settings: float | int | str) -> list[trimesh.Trimesh]:
     """Approximate convex decomposition (keeps holes such as a mug's handle), cached by content."""
-    import coacd
+    import coacd  # a native library: loaded only when a decomposition is computed, not on every cache hit
 
     cfg = {**DEFAULTS, **settings}
     unknown = set(cfg) - set(DEFAULTS)
@@ -72,5 +74,5 @@ def convex_decomposition(mesh: trimesh.Trimesh, cache_dir: str | Path | None = N
     for i, m in enumerate(hulls):
         arrays[f"v{i}"], arrays[f"f{i}"] = np.asarray(m.vertices), np.asarray(m.faces)
     np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    write_bytes_atomic(path, buf.getvalue())
     return hulls

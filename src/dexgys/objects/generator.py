@@ -13,7 +13,7 @@ import trimesh
 from .asset import ObjectAsset
 from .categories import BUILDERS
 from .errors import ObjectError
-from .io import as_written
+from .meshfile import as_written
 
 
 @lru_cache(maxsize=1)

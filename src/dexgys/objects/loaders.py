@@ -211,7 +211,32 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
     """
     if repair not in REPAIRS:
         raise ObjectError(f"{source}: repair must be one of {', '.join(REPAIRS)}, got {repair!r}")
+    v, f = _checked_arrays(mesh, source)
+    if repair == "hull":
+        return _hull_of(v, f, labels, source)
+    m = trimesh.Trimesh(v, f, process=False)
+    if not m.is_watertight:
+        # Only an open mesh is merged (STL and friends repeat vertices per face): merging a closed one can
+        # fuse distinct vertices closer than trimesh's tolerance and open it (a generated bottle did).
+        m.merge_vertices()
     repairs: list[str] = []
+    m, labels = _drop_degenerate(m, labels, source, repairs)
+    if not m.is_watertight:
+        m, labels = _close(m, labels, source, repair, repairs)
+    _orient(m, source, repairs)
+    if repair == "none" and repairs:
+        raise ObjectError(f"{source}: mesh needs repairs ({'; '.join(repairs)}) and repair is 'none'; pass "
+                          "--repair auto (Python: repair='auto') to accept them")
+    if max_faces is not None and len(m.faces) > max_faces:
+        centres = m.triangles_center.copy()
+        m, text = _simplify(m, source, max_faces)
+        labels = _nearest_labels(labels, centres, m)
+        repairs.append(text)
+    return m, labels, repairs
+
+
+def _checked_arrays(mesh: trimesh.Trimesh, source: str) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's vertices and faces, refused when empty, too large, non-finite or indexing missing vertices."""
     v = np.asarray(mesh.vertices, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.int64)
     if len(f) == 0 or len(v) == 0:
@@ -225,18 +250,23 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
                           f"({int((~np.isfinite(v)).any(1).sum())} vertices)")
     if f.min() < 0 or f.max() >= len(v):
         raise ObjectError(f"{source}: faces index vertices that do not exist")
-    if repair == "hull":
-        m = trimesh.Trimesh(v, f, process=False)
-        hull = m.convex_hull
-        if len(hull.faces) < 4 or abs(hull.volume) < 1e-12:
-            raise ObjectError(f"{source}: mesh encloses no volume (it is flat), not even its convex hull")
-        labels = _nearest_labels(labels, m.triangles_center, hull)
-        return hull, labels, [f"replaced by its convex hull ({len(hull.faces)} faces; was {len(f)})"]
+    return v, f
+
+
+def _hull_of(v: np.ndarray, f: np.ndarray, labels: np.ndarray | None, source: str
+             ) -> tuple[trimesh.Trimesh, np.ndarray | None, list[str]]:
+    """repair="hull": the mesh's convex hull, its faces labelled by the nearest old face."""
     m = trimesh.Trimesh(v, f, process=False)
-    if not m.is_watertight:
-        # Only an open mesh is merged (STL and friends repeat vertices per face): merging a closed one can
-        # fuse distinct vertices closer than trimesh's tolerance and open it (a generated bottle did).
-        m.merge_vertices()
+    hull = m.convex_hull
+    if len(hull.faces) < 4 or abs(hull.volume) < 1e-12:
+        raise ObjectError(f"{source}: mesh encloses no volume (it is flat), not even its convex hull")
+    labels = _nearest_labels(labels, m.triangles_center, hull)
+    return hull, labels, [f"replaced by its convex hull ({len(hull.faces)} faces; was {len(f)})"]
+
+
+def _drop_degenerate(m: trimesh.Trimesh, labels: np.ndarray | None, source: str, repairs: list[str]
+                     ) -> tuple[trimesh.Trimesh, np.ndarray | None]:
+    """Drop faces with a repeated vertex (and, of an open mesh, zero-area faces)."""
     same = (m.faces[:, 0] == m.faces[:, 1]) | (m.faces[:, 1] == m.faces[:, 2]) | (m.faces[:, 0] == m.faces[:, 2])
     good = ~same
     if not m.is_watertight:
@@ -249,26 +279,34 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
         repairs.append(f"dropped {int((~good).sum())} degenerate faces")
         m = trimesh.Trimesh(m.vertices, m.faces[good], process=False)
         labels = None if labels is None else labels[good]
-    if not m.is_watertight:
-        loops, edges = _holes(m)
-        if repair == "none":
-            raise ObjectError(f"{source}: mesh is not closed (watertight): {loops} holes, {edges} open edges; "
-                              "signed distance and simulation need a closed surface; pass --repair auto (hole "
-                              "filling) or --repair hull (its convex hull) (Python: repair='auto' / 'hull')")
-        n0 = len(m.faces)
-        centres0 = m.triangles_center.copy()
-        trial = m.copy()
-        trimesh.repair.fill_holes(trial)
-        if trial.is_watertight:
-            repairs.append(f"filled {loops} small hole{'s' * (loops != 1)} with {len(trial.faces) - n0} faces")
-            if labels is not None and len(trial.faces) > n0:
-                _, near = cKDTree(centres0).query(trial.triangles_center[n0:])
-                labels = np.concatenate([labels, labels[near]])
-            m = trial
-        else:
-            m, text = _close_pieces(m, source)
-            repairs.append(text)
-            labels = _nearest_labels(labels, centres0, m)
+    return m, labels
+
+
+def _close(m: trimesh.Trimesh, labels: np.ndarray | None, source: str, repair: str, repairs: list[str]
+           ) -> tuple[trimesh.Trimesh, np.ndarray | None]:
+    """Close an open mesh: trimesh's small-hole filling, else pymeshfix per piece (refused under repair="none")."""
+    loops, edges = _holes(m)
+    if repair == "none":
+        raise ObjectError(f"{source}: mesh is not closed (watertight): {loops} holes, {edges} open edges; "
+                          "signed distance and simulation need a closed surface; pass --repair auto (hole "
+                          "filling) or --repair hull (its convex hull) (Python: repair='auto' / 'hull')")
+    n0 = len(m.faces)
+    centres0 = m.triangles_center.copy()
+    trial = m.copy()
+    trimesh.repair.fill_holes(trial)
+    if trial.is_watertight:
+        repairs.append(f"filled {loops} small hole{'s' * (loops != 1)} with {len(trial.faces) - n0} faces")
+        if labels is not None and len(trial.faces) > n0:
+            _, near = cKDTree(centres0).query(trial.triangles_center[n0:])
+            labels = np.concatenate([labels, labels[near]])
+        return trial, labels
+    m, text = _close_pieces(m, source)
+    repairs.append(text)
+    return m, _nearest_labels(labels, centres0, m)
+
+
+def _orient(m: trimesh.Trimesh, source: str, repairs: list[str]) -> None:
+    """Make the winding consistent and the normals point outwards (in place); refuse a mesh with no volume."""
     if not m.is_winding_consistent:
         trimesh.repair.fix_winding(m)
         repairs.append("fixed face winding")
@@ -277,15 +315,6 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
         repairs.append("inverted inside-out mesh")
     if abs(m.volume) < 1e-12:
         raise ObjectError(f"{source}: mesh encloses no volume")
-    if repair == "none" and repairs:
-        raise ObjectError(f"{source}: mesh needs repairs ({'; '.join(repairs)}) and repair is 'none'; pass "
-                          "--repair auto (Python: repair='auto') to accept them")
-    if max_faces is not None and len(m.faces) > max_faces:
-        centres = m.triangles_center.copy()
-        m, text = _simplify(m, source, max_faces)
-        labels = _nearest_labels(labels, centres, m)
-        repairs.append(text)
-    return m, labels, repairs
 
 
 def _centre(mesh: trimesh.Trimesh, bounds: np.ndarray | None = None) -> trimesh.Trimesh:
@@ -391,7 +420,8 @@ def load_mesh_file(path: str | Path, category: str | None = None, scale: float |
     return asset
 
 
-def _read_meta(root: Path) -> dict[str, tuple[dict[str, Any], bool]]:
+def read_meta(root: Path) -> dict[str, tuple[dict[str, Any], bool]]:
+    """An OakInk shape folder's meta files: obj_id -> (its record, whether it is a virtual object)."""
     meta: dict[str, tuple[dict[str, Any], bool]] = {}
     found = False
     for fname, virtual in ((REAL_META, False), (VIRTUAL_META, True)):
@@ -417,13 +447,13 @@ def _read_meta(root: Path) -> dict[str, tuple[dict[str, Any], bool]]:
 
 def oakink_ids(root: str | Path) -> list[str]:
     """All object ids listed in an OakInk shape folder's meta files."""
-    return sorted(_read_meta(Path(root)))
+    return sorted(read_meta(Path(root)))
 
 
 def oakink_mesh_path(root: str | Path, obj_id: str) -> Path:
     """Resolve an obj_id (or name) to its align_ds mesh the way DexGYSNet does."""
     root = Path(root)
-    meta = _read_meta(root)
+    meta = read_meta(root)
     if obj_id not in meta:
         by_name = {rec["name"]: k for k, (rec, _) in meta.items()}
         if obj_id not in by_name:
@@ -446,7 +476,7 @@ def load_oakink(root: str | Path, obj_id: str, category: str | None = None, repa
     """Load one object of an OakInk shape folder: align_ds mesh, bbox-centred, no scaling."""
     root = Path(root)
     path = oakink_mesh_path(root, obj_id)
-    meta = _read_meta(root)
+    meta = read_meta(root)
     rec = meta.get(obj_id, (None, False))[0] or next(r for r, _ in meta.values() if r["name"] == obj_id)
     oid = obj_id if obj_id in meta else next(k for k, (r, _) in meta.items() if r["name"] == obj_id)
     cat = category or rec.get("category") or rec.get("cate_id")

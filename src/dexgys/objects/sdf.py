@@ -296,6 +296,18 @@ class _Evaluate(torch.autograd.Function):
         return grad_d[:, None] * g, None
 
 
+def _checked_mesh(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices (float64) and faces of a mesh a signed-distance field can be built on (closed, finite)."""
+    if len(mesh.faces) == 0:
+        raise ObjectError("signed distance needs a mesh with faces; got an empty mesh")
+    if not mesh.is_watertight:
+        raise ObjectError("signed distance needs a closed (watertight) mesh")
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    if not np.isfinite(verts).all():
+        raise ObjectError("signed distance needs finite vertex coordinates")
+    return verts, np.asarray(mesh.faces, dtype=np.int64)
+
+
 class SignedDistanceField:
     """Fast signed distance (negative inside) and outward normals of a closed mesh.
 
@@ -309,14 +321,7 @@ class SignedDistanceField:
     def __init__(self, mesh: trimesh.Trimesh, spacing: float | None = None, pad: float = 0.022,
                  max_points: int = 300_000, min_spacing: float = 0.002, sample_spacing: float = 0.002,
                  tolerance: float = 1e-4, surface_cells: float = 1.0, sweeps: int = 6) -> None:
-        if len(mesh.faces) == 0:
-            raise ObjectError("signed distance needs a mesh with faces; got an empty mesh")
-        if not mesh.is_watertight:
-            raise ObjectError("signed distance needs a closed (watertight) mesh")
-        verts = np.asarray(mesh.vertices, dtype=np.float64)
-        if not np.isfinite(verts).all():
-            raise ObjectError("signed distance needs finite vertex coordinates")
-        faces = np.asarray(mesh.faces, dtype=np.int64)
+        verts, faces = _checked_mesh(mesh)
         tris = verts[faces]
         lo, hi = verts.min(0), verts.max(0)
         size = hi - lo + 2 * pad
@@ -328,7 +333,6 @@ class SignedDistanceField:
         shape = tuple(int(math.ceil(s / h)) + 2 for s in size)
         self.h, self.origin, self.shape, self.pad = h, origin, shape, pad
         self.band = pad - h
-        half_diag = 0.5 * math.sqrt(3.0) * h
 
         self._tris64 = torch.from_numpy(tris)
         self._pn64 = torch.from_numpy(pseudo_normals(mesh))
@@ -337,17 +341,32 @@ class SignedDistanceField:
         self._table32 = self._pair64.float().contiguous()   # the build's distance kernel (float32)
         samples, self._sample_face = _surface_samples(tris, np.asarray(mesh.area_faces), sample_spacing)
         self._kd = cKDTree(samples)
+        # Float32 rounding of the distances that build and read the lists (a few 1e-8 m) is covered by slack.
+        self._slack = 1e-6 + 1e-5 * float(np.abs(verts).max())
 
+        d_grid, face = self._signed_grid(tris, sweeps)
+        self._build_refinement(d_grid, face, tolerance, surface_cells)
+        self._coef64 = torch.from_numpy(_trilinear_coefficients(d_grid))
+        self._cache: dict[tuple, dict[str, torch.Tensor]] = {}
+
+    def _signed_grid(self, tris: np.ndarray, sweeps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distances at the grid points (shape `self.shape`) and each point's closest face (flat)."""
+        origin, h, shape = self.origin, self.h, self.shape
         grid = _grid_points(origin, h, shape)
-        dist, face = self._grid_distances(grid, shape, pad + 2 * h, sweeps)
+        dist, face = self._grid_distances(grid, shape, self.pad + 2 * h, sweeps)
         inside, doubt = robust_inside(tris, origin, h, shape)
         sign = np.where(inside.reshape(-1), -1.0, 1.0)
         doubt = doubt.reshape(-1)
         if doubt.any():
             # Rays that graze an edge or disagree: the pseudo-normal test at the closest feature decides.
             sign[doubt] = self._pseudo_normal_sign(grid[doubt], face[doubt])
-        d_grid = (sign * dist).reshape(shape)
+        return (sign * dist).reshape(shape), face
 
+    def _build_refinement(self, d_grid: np.ndarray, face: np.ndarray, tolerance: float, surface_cells: float
+                          ) -> None:
+        """The cells answered exactly, with their candidate-face lists (where trilinear interpolation misses)."""
+        origin, h, shape = self.origin, self.h, self.shape
+        half_diag = 0.5 * math.sqrt(3.0) * h
         # Per cell, the exact value at its centre checks trilinear interpolation of its corners.
         cshape = tuple(s - 1 for s in shape)
         corners = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
@@ -375,8 +394,6 @@ class SignedDistanceField:
         # Any point p of a cell lies within half_diag of its centre c, so its closest face is
         # within d(p) + half_diag <= d_c + 2 half_diag of c, with d_c the distance to a real face
         # (an upper bound on the exact one). All faces that close make a list that cannot miss.
-        # Float32 rounding of the distances that build and read the lists (a few 1e-8 m) is covered by slack.
-        self._slack = 1e-6 + 1e-5 * float(np.abs(verts).max())
         reach = d_c[sub] + 2 * half_diag + self._slack
         offs, cand, keys = self._candidates(np.stack(np.unravel_index(cells, cshape), 1), centres[sub], reach)
         # A list's first face is the closest to the centre, at the exact d0 <= d_c: every point of the
@@ -389,7 +406,6 @@ class SignedDistanceField:
         slot = np.full(int(np.prod(cshape)), -1, dtype=np.int64)
         slot[cells] = np.arange(len(cells))
 
-        self._coef64 = torch.from_numpy(_trilinear_coefficients(d_grid))
         self._slot = torch.from_numpy(slot)
         self._offs = torch.from_numpy(offs)
         self._cand = torch.from_numpy(cand.astype(np.int32))
@@ -398,7 +414,6 @@ class SignedDistanceField:
         self.num_refine_cells = len(cells)
         self.candidates_mean = float(counts.mean()) if len(counts) else 0.0
         self.candidates_max = int(counts.max()) if len(counts) else 0
-        self._cache: dict[tuple, dict[str, torch.Tensor]] = {}
 
     # ------------------------------------------------------------------ build helpers
     def _grid_distances(self, grid: np.ndarray, shape: tuple[int, int, int], lim: float, sweeps: int

@@ -6,20 +6,8 @@ metres or degrees, ranges in ``ranges.toml``) and returns an :class:`Assembly`.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+# The category modules register their builders on import.
+from . import containers, devices, tools  # noqa: F401
+from .registry import BUILDERS, Builder, register
 
-from ..parts import Assembly
-
-Builder = Callable[[dict[str, float]], Assembly]
-BUILDERS: dict[str, Builder] = {}
-
-
-def register(name: str) -> Callable[[Builder], Builder]:
-    """Decorator: register a builder under a DexGYSNet category name."""
-    def deco(fn: Builder) -> Builder:
-        BUILDERS[name] = fn
-        return fn
-    return deco
-
-
-from . import containers, devices, tools  # noqa: E402,F401  (registration side effect)
+__all__ = ["BUILDERS", "Builder", "register"]

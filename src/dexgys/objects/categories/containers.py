@@ -6,7 +6,7 @@ import numpy as np
 
 from ..parts import (Assembly, capsule_chain, cylinder, mov, revolve, ring_segment,
                      rot, rounded_box, sphere, stroke2d, extrude_cs, xz)
-from . import register
+from .registry import register
 
 
 def _elliptic_path(x0: float, z0: float, reach: float, half_h: float, n: int = 11,

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..parts import (Assembly, capsule_chain, cylinder, ellipsoid, revolve, ring_segment, rot,
                      rounded_box)
-from . import register
+from .registry import register
 
 
 @register("power_drill")

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..parts import (Assembly, Manifold, box, capsule_chain, cylinder, extrude, extrude_cs, mov, revolve,
                      ring_segment, rot, rounded_box, stroke2d, xz)
-from . import register
+from .registry import register
 
 
 @register("knife")

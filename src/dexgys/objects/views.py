@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from dexgys.errors import DexgysError
 
@@ -80,8 +81,6 @@ def single_view_sample(asset: Any, camera: np.ndarray, n: int, seed: int | np.ra
             idx = np.nonzero(keep)[0]
             keep[idx[~_zbuffer_visible(pts[idx], camera, 0.5 * (lo + hi))]] = False
     elif method == "rays":
-        import trimesh
-
         idx = np.nonzero(keep)[0]
         if len(idx):
             eps = 1e-5 * max(asset.bbox_diagonal, 1e-3)

@@ -9,13 +9,18 @@ numbers beside ours) and OUT/cd_vs_success.png. A model that is missing is liste
 
 from __future__ import annotations
 
+import csv
 import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from dexgys.atomic import write_json_atomic, write_text_atomic
 from dexgys.errors import DexgysError
+from dexgys.inference.evaluate import EvalConfig, evaluate_model
+from dexgys.inference.generator import Generator
+from dexgys.training.export import MODEL_FILE
 
 
 class ReportError(DexgysError, RuntimeError):
@@ -103,8 +108,6 @@ TABLES: dict[str, tuple[str, tuple[str, ...], tuple[Row, ...]]] = {
 
 def find_model(runs: Path, name: str) -> Path | None:
     """RUNS/NAME when it is a model folder (model.json) or a run folder (idgc/), else None."""
-    from dexgys.training.export import MODEL_FILE
-
     path = runs / name
     if (path / MODEL_FILE).is_file() or (path / "idgc").is_dir():
         return path
@@ -113,16 +116,11 @@ def find_model(runs: Path, name: str) -> Path | None:
 
 def load_generator(path: Path) -> Any:
     """The Generator of a model folder or of a run folder."""
-    from dexgys.inference.generator import Generator
-    from dexgys.training.export import MODEL_FILE
-
     return Generator.from_pretrained(path) if (path / MODEL_FILE).is_file() else Generator.from_run(path)
 
 
 def _last_wall(metrics: Path) -> float | None:
     """The last `wall_s` of a trainer folder's metrics.csv (the stage's training time), or None."""
-    import csv
-
     if not metrics.is_file():
         return None
     with metrics.open(newline="") as f:
@@ -133,8 +131,6 @@ def _last_wall(metrics: Path) -> float | None:
 
 def training_seconds(path: Path) -> float | None:
     """Training wall time (s, all stages) of a run folder, or of the run a model folder was exported from."""
-    from dexgys.training.export import MODEL_FILE
-
     folders: list[Path] = []
     if (path / MODEL_FILE).is_file():
         doc = json.loads((path / MODEL_FILE).read_text())
@@ -159,9 +155,6 @@ def evaluate_all(data: Path, runs: Path, out: Path, base: Any, names: list[str] 
 
     `base` is the EvalConfig every model is scored with (its sampler replaced by the model's own).
     """
-    from dexgys.atomic import write_json_atomic
-    from dexgys.inference.evaluate import evaluate_model
-
     needed = names or sorted({r.model for _, _, rows in TABLES.values() for r in rows})
     scores: dict[str, dict[str, Any] | None] = {}
     for name in needed:
@@ -265,9 +258,6 @@ def cd_success_figure(scores: dict[str, dict[str, Any] | None], path: Path) -> P
 def paper_report(data: str | Path, runs: str | Path, out: str | Path, base: Any = None,
                  log: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
     """Evaluate what the tables need (resumably) and write OUT/tables.md and OUT/cd_vs_success.png."""
-    from dexgys.atomic import write_text_atomic
-    from dexgys.inference.evaluate import EvalConfig
-
     data, runs, out = Path(data), Path(runs), Path(out)
     if not (data / "test.json").is_file():
         raise ReportError(f"{data}: no test.json; --data must be a DexGYSNet-format dataset folder")

@@ -16,6 +16,7 @@ import numpy as np
 from dexgys.errors import DexgysError
 from dexgys.hands import HandModel
 from dexgys.hands.config import RobotNaming
+from dexgys.sim.hand_xml import control_matrix
 
 
 class TrajectoryError(DexgysError, ValueError):
@@ -108,8 +109,6 @@ def control_map(rmap: RobotMap, hand: HandModel, actuation: Any) -> tuple[np.nda
     Each actuator of the hand as built drives a joint, or a coupled pair's sum; the robot actuator that drives
     the same joints (up to sign) gives its target. TrajectoryError when the two hands' actuators differ.
     """
-    from dexgys.sim.hand_xml import control_matrix
-
     names, rows = control_matrix(hand, actuation)
     # The robot actuator a's command, in our joints: sum_r am[a, r] * (sign_r q_j(r) + off_r).
     per_act = rmap.actuator_matrix @ rmap.joint_matrix          # [A, J]

@@ -16,8 +16,10 @@ as DexGraspBench's `control_hand_with_interp` does; `GraspTrajectory.sample` giv
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,6 +28,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from dexgys.hands import HandModel
 from dexgys.robot.naming import RobotMap, TrajectoryError, robot_map
+from dexgys.sim.coupled import map_onto_hand
 
 FORMAT = "dexgys-trajectory/1"
 PHASES = ("approach", "reach", "pregrasp", "grasp", "squeeze")
@@ -160,8 +163,6 @@ def _check_limits(rmap: RobotMap, q: np.ndarray, phase: str, lo: np.ndarray, hi:
 def build_trajectory(hand: HandModel, pose: np.ndarray, object_pose: np.ndarray, cfg: TrajectoryConfig,
                      actuation: Any, index: int = 0, meta: dict[str, Any] | None = None) -> GraspTrajectory:
     """The trajectory of one grasp pose [6 + J] (object frame) with the object at `object_pose` (4x4, world)."""
-    from dexgys.sim.coupled import map_onto_hand
-
     rmap = robot_map(hand)
     pose = np.asarray(pose, dtype=float).reshape(-1)
     if pose.shape != (6 + hand.dof,) or not np.isfinite(pose).all():
@@ -260,9 +261,6 @@ def read_trajectory(doc: dict[str, Any], hand: HandModel, index: int = 0) -> Gra
 def parse_object_pose(text: str) -> np.ndarray:
     """--object-pose: "x,y,z" (m), "x,y,z,qw,qx,qy,qz", or a JSON file {"position", "quaternion_wxyz"} or
     {"matrix": 4x4}; returns the 4x4 transform (object frame -> world frame)."""
-    import json
-    from pathlib import Path
-
     p = Path(text)
     if p.suffix.lower() == ".json" or p.is_file():
         try:

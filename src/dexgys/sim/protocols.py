@@ -14,6 +14,9 @@ import numpy as np
 from dexgys.errors import DexgysError
 from dexgys.hands import HandModel
 from dexgys.sim.config import SimConfig
+from dexgys.sim.dgb import DgbFcSimulator
+from dexgys.sim.dgn import DgnGravity6Simulator
+from dexgys.sim.protocol import GraspSimulator
 from dexgys.sim.result import SimResult
 
 PROTOCOLS = ("dgb-fc", "dgn-gravity6", "dexgys-fc", "dexgys-gravity6")
@@ -57,8 +60,6 @@ class _Dexgys:
     """dexgys-fc / dexgys-gravity6 on one GraspSimulator."""
 
     def __init__(self, protocol: str, hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | None) -> None:
-        from dexgys.sim.protocol import GraspSimulator
-
         self.protocol = protocol
         self.sim = GraspSimulator(hand, obj, cfg, decomposition)
 
@@ -71,9 +72,7 @@ def make_simulator(protocol: str, hand: HandModel, obj: Any, cfg: SimConfig,
     """The simulator of `protocol` for grasps of `hand` on `obj`."""
     check_protocol(protocol)
     if protocol == "dgb-fc":
-        from dexgys.sim.dgb import DgbFcSimulator
         return DgbFcSimulator(hand, obj, cfg, decomposition)
     if protocol == "dgn-gravity6":
-        from dexgys.sim.dgn import DgnGravity6Simulator
         return DgnGravity6Simulator(hand, obj, cfg, decomposition)
     return _Dexgys(protocol, hand, obj, cfg, decomposition)

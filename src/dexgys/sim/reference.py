@@ -20,6 +20,8 @@ import trimesh
 from dexgys.geometry import matrix_to_axis_angle
 from dexgys.hands import HandModel
 from dexgys.metrics import hand_object_contacts, max_penetration, q1
+from dexgys.objects import ObjectAsset, make_object
+from dexgys.objects.generator import BUILDERS, object_id
 
 TOUCH = -0.0005      # m: a link touches when its deepest object point is this far inside
 STEP = 0.004         # rad per closing step
@@ -44,7 +46,6 @@ class Reference:
 # ----- objects ----------------------------------------------------------------------------------------------
 def cylinder_object(radius: float = 0.03, height: float = 0.12, obj_id: str = "R_cylinder") -> Any:
     """A closed cylinder standing on z, centred at the origin, as an ObjectAsset."""
-    from dexgys.objects import ObjectAsset
     mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=64)
     mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)
     return ObjectAsset(obj_id=obj_id, category="cylinder", mesh=mesh, part_names=["body"],
@@ -54,8 +55,6 @@ def cylinder_object(radius: float = 0.03, height: float = 0.12, obj_id: str = "R
 
 def wide_handle_mug(obj_id: str = "R_mug") -> Any:
     """A tall mug (the procedural builder) whose loop handle is big enough for a robot hand to pass through."""
-    from dexgys.objects import ObjectAsset
-    from dexgys.objects.generator import BUILDERS
     p = {"height": 0.26, "radius": 0.032, "top_scale": 1.0, "wall": 0.004, "bottom": 0.007,
          "handle_center": 0.5, "handle_reach": 0.10, "handle_half_height": 0.115, "handle_thickness": 0.006}
     mesh, names, labels = BUILDERS["mug"](p).to_mesh()
@@ -67,7 +66,6 @@ def wide_handle_mug(obj_id: str = "R_mug") -> Any:
 
 def reference_objects() -> dict[str, Any]:
     """The objects the references use: a cylinder, a procedural bottle, and a mug with a wide handle."""
-    from dexgys.objects import make_object
     objs = [cylinder_object(), make_object("bottle", BOTTLE_SEED), wide_handle_mug()]
     return {o.obj_id: o for o in objs}
 
@@ -336,7 +334,6 @@ def moved_away(hand: HandModel, wrap: torch.Tensor, obj: Any, side: np.ndarray, 
 def make_references(hand: HandModel, objects: dict[str, Any] | None = None) -> list[Reference]:
     """All reference grasps of one hand (see docs/evaluation.md for the table of expected outcomes)."""
     objs = objects or reference_objects()
-    from dexgys.objects.generator import object_id
     cyl, bottle, mug = objs["R_cylinder"], objs[object_id("bottle", BOTTLE_SEED)], objs["R_mug"]
     side = np.array([0.0, -1.0, 0.0])
     both = {"coacd": True, "hull": True}

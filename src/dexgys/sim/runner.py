@@ -13,6 +13,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+
+from dexgys.hands import load_hand
+from dexgys.metrics import grasp_q1, max_penetration
+from dexgys.objects import ObjectError, load_object
+from dexgys.sim.config import load_sim_config
+from dexgys.sim.protocols import check_protocol, make_simulator
+from dexgys.sim.scene import SceneError
 
 INVALID_RECORD = "invalid_record"
 MISSING_OBJECT = "missing_object"
@@ -43,7 +51,6 @@ _HANDS: dict[str, Any] = {}
 
 def _hand(name: str) -> Any:
     if name not in _HANDS:
-        from dexgys.hands import load_hand
         _HANDS[name] = load_hand(name)
     return _HANDS[name]
 
@@ -51,11 +58,9 @@ def _hand(name: str) -> Any:
 def _load(source: Any, obj_id: str) -> Any:
     """An object from a folder (OakInk layout), a mapping of ready assets, or an asset itself."""
     if isinstance(source, (str, Path)):
-        from dexgys.objects import load_object
         return load_object(obj_id, root=source)
     if isinstance(source, dict):
         if obj_id not in source:
-            from dexgys.objects import ObjectError
             raise ObjectError(f"object {obj_id!r} is not among the {len(source)} objects given")
         return source[obj_id]
     return source
@@ -83,8 +88,6 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
 
     With `prepare`, each grasp is first replaced by its output (the row keeps the input as `input_pose`).
     """
-    import torch
-
     # One torch thread while the group runs (workers run side by side), then the caller's count again: with
     # one worker the group runs in the caller's process, whose later torch work must not change speed or bits.
     threads = torch.get_num_threads()
@@ -100,13 +103,6 @@ def _run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTa
                config_path: str | None, decomposition: str | None, metrics: bool,
                stop_early: bool, prepare: Prepare | None) -> list[dict[str, Any]]:
     """run_group's body, at one torch thread."""
-    import torch
-
-    from dexgys.objects import ObjectError
-    from dexgys.sim.config import load_sim_config
-    from dexgys.sim.protocols import make_simulator
-    from dexgys.sim.scene import SceneError
-
     cfg = load_sim_config(config_path)
     try:
         hand = _hand(hand_name)
@@ -146,7 +142,6 @@ def _run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTa
             continue
         if metrics and row["failure_reason"] != "invalid_pose":
             try:
-                from dexgys.metrics import grasp_q1, max_penetration
                 pose = torch.tensor([t.pose], dtype=hand.dtype)
                 pen = max_penetration(hand, pose, obj)
                 row["max_penetration"] = float(pen[0])
@@ -194,8 +189,6 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
     `prepare` changes each object's grasps before the test (`run_group`); its rows then carry `pose` (what was
     tested) and `input_pose`.
     """
-    from dexgys.sim.protocols import check_protocol
-
     check_protocol(protocol)
     workers = workers if workers is not None else (os.cpu_count() or 1)
     cfg = str(config_path) if config_path is not None else None

@@ -82,7 +82,9 @@ class ObjectAsset:
         """The faces of one part as their own (open) mesh."""
         idx = self.part_names.index(part) if isinstance(part, str) else int(part)
         faces = np.nonzero(self.face_part_ids == idx)[0]
-        return self.mesh.submesh([faces], append=True, repair=False)
+        mesh = self.mesh.submesh([faces], append=True, repair=False)
+        assert isinstance(mesh, trimesh.Trimesh)  # append=True joins the pieces into one mesh
+        return mesh
 
     def sample_points(self, n: int, seed: int | np.random.Generator = 0
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

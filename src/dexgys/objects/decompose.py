@@ -6,6 +6,7 @@ import hashlib
 import io
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import platformdirs
@@ -70,7 +71,7 @@ def convex_decomposition(mesh: trimesh.Trimesh, cache_dir: str | Path | None = N
     # Order pieces deterministically (CoACD's output order is an implementation detail).
     hulls.sort(key=lambda m: tuple(np.round(m.centroid, 6)))
     buf = io.BytesIO()
-    arrays = {"count": np.array(len(hulls))}
+    arrays: dict[str, Any] = {"count": np.array(len(hulls))}
     for i, m in enumerate(hulls):
         arrays[f"v{i}"], arrays[f"f{i}"] = np.asarray(m.vertices), np.asarray(m.faces)
     np.savez(buf, **arrays)

@@ -391,7 +391,8 @@ def load_mesh_file(path: str | Path, category: str | None = None, scale: float |
         verts = verts @ up_rotation(up).T
     raw = trimesh.Trimesh(verts, raw.faces, process=False)
     side = Path(parts) if parts is not None else path.with_name(f"{path.stem}_parts.json")
-    names, labels, wording = ["body"], None, {}
+    names, labels = ["body"], None
+    wording: dict[str, str] = {}
     if parts is not None or side.is_file():
         names, labels, wording = _read_parts(side, len(raw.faces))
     bounds = None

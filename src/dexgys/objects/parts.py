@@ -13,8 +13,7 @@ from collections.abc import Sequence
 import manifold3d as m3d
 import numpy as np
 import trimesh
-
-Manifold = m3d.Manifold
+from manifold3d import Manifold
 
 
 class Assembly:
@@ -108,7 +107,7 @@ def rounded_box(size: Sequence[float], radius: float, segments: int = 12) -> Man
     return Manifold.batch_hull(corners)
 
 
-def capsule_chain(points: Sequence[Sequence[float]], radii: float | Sequence[float],
+def capsule_chain(points: Sequence[Sequence[float]] | np.ndarray, radii: float | Sequence[float],
                   segments: int = 16) -> Manifold:
     """Tube through ``points``: union of convex hulls of consecutive spheres."""
     pts = np.asarray(points, dtype=np.float64)
@@ -125,7 +124,7 @@ def ring_segment(major: float, minor: float, degrees: float = 360.0, segments: i
     return Manifold.revolve(circle, circular_segments=segments, revolve_degrees=degrees)
 
 
-def extrude(outline: Sequence[tuple[float, float]], thickness: float) -> Manifold:
+def extrude(outline: Sequence[tuple[float, float]] | np.ndarray, thickness: float) -> Manifold:
     """Prism from a closed xy outline, centred on z = 0."""
     pts = np.asarray(outline, dtype=np.float64)
     cs = m3d.CrossSection([pts])

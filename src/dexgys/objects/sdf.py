@@ -153,7 +153,7 @@ def robust_inside(tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[i
     """
     inside_z, bad_z = parity_inside(tris, origin, h, shape)
     perm = [1, 2, 0]
-    inside_x, bad_x = parity_inside(tris[:, :, perm], origin[perm], h, tuple(shape[i] for i in perm))
+    inside_x, bad_x = parity_inside(tris[:, :, perm], origin[perm], h, (shape[1], shape[2], shape[0]))
     inside_x = inside_x.transpose(2, 0, 1)          # (ny, nz, nx) -> (nx, ny, nz)
     bad_x = np.broadcast_to(bad_x[None, :, :], shape)  # bad_x is per (y, z) column
     doubt = (inside_z != inside_x) | bad_z[:, :, None] | bad_x
@@ -282,7 +282,7 @@ class _Evaluate(torch.autograd.Function):
     """Signed distance with a hand-written backward: d's gradient is known in the forward pass."""
 
     @staticmethod
-    def forward(ctx, points: torch.Tensor, sdf: "SignedDistanceField"  # type: ignore[override]
+    def forward(ctx, points: torch.Tensor, sdf: "SignedDistanceField"
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         d, n, g = sdf._evaluate(points.detach())
         ctx.save_for_backward(g)
@@ -290,7 +290,7 @@ class _Evaluate(torch.autograd.Function):
         return d, n
 
     @staticmethod
-    def backward(ctx, grad_d: torch.Tensor, grad_n: torch.Tensor  # type: ignore[override]
+    def backward(ctx, grad_d: torch.Tensor, grad_n: torch.Tensor
                  ) -> tuple[torch.Tensor, None]:
         (g,) = ctx.saved_tensors
         return grad_d[:, None] * g, None
@@ -330,7 +330,8 @@ class SignedDistanceField:
         h = float(spacing)
         # An irrational offset keeps grid columns off symmetry planes and vertices.
         origin = lo - pad - h * 0.3183098861837907
-        shape = tuple(int(math.ceil(s / h)) + 2 for s in size)
+        nx, ny, nz = (int(math.ceil(s / h)) + 2 for s in size)
+        shape = (nx, ny, nz)
         self.h, self.origin, self.shape, self.pad = h, origin, shape, pad
         self.band = pad - h
 
@@ -368,10 +369,10 @@ class SignedDistanceField:
         origin, h, shape = self.origin, self.h, self.shape
         half_diag = 0.5 * math.sqrt(3.0) * h
         # Per cell, the exact value at its centre checks trilinear interpolation of its corners.
-        cshape = tuple(s - 1 for s in shape)
+        cshape = (shape[0] - 1, shape[1] - 1, shape[2] - 1)
         corners = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
         cv = [d_grid[i:i + cshape[0], j:j + cshape[1], k:k + cshape[2]] for i, j, k in corners]
-        corner_mean = sum(cv) / 8.0
+        corner_mean = np.asarray(sum(cv)) / 8.0
         near = np.abs(corner_mean) < self.band + h
         near_idx = np.nonzero(near.reshape(-1))[0]
         centres = _grid_points(origin + h / 2, h, cshape)[near_idx]

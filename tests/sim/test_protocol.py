@@ -22,7 +22,7 @@ def _ref(hand: str, obj_id: str, kind: str) -> np.ndarray:
 
 # (text replaced in the default config, by what, the error it must raise)
 _BAD_CONFIGS = [
-    ("[physics]\ntimestep = 0.004", "[physics]\ntimestep = 0.004\nbogus = 1", r"unknown keys \['bogus'\] in \[physics\]"),
+    ("[physics]\ntimestep = 0.004", "[physics]\ntimestep = 0.004\nbogus = 1", r"unknown key `physics.bogus` = 1; \[physics\] knows: timestep, integrator"),
     ('cone = "elliptic"', 'cone = "round"', "cone 'round'"),
     ("[dexgys_fc]", "[fcx]", "unknown sections"),
     # The old names: [fc] and [hands.*] now mean other things; each is refused with what replaced it.

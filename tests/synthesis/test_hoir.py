@@ -57,5 +57,5 @@ def test_bad_table_names_the_entry(tmp_path):
     with pytest.raises(MappingError, match=r"bad.toml: joints.robot0:FFJ9"):
         HOIR("shadow", mapping=JointMapping.load(p))
     p.write_text('hand = "shadow"\n[fingers]\n[joints]\n[hoir]\nstep9 = 1\n')
-    with pytest.raises(MappingError, match="unknown settings"):
+    with pytest.raises(MappingError, match=r"bad.toml: unknown key `hoir.step9` = 1; \[hoir\] knows: step2_iterations"):
         JointMapping.load(p)

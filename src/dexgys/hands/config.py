@@ -1,12 +1,28 @@
-"""Per-hand configuration files (one TOML per hand, in the spirit of dex-retargeting)."""
+"""Per-hand configuration files (one TOML per hand, in the spirit of dex-retargeting).
+
+A hand's facts live in three files, each with one owner and one reader, on purpose:
+
+- `dexgys/hands/configs/<hand>.toml` (this module): the hand itself, what its MJCF/URDF does not say: fingers
+  and their words, palm frame, penetration keypoints, contact anchors, joint couplings, the real robot's joint
+  and actuator names. Every package reads it through `HandModel.config`.
+- `dexgys/synthesis/configs/<hand>.toml` (`dexgys.synthesis.hoir.JointMapping`): how human grasps map onto the
+  hand (HOIR's step-1 joint table) and HOIR's per-hand tuning. Only dataset synthesis reads it.
+- `[actuation.<hand>]` of `dexgys/sim/configs/default.toml` (`dexgys.sim.config`): how the simulator drives the
+  hand (gains, force range, armature, damping), beside every other simulation parameter.
+
+They stay apart because the dataset builder's stage keys hash the second and third as they are (the retargeting
+table with its file name, the simulation config byte for byte): moving a fact between them would redo built
+datasets, and a change to one owner's file redoes only the stages that depend on it.
+"""
 
 from __future__ import annotations
 
 import math
-import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
+
+from dexgys.config import check_keys, parse_toml
 from dexgys.errors import DexgysError
 
 
@@ -203,9 +219,12 @@ def parse_config(data: dict, source: Path | None = None) -> HandConfig:
     missing = [k for k in _REQUIRED if k not in data]
     if missing:
         raise HandConfigError(f"{where}: missing field(s) {missing}")
+    check_keys(data, [f.name for f in fields(HandConfig) if f.name != "source"], "", where, HandConfigError)
     fingers = []
     for i, f in enumerate(data["fingers"]):
         fw = f"{where}: fingers[{i}]"
+        if isinstance(f, dict):
+            check_keys(f, [x.name for x in fields(FingerConfig)], f"fingers[{i}]", where, HandConfigError)
         for k in ("name", "words", "links"):
             if k not in f:
                 raise HandConfigError(f"{fw}: missing field {k!r}")
@@ -268,8 +287,4 @@ def load_config(name_or_path: str | Path) -> HandConfig:
             raise HandConfigError(f"unknown hand {str(name_or_path)!r}; available: {config_names()}")
         source = Path(str(res))
         text = res.read_bytes()
-    try:
-        data = tomllib.loads(text.decode())
-    except tomllib.TOMLDecodeError as exc:
-        raise HandConfigError(f"{source}: not valid TOML: {exc}") from None
-    return parse_config(data, source)
+    return parse_config(parse_toml(text.decode(), str(source), HandConfigError), source)

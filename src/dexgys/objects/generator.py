@@ -2,25 +2,40 @@
 
 from __future__ import annotations
 
-import tomllib
 import zlib
+from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 
 import numpy as np
 import trimesh
 
+from dexgys.config import from_dict, parse_toml
+
 from .asset import ObjectAsset
 from .categories import BUILDERS
 from .errors import ObjectError
 from .io import as_written
+
+RANGES_FILE = "dexgys/objects/ranges.toml"
+
+
+@dataclass(frozen=True)
+class CategoryRanges:
+    """One category's table in ranges.toml (checked on reading; `category_table` hands out the plain tables)."""
+
+    diagonal: tuple[float, float]
+    parts: dict[str, str]
+    params: dict[str, tuple[float, float]]
 
 
 @lru_cache(maxsize=1)
 def category_table() -> dict[str, dict]:
     """Parameter ranges, diagonal range and part wording per category (from ranges.toml)."""
     text = resources.files("dexgys.objects").joinpath("ranges.toml").read_text()
-    table = tomllib.loads(text)
+    table = parse_toml(text, RANGES_FILE, ObjectError)
+    for category, spec in table.items():
+        from_dict(CategoryRanges, spec, source=RANGES_FILE, name=category, error=ObjectError)
     missing = set(table) ^ set(BUILDERS)
     if missing:
         raise RuntimeError(f"ranges.toml and builders disagree on categories: {sorted(missing)}")

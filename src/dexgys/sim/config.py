@@ -2,17 +2,19 @@
 
 Sections: the hands as built (`[actuation.<hand>]`), the faithful ports `[dgb_fc]` (DexGraspBench) and
 `[dgn_gravity6]` (DexGraspNet's validator), and dexgys's own tests (`[physics]`, `[object]`, `[base]`,
-`[grasp]`, `[dexgys_fc]`, `[dexgys_gravity6]`, `[settle]`).
+`[grasp]`, `[dexgys_fc]`, `[dexgys_gravity6]`, `[settle]`). `[actuation.<hand>]` is the simulator's share of a
+hand's facts; the hand itself is `dexgys/hands/configs/<hand>.toml` (why three files: `dexgys.hands.config`).
+Tables are read by `dexgys.config`'s strict loader into the frozen dataclasses below.
 """
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from dexgys.config import from_dict, read_toml
 from dexgys.errors import DexgysError
 
 
@@ -219,28 +221,12 @@ _REPLACED_KEYS: dict[tuple[str, str], str] = {
 }
 
 
-def _section(cls: type, raw: dict[str, Any], name: str, source: str) -> Any:
-    if not isinstance(raw, dict):
-        raise SimConfigError(f"{source}: [{name}] must be a table")
-    for key in raw:
+def _section(cls: type, raw: Any, name: str, source: str) -> Any:
+    """One table through dexgys.config's strict loader, after refusing the keys whose meaning changed."""
+    for key in raw if isinstance(raw, dict) else ():
         if (name, key) in _REPLACED_KEYS:
             raise SimConfigError(f"{source}: [{name}] {_REPLACED_KEYS[name, key]}")
-    names = {f.name for f in fields(cls)}
-    unknown = sorted(set(raw) - names)
-    if unknown:
-        raise SimConfigError(f"{source}: unknown keys {unknown} in [{name}]; known: {sorted(names)}")
-    kwargs: dict[str, Any] = {}
-    for f in fields(cls):
-        if f.name not in raw:
-            if f.default is not MISSING:
-                continue
-            raise SimConfigError(f"{source}: [{name}] lacks `{f.name}`")
-        v = raw[f.name]
-        kwargs[f.name] = tuple(float(x) for x in v) if isinstance(v, list) else v
-    try:
-        return cls(**kwargs)
-    except TypeError as exc:
-        raise SimConfigError(f"{source}: [{name}]: {exc}") from exc
+    return from_dict(cls, raw, source=source, name=name, error=SimConfigError)
 
 
 def _positive(src: str, where: str, **values: float) -> None:
@@ -257,8 +243,6 @@ def _check(cfg: SimConfig) -> None:
         raise SimConfigError(f"{src}: physics.integrator {p.integrator!r} is not euler/implicit/implicitfast/rk4")
     if p.cone not in ("pyramidal", "elliptic"):
         raise SimConfigError(f"{src}: physics.cone {p.cone!r} is not pyramidal/elliptic")
-    if len(p.friction) != 3 or len(p.solref) != 2 or len(p.solimp) != 3:
-        raise SimConfigError(f"{src}: physics.friction needs 3 numbers, solref 2, solimp 3")
     for where, deco in (("object", cfg.object.decomposition), ("dgb_fc", cfg.dgb_fc.decomposition),
                         ("dgn_gravity6", cfg.dgn_gravity6.decomposition)):
         if deco not in ("coacd", "hull"):
@@ -274,8 +258,6 @@ def _check(cfg: SimConfig) -> None:
     d = cfg.dgb_fc
     _positive(src, "dgb_fc", timestep=d.timestep, object_mass=d.object_mass, interp_steps=d.interp_steps,
               interp_substeps=d.interp_substeps, push_checks=d.push_checks, push_check_steps=d.push_check_steps)
-    if len(d.friction) != 2 or len(d.hand_solref) != 2 or len(d.hand_solimp) != 3 or len(d.weld_solimp) != 5:
-        raise SimConfigError(f"{src}: dgb_fc.friction needs 2 numbers, hand_solref 2, hand_solimp 3, weld_solimp 5")
     g = cfg.dgn_gravity6
     _positive(src, "dgn_gravity6", frame_dt=g.frame_dt, substeps=g.substeps, steps_per_substep=g.steps_per_substep,
               sim_steps=g.sim_steps, stiffness=g.stiffness, density=g.density, surface_points=g.surface_points)
@@ -302,12 +284,7 @@ _SECTIONS: dict[str, type] = {
 def load_sim_config(path: str | Path | None = None) -> SimConfig:
     """Read a simulation config (the packaged default when `path` is None)."""
     p = Path(path) if path is not None else default_config_path()
-    try:
-        raw = tomllib.loads(p.read_text())
-    except FileNotFoundError as exc:
-        raise SimConfigError(f"simulation config {p} does not exist") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SimConfigError(f"{p}: not valid TOML ({exc})") from exc
+    raw = read_toml(p, SimConfigError, "simulation config")  # tuple lengths and types are checked there
     src = str(p)
     for old, msg in _REPLACED_SECTIONS.items():
         if old in raw:

@@ -7,7 +7,6 @@ t fixed under object penetration, self-penetration, joint-limit and contact-map 
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -16,10 +15,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.config import check_keys, from_dict, parse_toml, read_toml
+from dexgys.errors import DexgysError
 from dexgys.geometry import axis_angle_to_matrix, matrix_to_axis_angle
 from dexgys.synthesis.energy import contact_map_from_distance, joint_limit_energy
 from dexgys.synthesis.geometry import FingerSurfaces, RoundedBoxSDF, hand_point_sets, link_points
-from dexgys.errors import DexgysError
 
 MANO_TIPS = {"thumb": 4, "index": 8, "middle": 12, "ring": 16, "little": 20}
 MANO_MCP = {"index": 5, "middle": 9, "ring": 13}
@@ -29,9 +29,22 @@ class MappingError(DexgysError, ValueError):
     """A malformed per-hand retargeting table (the message names the file and the entry)."""
 
 
+@dataclass(frozen=True)
+class _JointEntry:
+    """One row of a table's [joints]: robot joint = scale * human joint + offset."""
+
+    human: str
+    scale: float = 1.0
+    offset: float = 0.0
+
+
 @dataclass
 class JointMapping:
-    """Step 1's table: robot joint = scale * human joint + offset; robot finger -> human finger."""
+    """Step 1's table: robot joint = scale * human joint + offset; robot finger -> human finger.
+
+    Read from `dexgys/synthesis/configs/<hand>.toml`, synthesis's share of a hand's facts (the hand itself is
+    `dexgys/hands/configs/<hand>.toml`; why three files: `dexgys.hands.config`).
+    """
 
     hand: str
     fingers: dict[str, str]
@@ -45,30 +58,26 @@ class JointMapping:
         """The packaged table of a hand (shadow, allegro, leap) or a TOML file in the same format."""
         p = Path(str(name_or_path))
         if p.suffix == ".toml" and p.is_file():
-            text, src = p.read_text(), str(p)
+            src = str(p)
+            doc = read_toml(p, MappingError, "retargeting table")
         else:
             res = resources.files("dexgys.synthesis").joinpath("configs", f"{name_or_path}.toml")
             if not res.is_file():
                 raise MappingError(f"no retargeting table for hand {name_or_path!r} "
                                    f"(expected dexgys/synthesis/configs/{name_or_path}.toml)")
-            text, src = res.read_text(), f"dexgys/synthesis/configs/{name_or_path}.toml"
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise MappingError(f"{src}: not valid TOML ({exc})") from exc
+            src = f"dexgys/synthesis/configs/{name_or_path}.toml"
+            doc = parse_toml(res.read_text(), src, MappingError)
+        check_keys(doc, ("hand", "calibrate", "fingers", "joints", "hoir"), "", src, MappingError)
         for key in ("hand", "fingers", "joints"):
             if key not in doc:
                 raise MappingError(f"{src}: missing field {key!r}")
         joints = {}
         for rj, e in doc["joints"].items():
-            if not isinstance(e, dict) or "human" not in e:
-                raise MappingError(f"{src}: joints.{rj} needs a field 'human'")
-            joints[rj] = (str(e["human"]), float(e.get("scale", 1.0)), float(e.get("offset", 0.0)))
+            j = from_dict(_JointEntry, e, source=src, name=f"joints.{rj}", error=MappingError)
+            joints[rj] = (j.human, j.scale, j.offset)
         over = dict(doc.get("hoir", {}))
-        known = set(HOIRConfig.__dataclass_fields__)
-        bad = sorted(set(over) - known)
-        if bad:
-            raise MappingError(f"{src}: [hoir] has unknown settings {bad}; known: {sorted(known)}")
+        # Checked as HOIRConfig's fields, kept as written: the dataset builder's stage keys hash the table.
+        from_dict(HOIRConfig, over, source=src, name="hoir", error=MappingError)
         return cls(str(doc["hand"]), dict(doc["fingers"]), joints, src, bool(doc.get("calibrate", False)), over)
 
     def validate(self, robot, human) -> None:  # type: ignore[no-untyped-def]

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+
+from dexgys.config import parse_toml
 from dexgys.errors import DexgysError
 
 INTENTS = {"use": "0001", "hold": "0002", "lift": "0003", "handover": "0004"}
@@ -106,10 +107,7 @@ def _parse_variant(src: str, category: str, intent: str, i: int, entry: dict,
 def parse_library(text: str, source: str = "<intents>", category_parts: dict[str, list[str]] | None = None
                   ) -> dict[str, dict[str, list[IntentVariant]]]:
     """Parse an intent-library TOML text into {category: {intent: [variants]}}; errors name the entry."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise IntentError(f"{source}: not valid TOML ({exc})") from exc
+    doc = parse_toml(text, source, IntentError)  # variants keep unknown fields in `extra`: checked by hand below
     lib: dict[str, dict[str, list[IntentVariant]]] = {}
     for cat, table in doc.items():
         parts = None if category_parts is None else category_parts.get(cat)

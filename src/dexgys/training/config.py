@@ -23,17 +23,18 @@ from __future__ import annotations
 import copy
 import dataclasses
 import re
-import tomllib
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, get_type_hints
+from typing import Any, ClassVar
 
+from dexgys.config import Rule, check_keys, merge, read_toml_extending
+from dexgys.config import from_dict as config_from_dict
+from dexgys.models.registry import ModelKindError, model_kind
 from dexgys.training.errors import TrainConfigError
 
 STAGES = ("idgc", "qgc")
 _DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?|mps)$")
-Rule = tuple[Callable[[Any], bool], str]
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ class DataConfig:
     # the single view of a seeded random camera (dexgys.objects.views, depth buffer), as a depth camera gives
     partial_share: float = 1.0  # with observation "partial": the share of items seen from one camera
 
-    _rules = {
+    RULES: ClassVar[dict[str, Rule]] = {
         "observation": (lambda v: v in ("full", "partial"), "must be 'full' or 'partial'"),
         "partial_share": (lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]"),
         "hand": (lambda v: bool(v.strip()), "must be a hand name"),
@@ -81,7 +82,7 @@ class OptimConfig:
     grad_clip: float = 0.0     # max gradient norm; 0 = no clipping
     warmup_steps: int = 0
 
-    _rules = {
+    RULES: ClassVar[dict[str, Rule]] = {
         "lr": (lambda v: v > 0, "must be > 0"),
         "lr_min": (lambda v: v >= 0, "must be >= 0"),
         "weight_decay": (lambda v: v >= 0, "must be >= 0"),
@@ -110,7 +111,7 @@ class RunConfig:
     keep_checkpoints: int = 3   # periodic checkpoints kept (best.pt is kept apart)
     tensorboard: bool = True
 
-    _rules = {
+    RULES: ClassVar[dict[str, Rule]] = {
         "seed": (lambda v: v >= 0, "must be >= 0"),
         "device": (lambda v: bool(_DEVICE.match(v)), "must be auto, cpu, cuda, cuda:N or mps"),
         "checkpoint_every": (lambda v: v >= 1, "must be >= 1"),
@@ -135,7 +136,7 @@ class PairsConfig:
     match: str = "pose"         # "pose" (the cost above) or "chamfer" (hand surface chamfer, as the CD metric)
     match_points: int = 1024    # surface points per hand for match = "chamfer"
 
-    _rules = {
+    RULES: ClassVar[dict[str, Rule]] = {
         "sampler": (lambda v: v in ("ddpm", "ddim"), "must be 'ddpm' or 'ddim'"),
         "steps": (lambda v: v >= 0, "must be >= 0 (0 = default)"),
         "batch_size": (lambda v: v >= 1, "must be >= 1"),
@@ -242,59 +243,15 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-# ----- parsing -------------------------------------------------------------------------------------------------
-def _typed(value: Any, kind: Any, key: str, source: str) -> Any:
-    """Check a TOML value against a field type (int, float, str, bool); ints are accepted for floats."""
-    def bad(expected: str) -> TrainConfigError:
-        return TrainConfigError(f"{source}: key `{key}` = {value!r}: expected {expected}")
-
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise bad("true or false")
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad("an integer")
-        return value
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad("a number")
-        if value != value or value in (float("inf"), float("-inf")):
-            raise bad("a finite number")
-        return float(value)
-    if kind is str:
-        if not isinstance(value, str):
-            raise bad("a string")
-        return value
-    return value
-
-
+# ----- parsing (dexgys.config's strict loader; the sections and stages checked here) ---------------------------
 def _table(cls: type, raw: Any, name: str, source: str) -> Any:
     """Build one config dataclass from a TOML table: unknown keys, wrong types and bad values are errors."""
-    if not isinstance(raw, dict):
-        raise TrainConfigError(f"{source}: key `{name}` = {raw!r}: expected a table [{name}]")
-    names = [f.name for f in fields(cls)]
-    for k, v in raw.items():
-        if k not in names:
-            raise TrainConfigError(f"{source}: unknown key `{name}.{k}` = {v!r}; [{name}] knows: {', '.join(names)}")
-    hints = get_type_hints(cls)
-    rules: dict[str, Rule] = getattr(cls, "_rules", {})
-    kwargs: dict[str, Any] = {}
-    for f in fields(cls):
-        if f.name not in raw:
-            continue
-        v = _typed(raw[f.name], hints[f.name], f"{name}.{f.name}", source)
-        if f.name in rules and not rules[f.name][0](v):
-            raise TrainConfigError(f"{source}: key `{name}.{f.name}` = {v!r}: {rules[f.name][1]}")
-        kwargs[f.name] = v
-    return cls(**kwargs)
+    return config_from_dict(cls, raw, source=source, name=name, error=TrainConfigError)
 
 
 def _model_class(kind: str) -> type | None:
     """The config class of a registered model kind when dexgys.models provides it (keys are checked against it)."""
     try:
-        from dexgys.models.registry import model_kind
-
         return model_kind(kind).load("config_cls")
     except ImportError:  # the models package is optional at config time (e.g. a partial install)
         return None
@@ -305,12 +262,8 @@ def check_model_table(stage: str, table: dict[str, Any], source: str, kind: str 
     cls = _model_class(kind or stage)
     if cls is None:
         return
-    known = {f.name for f in fields(cls)} if dataclasses.is_dataclass(cls) else None
-    if known is not None:
-        for k, v in table.items():
-            if k not in known:
-                raise TrainConfigError(f"{source}: unknown key `{stage}.model.{k}` = {v!r}; "
-                                       f"{cls.__name__} knows: {', '.join(sorted(known))}")
+    if dataclasses.is_dataclass(cls):
+        check_keys(table, sorted(f.name for f in fields(cls)), f"{stage}.model", source, TrainConfigError)
     try:
         cls(**copy.deepcopy(table))
     except (TypeError, ValueError) as exc:
@@ -318,36 +271,23 @@ def check_model_table(stage: str, table: dict[str, Any], source: str, kind: str 
 
 
 def _stage(raw: Any, name: str, source: str) -> StageConfig:
-    if not isinstance(raw, dict):
-        raise TrainConfigError(f"{source}: key `{name}` = {raw!r}: expected a table with [{name}.model], "
-                               f"[{name}.optim]")
-    for k, v in raw.items():
-        if k not in ("model", "optim", "init", "kind"):
-            raise TrainConfigError(f"{source}: unknown key `{name}.{k}` = {v!r}; [{name}] knows: model, optim, "
-                                   "init, kind")
-    init = _typed(raw.get("init", ""), str, f"{name}.init", source)
-    kind = _typed(raw.get("kind", ""), str, f"{name}.kind", source)
-    _check_kind(name, kind, source)
-    model = raw.get("model", {})
-    if not isinstance(model, dict):
-        raise TrainConfigError(f"{source}: key `{name}.model` = {model!r}: expected a table [{name}.model]")
-    optim = _table(OptimConfig, raw.get("optim", {}), f"{name}.optim", source)
+    st = _table(StageConfig, raw, name, source)
+    _check_kind(name, st.kind, source)
+    optim = st.optim
     if optim.lr_min > optim.lr:
         raise TrainConfigError(f"{source}: key `{name}.optim.lr_min` = {optim.lr_min!r}: must not exceed "
                                f"`{name}.optim.lr` = {optim.lr!r}")
     if optim.epochs == 0 and optim.max_steps == 0:
         raise TrainConfigError(f"{source}: key `{name}.optim.epochs` = 0: set epochs >= 1 or max_steps >= 1")
-    if kind != "none":
-        check_model_table(name, model, source, kind)
-    return StageConfig(model=copy.deepcopy(model), optim=optim, init=init, kind=kind)
+    if st.kind != "none":
+        check_model_table(name, st.model, source, st.kind)
+    return dataclasses.replace(st, model=copy.deepcopy(st.model))
 
 
 def _check_kind(stage: str, kind: str, source: str) -> None:
     """Refuse a kind the registry does not have for this stage ("none" is the refiner stage's "no refiner")."""
     if not kind or (stage == "qgc" and kind == "none"):
         return
-    from dexgys.models.registry import ModelKindError, model_kind
-
     try:
         model_kind(kind, stage)
     except ModelKindError as exc:
@@ -405,32 +345,10 @@ def _config_file(path_or_preset: str | Path, relative_to: Path | None = None) ->
                            f"(presets: {', '.join(preset_names())})")
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """`base` with `over` on top: tables merge key by key, anything else in `over` replaces `base`'s."""
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
-    return out
-
-
-def _read_raw(p: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+def _read_raw(p: Path) -> dict[str, Any]:
     """The plain data of config file `p`, with the file it `extends` (a preset name or a path) underneath."""
-    if p.resolve() in chain:
-        cycle = " -> ".join(str(c) for c in (*chain, p.resolve()))
-        raise TrainConfigError(f"{p}: `extends` goes round in a circle: {cycle}")
-    try:
-        raw = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise TrainConfigError(f"{p}: not valid TOML ({exc})") from exc
-    except OSError as exc:
-        raise TrainConfigError(f"{p}: cannot read ({exc})") from exc
-    base = raw.pop("extends", None)
-    if base is None:
-        return raw
-    if not isinstance(base, str) or not base.strip():
-        raise TrainConfigError(f"{p}: key `extends` = {base!r}: expected a preset name or a config file path")
-    under = _read_raw(_config_file(base, relative_to=p), (*chain, p.resolve()))
-    return _merge(_drop_replaced_models(under, raw), raw)
+    return read_toml_extending(p, lambda base, p: _config_file(base, relative_to=p), TrainConfigError,
+                               "training config", lambda under, raw: merge(_drop_replaced_models(under, raw), raw))
 
 
 def _drop_replaced_models(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

@@ -7,10 +7,10 @@ tables are wider (synonyms people use that the generator does not write).
 from __future__ import annotations
 
 import re
-import tomllib
 from functools import lru_cache
 from importlib import resources
 
+from dexgys.config import parse_toml
 from dexgys.data.language.facts import DIGITS
 
 _TOKEN = re.compile(r"[a-z0-9]+(?:['-][a-z0-9]+)*|[.,;:!?]")
@@ -86,7 +86,7 @@ def category_nouns(category: str) -> tuple[tuple[str, bool], ...]:
 def category_parts() -> dict[str, dict[str, str]]:
     """Category -> {part name: human wording}, from the procedural objects' ranges.toml."""
     text = resources.files("dexgys").joinpath("objects", "ranges.toml").read_text()
-    table = tomllib.loads(text)
+    table = parse_toml(text, "dexgys/objects/ranges.toml")
     return {c: {str(k): str(v) for k, v in spec.get("parts", {}).items()} for c, spec in table.items()}
 
 

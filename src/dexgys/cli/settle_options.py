@@ -7,6 +7,8 @@ from typing import Any
 
 import click
 
+from dexgys.config import ConfigError, parse_assignments
+
 # One declaration for both commands, so their help cannot drift apart.
 settle_set_option: Callable[[Any], Any] = click.option(
     "--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
@@ -16,10 +18,7 @@ settle_set_option: Callable[[Any], Any] = click.option(
 
 def parse_settle_set(items: tuple[str, ...]) -> dict[str, str]:
     """{field: value} from --settle-set items; a malformed item is a usage error that names it."""
-    overrides: dict[str, str] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--settle-set")
-        overrides[key.strip()] = value.strip()
-    return overrides
+    try:
+        return parse_assignments(items)
+    except ConfigError as exc:
+        raise click.BadParameter(str(exc), param_hint="--settle-set") from None

@@ -11,30 +11,19 @@ such stage; its effect on intent (CD) and success is measured in docs/grasping.m
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from dexgys.synthesis.settle import ContactSettler, SettleConfig
+from dexgys.config import with_overrides
+from dexgys.synthesis.settle import ContactSettler, SettleConfig, settle_preset
 
-# A generated finger may start further from its part than a retargeted one (HOIR leaves millimetres): with
-# the dataset's 2 cm fewer fingers join and fewer grasps hold. Generated grasps also cross neighbouring
-# fingers into each other by millimetres in the simulator's geometry (median 5-9 mm), which MuJoCo resolves
-# by pushing them off their contacts: lambda_self removes that overlap. And they start further from a
-# settled pose, so they get more steps (150: fewer left too deep for the simulator, and fewer touching
-# nothing; 300 since 2026-12-20: fc 51.1 -> 54.4 % on 640 held-out grasps, 450 56.9 % at three times the
-# time of 150). All chosen on held-out training objects (docs/grasping.md).
-BEFORE_ISSUE_31 = replace(SettleConfig(), contact_threshold=0.05, thumb_threshold=0.08, lambda_self=3000.0,
-                          iterations=300)
-# Since issue 31 (interactive speed): settling is limited by how far Adam's steps carry the pose (about lr a
-# step), so 150 steps at twice the learning rates, decaying by a cosine to 0.3 of them (fine steps at the end),
-# reach about the energy of 300 constant ones. Measured against BEFORE_ISSUE_31 on held-out training objects
-# (docs/benchmarks.md, "Settling at interactive speed"): named contacts and success level within the noise of
-# 48 grasps a stage, about a quarter of the CPU time.
-GENERATED_SETTLE = replace(BEFORE_ISSUE_31, iterations=150, lr_t=1.6e-3, lr_r=6e-3, lr_q=3e-2, lr_final=0.3)
+# Presets (their files say why each value): dexgys/synthesis/settle_presets/generated*.toml.
+BEFORE_ISSUE_31 = settle_preset("generated_before_issue_31")
+GENERATED_SETTLE = settle_preset("generated")
 # Faster still (about 0.7x the time of GENERATED_SETTLE): half the samples, re-read less often. Within the
 # issue's time goals by estimate, but lower gravity6 success and named-contact share on the same queries
 # (docs/benchmarks.md), so not the default; `--settle-set` takes these.
@@ -44,20 +33,7 @@ FAST_SETTLE_OVERRIDES = {"near_points": 256, "object_points": 2048, "part_points
 
 def settle_config(overrides: Mapping[str, Any] | None = None) -> SettleConfig:
     """GENERATED_SETTLE with `overrides` (field name -> value; strings are parsed as the field's type)."""
-    known = {f.name: type(getattr(GENERATED_SETTLE, f.name)) for f in fields(SettleConfig)}
-    out: dict[str, Any] = {}
-    for key, value in (overrides or {}).items():
-        if key not in known:
-            raise ValueError(f"unknown settling setting {key!r}; known: {', '.join(known)}")
-        kind = known[key]
-        try:
-            out[key] = kind(value) if kind is not bool or not isinstance(value, str) else \
-                {"true": True, "1": True, "false": False, "0": False}[value.lower()]
-            if kind is int and float(value) != out[key]:
-                raise ValueError  # 2.5 iterations would silently become 2
-        except (KeyError, TypeError, ValueError):
-            raise ValueError(f"settling setting {key}: {value!r} is not a {kind.__name__}") from None
-    return replace(GENERATED_SETTLE, **out)
+    return with_overrides(GENERATED_SETTLE, overrides, what="settling setting")
 
 
 class GraspSettler:

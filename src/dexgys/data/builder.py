@@ -13,12 +13,14 @@ import functools
 import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from dexgys.config import from_dict, parse_toml
 from dexgys.data.contacts import contact_info
 from dexgys.data.dataset import EXTRAS_FILE, record_key
 from dexgys.data.guidance import brief_instruction, offline_guidance, record_seed
@@ -27,25 +29,13 @@ from dexgys.data.measured import measure_facts
 from dexgys.sim.coupled import coupling_summary
 from dexgys.data.records import Record, atomic_write_json
 from dexgys.errors import DexgysError
+from dexgys.synthesis.settle import settle_preset
 
 MAX_PENETRATION = 0.005  # m: the quality filter's bound (with simulated success)
 
 
-def _build_settle() -> Any:
-    """The contact settling of retargeted grasps in a build: SettleConfig's, with finger-finger overlap removed.
-
-    The simulator's collision geoms of neighbouring fingers overlap by millimetres in HOIR's grasps (DexGYS's
-    keypoint self-penetration term misses it), and DexGraspBench's pre-check fails a pregrasp whose hand
-    penetrates itself by more than 1 cm: lambda_self (the weight generated grasps are settled with) removes it.
-    """
-    from dataclasses import replace
-
-    from dexgys.synthesis.settle import SettleConfig
-
-    return replace(SettleConfig(), lambda_self=3000.0)
-
-
-BUILD_SETTLE = _build_settle()
+# The contact settling of retargeted grasps in a build (why: its file, dexgys/synthesis/settle_presets/build.toml).
+BUILD_SETTLE = settle_preset("build")
 STAGES = ("human", "robot", "sim")
 QUALITY = ("sim", "penetration")
 
@@ -80,12 +70,15 @@ class Preset:
     grasps_per_object: int
 
 
-PRESETS = {
-    "tiny": Preset(2, 2, 2),        # tests
-    "small": Preset(12, 8, 6),
-    "default": Preset(18, 33, 20),    # >= 5000 kept shadow grasps (issue 6): docs/data.md
-    "large": Preset(18, 120, 16),
-}
+def _read_presets() -> dict[str, Preset]:
+    """The build sizes of dexgys/data/build_presets.toml, by name, in the file's order."""
+    source = "dexgys/data/build_presets.toml"
+    text = resources.files("dexgys.data").joinpath("build_presets.toml").read_text()
+    return {name: from_dict(Preset, table, source=source, name=name, error=BuildError)
+            for name, table in parse_toml(text, source, BuildError).items()}
+
+
+PRESETS = _read_presets()
 
 
 @dataclass

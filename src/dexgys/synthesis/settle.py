@@ -16,12 +16,15 @@ import math
 import weakref
 from collections import OrderedDict
 from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.config import from_dict, read_toml_extending
 from dexgys.errors import DexgysError
 from dexgys.hands.collision import self_collision_pairs
 from dexgys.synthesis.energy import joint_limit_energy
@@ -94,6 +97,25 @@ class SettleConfig:
     def key(self) -> dict[str, Any]:
         """The settings as a dict for hashing: `asdict`, less the NEUTRAL fields that are at their default."""
         return {k: v for k, v in asdict(self).items() if k not in self.NEUTRAL or v != self.NEUTRAL[k]}
+
+
+def settle_preset_names() -> list[str]:
+    """Names of the shipped settling presets (`dexgys/synthesis/settle_presets/<name>.toml`)."""
+    folder = resources.files("dexgys.synthesis").joinpath("settle_presets")
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def _preset_file(name: str) -> Path:
+    if name not in settle_preset_names():
+        raise SettleError(f"unknown settling preset {name!r}; known: {', '.join(settle_preset_names())}")
+    return Path(str(resources.files("dexgys.synthesis").joinpath("settle_presets", f"{name}.toml")))
+
+
+def settle_preset(name: str) -> SettleConfig:
+    """A shipped settling preset: SettleConfig's defaults with the keys of its file (over the preset it `extends`)."""
+    path = _preset_file(name)
+    raw = read_toml_extending(path, lambda base, _: _preset_file(base), SettleError, "settling preset")
+    return from_dict(SettleConfig, raw, source=f"dexgys/synthesis/settle_presets/{name}.toml", error=SettleError)
 
 
 def collision_surface_points(hand, n: int, seed: int = 0):  # type: ignore[no-untyped-def]

@@ -23,8 +23,7 @@ import time
 from pathlib import Path
 
 from _timing import machine
-
-from dexgys.data.builder import BuildConfig, DatasetBuilder, plan_objects
+from dexgys.build.builder import BuildConfig, DatasetBuilder, plan_objects
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 """Per-object and per-query work as Ray tasks, on a cluster or a local Ray instance (the optional `cluster` extra).
 
-The builder (`dexgys.data.builder`) and the model evaluation (`dexgys.inference.evaluate`) hand pure functions to
+The builder (`dexgys.build.builder`) and the model evaluation (`dexgys.inference.evaluate`) hand pure functions to
 a `RayPool`; the tasks read and write no files (their inputs travel with them, their outputs come back), so
 workers need no shared file system, and the caller writes every file exactly as a local run does. A task runs on
 one CPU with a fixed torch thread count: poses are bit-reproducible for one count only (summation order).

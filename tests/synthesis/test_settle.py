@@ -332,7 +332,7 @@ def test_settle_config_key_leaves_the_new_fields_out_at_their_defaults():
     import json
     from dataclasses import asdict, replace
 
-    from dexgys.data.builder import BUILD_SETTLE
+    from dexgys.build.builder import BUILD_SETTLE
 
     # sha256 of json.dumps(asdict(BUILD_SETTLE), sort_keys=True) before issue 31 added fields.
     digest = hashlib.sha256(json.dumps(BUILD_SETTLE.key(), sort_keys=True).encode()).hexdigest()[:16]

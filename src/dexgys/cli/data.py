@@ -39,7 +39,7 @@ def data() -> None:
 @click.option("--json", "as_json", is_flag=True, help="print the statistics as JSON")
 def stats(root: Path, out: Path | None, as_json: bool) -> None:
     """Counts by category, intent and hand, guidance length and vocabulary, quality summary."""
-    from dexgys.data.stats import dataset_stats, format_stats, plot_stats
+    from dexgys.build.stats import dataset_stats, format_stats, plot_stats
 
     files = check_dataset(root)
     out = out or root / "stats.png"
@@ -62,7 +62,7 @@ def verify(root: Path, objects: Path | None, limit: int | None, no_sim: bool, wo
     """Recompute each kept record's verdict and contact information from the files, and compare."""
     from tqdm import tqdm
 
-    from dexgys.data.verify import verify_dataset
+    from dexgys.build.verify import verify_dataset
 
     check_dataset(root, need=("train", "test"), splits=("train", "test"))
     if not (root / "build_summary.json").is_file():
@@ -107,7 +107,7 @@ def _parse_shard(value: str) -> tuple[int, int]:
 @click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
 def objects(preset: str, out: Path, seed: int, categories: str | None) -> None:
     """Write the objects of a build (the same preset, seed and categories) as an OakInk-style shape folder."""
-    from dexgys.data.builder import BuildConfig, BuildError, write_objects
+    from dexgys.build.builder import BuildConfig, BuildError, write_objects
 
     cats = _categories(categories)
     check_output_dir(out, "--out")
@@ -143,7 +143,7 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
     """Build a DexGYSNet-format dataset: objects, human grasps, HOIR, quality filter, guidance."""
     from tqdm import tqdm
 
-    from dexgys.data.builder import BuildConfig, DatasetBuilder
+    from dexgys.build.builder import BuildConfig, DatasetBuilder
 
     part = _parse_shard(shard)
     cats = _categories(categories)
@@ -186,7 +186,7 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
 def filter_cmd(root: Path, scores: tuple[str, ...], hand: str, out: Path) -> None:
     """Keep only the records that passed a simulated test; other splits are copied, objects linked."""
-    from dexgys.data.filter import filter_dataset
+    from dexgys.build.filter import filter_dataset
     from dexgys.data.records import RecordError
     from dexgys.hands import load_hand
 

@@ -1,4 +1,4 @@
-"""DexGYSNet data: record reading, validation and writing; grounded guidance sentences and their parser."""
+"""DexGYSNet data: the record format (reading, validation, writing) and the dataset loader (`dexgys.data.dataset`)."""
 
 from dexgys.data.records import (
     ACTIONS,
@@ -10,15 +10,6 @@ from dexgys.data.records import (
     validate_record,
     write_records,
 )
-from dexgys.data.language import (
-    GraspFacts,
-    GroundedGuidance,
-    ParsedGuidance,
-    PhraseOptions,
-    grounded_guidance,
-    parse_guidance,
-)
 
-__all__ = ["ACTIONS", "GraspFacts", "GroundedGuidance", "ParsedGuidance", "PhraseOptions", "Record", "RecordError",
-           "atomic_write_json", "grounded_guidance", "parse_guidance", "read_records", "read_records_lenient",
+__all__ = ["ACTIONS", "Record", "RecordError", "atomic_write_json", "read_records", "read_records_lenient",
            "validate_record", "write_records"]

@@ -2,7 +2,7 @@
 
 A query's named contacts and approach come from the dataset's extras (what the sentence was written to say:
 `stated`, or the contact information a sentence names), else from reading the sentence itself
-(`dexgys.data.parse_guidance`, for sentences written by people). The swap test asks whether a sentence changes
+(`dexgys.language.parse_guidance`, for sentences written by people). The swap test asks whether a sentence changes
 the grasp the way it says: for each query, the grasps made (same object, same seed) for another sentence of the
 same object that names other contacts should be farther from the query's own targets than the query's grasps.
 """
@@ -41,7 +41,7 @@ def query_intent(ds: Any, index: int, text: str | None = None) -> QueryIntent:
     if "contacts" in extra:
         # Sentences of builds before `stated` name exactly the record's contact information.
         return QueryIntent(named=tuple(sorted((f, p) for f, p in extra["contacts"].items() if p is not None)))
-    from dexgys.data import parse_guidance
+    from dexgys.language import parse_guidance
 
     obj = ds.object(rec.obj_id)
     parsed = parse_guidance(text if text is not None else rec.guidance, obj.part_names, rec.cate_id)

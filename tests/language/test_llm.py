@@ -7,8 +7,8 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from dexgys.data.guidance import GuidanceError
-from dexgys.data.llm import SYSTEM_PROMPT, LLMClient, user_prompt
+from dexgys.language.guidance import GuidanceError
+from dexgys.language.llm import SYSTEM_PROMPT, LLMClient, user_prompt
 
 
 class _Server:

@@ -1,6 +1,6 @@
 """What may be said about a grasp, measured on it: contacts, fingertips, grasp type, approach, parts kept away from.
 
-The builder writes sentences from these facts only (`dexgys.data.grounded_guidance`), so every phrase of the
+The builder writes sentences from these facts only (`dexgys.language.grounded_guidance`), so every phrase of the
 training data is true of the grasp it describes; the evaluation reads the same facts back from the extras to
 score whether a model's grasp does what its sentence says (`dexgys.inference.intent_eval`).
 """

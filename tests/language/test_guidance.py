@@ -2,14 +2,14 @@ import re
 
 import pytest
 
-from dexgys.data.guidance import (
+from dexgys.language.guidance import (
     FINGER_SYNONYMS,
     GuidanceError,
     brief_instruction,
     offline_guidance,
     record_seed,
 )
-from dexgys.data.words import contact_description
+from dexgys.language.words import contact_description
 
 FIVE = ["thumb", "index", "middle", "ring", "little"]
 

@@ -13,8 +13,8 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from dexgys.data.language.facts import DIGITS, finger_order
-from dexgys.data.language.lexicon import (
+from dexgys.language.facts import DIGITS, finger_order
+from dexgys.language.lexicon import (
     APPROACH_PHRASES,
     BACKWARD_MARKERS,
     CATEGORY_NOUNS,

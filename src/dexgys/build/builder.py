@@ -19,14 +19,14 @@ from typing import Any
 import numpy as np
 import torch
 
+from dexgys.build.measured import measure_facts
 from dexgys.data.contacts import contact_info
 from dexgys.data.dataset import EXTRAS_FILE, record_key
-from dexgys.data.guidance import brief_instruction, offline_guidance, record_seed
-from dexgys.data.language import GraspFacts, grounded_guidance
-from dexgys.data.measured import measure_facts
-from dexgys.sim.coupled import coupling_summary
 from dexgys.data.records import Record, atomic_write_json
 from dexgys.errors import DexgysError
+from dexgys.language import GraspFacts, grounded_guidance
+from dexgys.language.guidance import brief_instruction, offline_guidance, record_seed
+from dexgys.sim.coupled import coupling_summary
 
 MAX_PENETRATION = 0.005  # m: the quality filter's bound (with simulated success)
 
@@ -103,7 +103,7 @@ class BuildConfig:
     quality: str = "sim"               # "sim": success and penetration; "penetration": penetration only
     settle: bool = True                # contact settling after HOIR (dexgys.synthesis.settle)
     test_fraction: float = 0.2
-    guidance: str = "grounded"         # "grounded" (measured facts, dexgys.data.language), "offline" (the
+    guidance: str = "grounded"         # "grounded" (measured facts, dexgys.language), "offline" (the
                                        # finger/part templates of builds before 2026-12-21) or "llm"
     human_oversample: int = 2          # human grasps synthesised per grasp kept (the best by Q1, per intent variant)
     categories: list[str] | None = None
@@ -162,14 +162,11 @@ def stage_key(cfg: BuildConfig, stage: str) -> str:
 @functools.lru_cache(maxsize=64)
 def _stage_key(hand: str, oversample: int, settle: bool, protocol: str, stage: str) -> str:
     import hashlib
-
-    from dexgys.synthesis.hoir import JointMapping
-    from dexgys.synthesis.human import SynthesisConfig
-    from dexgys.synthesis.settle import SettleConfig
-
     from importlib import resources
 
-    from dexgys.synthesis.hoir import HOIRConfig
+    from dexgys.synthesis.hoir import HOIRConfig, JointMapping
+    from dexgys.synthesis.human import SynthesisConfig
+    from dexgys.synthesis.settle import SettleConfig
 
     intents = resources.files("dexgys.synthesis").joinpath("intents.toml").read_bytes()
     settings: dict[str, Any] = {"human": asdict(SynthesisConfig()), "oversample": oversample,
@@ -319,7 +316,7 @@ class DatasetBuilder:
         if self.cfg.guidance in ("offline", "grounded"):
             return None
         if self.cfg.guidance == "llm":
-            from dexgys.data.llm import LLMClient
+            from dexgys.language.llm import LLMClient
 
             return LLMClient.from_env()
         raise BuildError(f"guidance must be 'offline' or 'llm', got {self.cfg.guidance!r}")
@@ -330,8 +327,8 @@ class DatasetBuilder:
 
     def assemble(self, objs: list) -> dict[str, Any]:
         """Quality filter, contact information, guidance, split; writes train/test JSON and extras."""
-        from dexgys.data.words import contact_description
         from dexgys.hands import load_hand
+        from dexgys.language.words import contact_description
 
         hand = load_hand(self.cfg.hand)
         llm = self._guidance_fn()

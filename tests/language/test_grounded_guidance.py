@@ -11,10 +11,9 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from dexgys.data import GraspFacts, grounded_guidance, parse_guidance
-from dexgys.data.guidance import GuidanceError
-from dexgys.data.language import GRASP_TYPES, STATED_KEYS, tasks_for
-from dexgys.data.language.lexicon import APPROACH_PHRASES, CATEGORY_NOUNS, category_parts, part_phrases
+from dexgys.language import GRASP_TYPES, STATED_KEYS, GraspFacts, grounded_guidance, parse_guidance, tasks_for
+from dexgys.language.guidance import GuidanceError
+from dexgys.language.lexicon import APPROACH_PHRASES, CATEGORY_NOUNS, category_parts, part_phrases
 
 CATEGORIES = category_parts()
 FINGERS = ("thumb", "index", "middle", "ring", "little", "palm")
@@ -103,7 +102,7 @@ def test_same_facts_and_seed_give_the_same_sentence():
 
 
 def test_sentences_do_not_depend_on_hash_randomisation():
-    code = ("from dexgys.data import GraspFacts, grounded_guidance\n"
+    code = ("from dexgys.language import GraspFacts, grounded_guidance\n"
             "f = GraspFacts('trigger_sprayer', '0001', {'trigger': ('index',), 'body': ('thumb', 'middle', 'ring')},"
             " frozenset({'index'}), 'index_press', 'side', ('nozzle', 'collar'))\n"
             "print('|'.join(grounded_guidance(f, s).text for s in range(30)))")

@@ -1,4 +1,4 @@
-"""dexgys.data.filter and `dexgys data filter`: keep the records a simulated test passed, nothing else changes."""
+"""dexgys.build.filter and `dexgys data filter`: keep the records a simulated test passed, nothing else changes."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import json
 import pytest
 import torch
 
+from dexgys.build.filter import filter_dataset
 from dexgys.cli.main import main
 from dexgys.data.dataset import record_key
-from dexgys.data.filter import filter_dataset
 from dexgys.data.records import RecordError, read_records, validate_record
 from dexgys.hands import load_hand
 

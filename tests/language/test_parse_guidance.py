@@ -2,8 +2,8 @@
 
 import pytest
 
-from dexgys.data import parse_guidance
-from dexgys.data.language.lexicon import category_parts
+from dexgys.language import parse_guidance
+from dexgys.language.lexicon import category_parts
 
 T, I, M, R, L, P = "thumb", "index", "middle", "ring", "little", "palm"
 FIVE = (T, I, M, R, L)

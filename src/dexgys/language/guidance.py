@@ -5,7 +5,7 @@ The offline generator turns a brief instruction ("To use a trigger sprayer") and
 and names exactly the fingers and parts of the contact information. It varies verbs, synonyms and clause
 order with a seeded generator, so the same (record, seed) always gives the same sentence.
 
-`dexgys.data.language` holds the richer generator (approach, grasp type, counts, tips, parts to avoid, tasks,
+`dexgys.language` holds the richer generator (approach, grasp type, counts, tips, parts to avoid, tasks,
 each stated only when measured on the grasp) and the parser that reads those facts back from any sentence.
 """
 
@@ -18,6 +18,7 @@ import numpy as np
 
 from dexgys.data.records import ACTIONS as INTENTS
 from dexgys.errors import DexgysError
+
 INTENT_IDS = {v: k for k, v in INTENTS.items()} | {"lift": "0003", "handover": "0004", "hand_over": "0004"}
 
 # Synonyms a sentence may use for each finger; the first is the default.

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from dexgys.data.builder import BuildConfig, BuildError, DatasetBuilder, plan_objects
+from dexgys.build.builder import BuildConfig, BuildError, DatasetBuilder, plan_objects
 
 # One category, two objects, two grasps each: the whole pipeline in well under a minute.
 KW = dict(preset="tiny", categories=["mug"])
@@ -102,8 +102,8 @@ def test_sigkill_and_resume_gives_identical_files(tmp_path):
 
 @pytest.mark.slow
 def test_verify_recomputes_the_kept_records(tmp_path, capsys):
+    from dexgys.build.verify import verify_dataset
     from dexgys.cli.main import main
-    from dexgys.data.verify import verify_dataset
 
     # The penetration-only filter keeps records even where the tiny preset's grasps fail the simulation.
     summary = _build(tmp_path / "v", quality="penetration")
@@ -125,9 +125,9 @@ def test_grounded_sentences_say_what_the_grasp_measures(tmp_path):
     """Each kept record's sentence states facts measured on its own grasp, and reads back to them."""
     import torch
 
-    from dexgys.data import parse_guidance
     from dexgys.data.dataset import DexGYSDataset, record_key
     from dexgys.hands import load_hand
+    from dexgys.language import parse_guidance
     from dexgys.metrics.intent import approach_of, named_contact_scores
 
     summary = _build(tmp_path / "g", quality="penetration")
@@ -150,7 +150,7 @@ def test_grounded_sentences_say_what_the_grasp_measures(tmp_path):
 
 
 def test_stage_keys_follow_the_settings_each_stage_depends_on(tmp_path):
-    from dexgys.data.builder import stage_key
+    from dexgys.build.builder import stage_key
 
     a = BuildConfig(out=tmp_path)
     two = BuildConfig(out=tmp_path, human_oversample=3)
@@ -168,7 +168,7 @@ def test_stage_keys_follow_the_settings_each_stage_depends_on(tmp_path):
 
 def test_stage_keys_follow_the_convex_decomposition(tmp_path, monkeypatch):
     """Settling and simulation collide with CoACD's pieces: its settings key the robot and sim stages."""
-    from dexgys.data import builder
+    from dexgys.build import builder
     from dexgys.objects import decompose
 
     cfg = BuildConfig(out=tmp_path)

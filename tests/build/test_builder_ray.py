@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from dexgys.data.builder import BuildConfig, BuildError, DatasetBuilder
+from dexgys.build.builder import BuildConfig, BuildError, DatasetBuilder
 
 ray = pytest.importorskip("ray", reason="Ray is the optional `cluster` extra (pip install 'dexgys[cluster]')")
 

@@ -15,10 +15,10 @@ from typing import TypeVar
 
 import numpy as np
 
-from dexgys.data.guidance import brief_instruction
-from dexgys.data.language import phrases as ph
-from dexgys.data.language.facts import DIGITS, GraspFacts
-from dexgys.data.language.lexicon import (
+import dexgys.language.phrases as ph
+from dexgys.language.facts import DIGITS, GraspFacts
+from dexgys.language.guidance import brief_instruction
+from dexgys.language.lexicon import (
     FINGER_WORDS,
     FOUR_FINGERS,
     GEN_HEADS,
@@ -29,7 +29,7 @@ from dexgys.data.language.lexicon import (
     part_wordings,
     reads_as_press,
 )
-from dexgys.data.language.tasks import tasks_for
+from dexgys.language.tasks import tasks_for
 
 _T = TypeVar("_T")
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import torch
 
-from dexgys.data.builder import MAX_PENETRATION, passes_quality
+from dexgys.build.builder import MAX_PENETRATION, passes_quality
 from dexgys.data.dataset import EXTRAS_FILE, record_key, split_path
 from dexgys.data.records import RecordError, read_records
 from dexgys.sim.protocols import legacy_protocol

@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
-from dexgys.data.guidance import GuidanceError
 from dexgys.data.records import ACTIONS
+from dexgys.language.guidance import GuidanceError
 
 FINGERS = ("thumb", "index", "middle", "ring", "little", "palm")
 DIGITS = FINGERS[:5]  # the fingers proper: a count of "fingers" never includes the palm

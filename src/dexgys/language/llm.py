@@ -19,7 +19,7 @@ from pathlib import Path
 import platformdirs
 
 from dexgys.atomic import write_json_atomic
-from dexgys.data.guidance import GuidanceError
+from dexgys.language.guidance import GuidanceError
 
 # The paper's prompts (appendix, "Prompt of LLM"), verbatim.
 SYSTEM_PROMPT = (

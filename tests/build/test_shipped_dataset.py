@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from dexgys.data.builder import BuildConfig, passes_quality, plan_objects
+from dexgys.build.builder import BuildConfig, passes_quality, plan_objects
 from dexgys.data.dataset import EXTRAS_FILE, record_key
 from dexgys.data.records import read_records
 from dexgys.objects.generator import object_id

@@ -108,6 +108,22 @@ class _Mention:
         return tuple(f for f in self.fingers if f != "palm")
 
 
+@dataclass
+class _Layout:
+    """Where a frame puts its optional phrases: its wrapper or template, the phrases before and after the body."""
+
+    wrapper: str
+    template: str
+    pre_ok: bool  # a lead-in phrase may go before the body
+    pre: list[str] = field(default_factory=list)
+    post: list[str] = field(default_factory=list)
+    approach_clause: bool = False  # "come from above and hold ...": the approach as a clause of the body
+
+    def lead_in(self) -> str:
+        """The lead-in phrase and its comma, or nothing."""
+        return (self.pre[0] + ", ") if self.pre else ""
+
+
 class _Writer:
     """One attempt at a sentence: decides what to state, then writes it left to right."""
 
@@ -633,6 +649,14 @@ class _Writer:
 
     def _frame(self, frame: str, adv: dict[str, list[str]]) -> str:
         """Writes the sentence in one frame; optional phrases go before the body, after it or inside it."""
+        lay = self._layout(frame)
+        self._place_adverbials(frame, adv, lay)
+        writers = {"lead": self._lead_frame, "tail": self._tail_frame, "need": self._need_frame,
+                   "gerund": self._gerund_frame, "with": self._with_frame, "by": self._by_frame}
+        return writers[frame](lay)
+
+    def _layout(self, frame: str) -> _Layout:
+        """The frame's wrapper ("please ", "could you ") or template, and whether a lead-in phrase may precede."""
         wrapper, template = "", ""
         if frame == "lead":
             wrapper = self.pick(ph.WRAPPERS)
@@ -643,86 +667,99 @@ class _Writer:
             wrapper = "please " if "please" in template else ""
         # A lead-in phrase reads well before a bare imperative only ("To use it, coming from above, hook ...").
         pre_ok = frame != "need" and not (frame == "lead" and wrapper not in ("", "please "))
-        pre: list[str] = []
-        post: list[str] = []
+        return _Layout(wrapper, template, pre_ok)
+
+    def _place_adverbials(self, frame: str, adv: dict[str, list[str]], lay: _Layout) -> None:
+        """Puts the adverbials, the approach and an avoid phrase before the body (at most one) or after it."""
+        pre, post = lay.pre, lay.post
         for kind in adv:
             # A lead-in never says "it" before the object is named.
             lead_ok = [a for a in adv[kind] if not any(w in a.split() for w in ("it", "them"))]
-            if pre_ok and not pre and lead_ok and self.coin(0.35):
+            if lay.pre_ok and not pre and lead_ok and self.coin(0.35):
                 pre.append(self.pick(lead_ok))
             else:
                 post.append(self.pick(adv[kind]))
         trailing = [a for a in ph.APPROACH_ADVERBS[self.approach] if not a.startswith("from ")] if self.approach else []
         clause_frames = ("lead", "tail", "gerund", "need")
-        if self.approach_slot == "pre" and pre_ok and not pre:
+        if self.approach_slot == "pre" and lay.pre_ok and not pre:
             pre.append(self.pick(ph.APPROACH_ADVERBS[self.approach]))
         elif self.approach_slot in ("pre", "post") or (self.approach_slot == "clause" and frame not in clause_frames):
             post.append(self.pick(trailing))
-        approach_clause = self.approach_slot == "clause" and frame in clause_frames
-        avoid_pre = self.avoid_slot == "pre" and pre_ok and not pre
+        lay.approach_clause = self.approach_slot == "clause" and frame in clause_frames
+        avoid_pre = self.avoid_slot == "pre" and lay.pre_ok and not pre
         if self.avoid_slot == "pre" and not avoid_pre:
             self.avoid_slot = "post"
         if avoid_pre:
             pre.append(self.avoid_phrase(self.pick(ph.AVOID_ADVERBS)))
             self.avoid_done = True
 
-        def lead_in() -> str:
-            return (pre[0] + ", ") if pre else ""
+    def _framed_body(self, lay: _Layout, ger: bool) -> str:
+        """The contact clauses, after an approach clause and before an avoid clause where those are placed."""
+        text = ""
+        if lay.approach_clause:
+            imp, gerund = self.pick(ph.APPROACH_CLAUSES[self.approach])
+            text = (gerund if ger else imp).format(o=self.obj()) + " and "
+        text += self._body(self.mentions, ger)
+        if self.avoid_slot == "clause" and not self.avoid_done and self.mentions[-1].mood == "imp":
+            forms = ph.AVOID_CLAUSES + (ph.AVOID_BARE_CLAUSES if lay.wrapper in ("", "please ") else ())
+            text += self.pick((" and ", ", and ")) + self.avoid_phrase(self.pick(forms))
+            self.avoid_done = True
+        return text
 
-        def body(ger: bool) -> str:
-            text = ""
-            if approach_clause:
-                imp, gerund = self.pick(ph.APPROACH_CLAUSES[self.approach])
-                text = (gerund if ger else imp).format(o=self.obj()) + " and "
-            text += self._body(self.mentions, ger)
-            if self.avoid_slot == "clause" and not self.avoid_done and self.mentions[-1].mood == "imp":
-                forms = ph.AVOID_CLAUSES + (ph.AVOID_BARE_CLAUSES if wrapper in ("", "please ") else ())
-                text += self.pick((" and ", ", and ")) + self.avoid_phrase(self.pick(forms))
-                self.avoid_done = True
-            return text
+    def _trail(self, lay: _Layout) -> str:
+        """The phrases after the body, with the avoid phrase if nothing has said it yet."""
+        items = list(lay.post)
+        if self.avoid and not self.avoid_done:
+            items.append(self.avoid_phrase(self.pick(ph.AVOID_ADVERBS)))
+            self.avoid_done = True
+        return "".join(", " + a for a in items)
 
-        def trail() -> str:
-            items = list(post)
-            if self.avoid and not self.avoid_done:
-                items.append(self.avoid_phrase(self.pick(ph.AVOID_ADVERBS)))
-                self.avoid_done = True
-            return "".join(", " + a for a in items)
+    def _lead_frame(self, lay: _Layout) -> str:
+        """'To use a mug, please hold ...': the intent (or the task) leads."""
+        # A stated task either leads ("To pour tea from the teapot, ...") or follows the intent ("..., so you
+        # can pour tea from it").
+        vp = self.purpose_vp(indefinite=True) if self.coin(0.5) else self.intent_vp(indefinite=True)
+        head = f"{self.pick(ph.LEADS).format(vp=vp)}, {lay.lead_in()}{lay.wrapper}{self._framed_body(lay, False)}"
+        if self.task is not None and not self.task_used:
+            head += self._close(head) + " " + self.pick(ph.TAILS[:4]).format(vp=self.purpose_vp())
+        return head + self._trail(lay) + "."
 
-        if frame == "lead":
-            # A stated task either leads ("To pour tea from the teapot, ...") or follows the intent ("..., so you
-            # can pour tea from it").
-            vp = self.purpose_vp(indefinite=True) if self.coin(0.5) else self.intent_vp(indefinite=True)
-            head = f"{self.pick(ph.LEADS).format(vp=vp)}, {lead_in()}{wrapper}{body(False)}"
-            if self.task is not None and not self.task_used:
-                head += self._close(head) + " " + self.pick(ph.TAILS[:4]).format(vp=self.purpose_vp())
-            return head + trail() + "."
-        if frame == "tail":
-            text = f"{lead_in()}{wrapper}{body(False)}"
-            # "..., not the blade, to use it": a comma closes an avoid phrase before the purpose.
-            text += self._close(text) + " " + self.pick(ph.TAILS).format(vp=self.purpose_vp())
-            return text + trail() + ("?" if wrapper == "could you " else ".")
-        if frame == "need":
-            vp = self.purpose_vp(indefinite=True)
-            return template.format(vp=vp, body=body(False)) + trail() + "."
-        if frame == "gerund":
-            return f"{lead_in()}{self.purpose_vp()} by {body(True)}" + trail() + "."
-        if frame == "with":
-            head = f"{lead_in()}{self.intent_vp()} {self._body(self.mentions, False)}"
-            tail = self._purpose_tail()
-            return head + (self._close(head) if tail else "") + tail + trail() + "."
-        # frame == "by": "Pick up the mug by its handle with your thumb ..."
+    def _tail_frame(self, lay: _Layout) -> str:
+        """'Hold ... to use it': the purpose follows the body."""
+        text = f"{lay.lead_in()}{lay.wrapper}{self._framed_body(lay, False)}"
+        # "..., not the blade, to use it": a comma closes an avoid phrase before the purpose.
+        text += self._close(text) + " " + self.pick(ph.TAILS).format(vp=self.purpose_vp())
+        return text + self._trail(lay) + ("?" if lay.wrapper == "could you " else ".")
+
+    def _need_frame(self, lay: _Layout) -> str:
+        """'I need to use the mug; please hold ...': a template around the body."""
+        vp = self.purpose_vp(indefinite=True)
+        return lay.template.format(vp=vp, body=self._framed_body(lay, False)) + self._trail(lay) + "."
+
+    def _gerund_frame(self, lay: _Layout) -> str:
+        """'Use the mug by holding ...'."""
+        return f"{lay.lead_in()}{self.purpose_vp()} by {self._framed_body(lay, True)}" + self._trail(lay) + "."
+
+    def _with_frame(self, lay: _Layout) -> str:
+        """'Hold the mug with your thumb on ...'."""
+        head = f"{lay.lead_in()}{self.intent_vp()} {self._body(self.mentions, False)}"
+        tail = self._purpose_tail()
+        return head + (self._close(head) if tail else "") + tail + self._trail(lay) + "."
+
+    def _by_frame(self, lay: _Layout) -> str:
+        """'Pick up the mug by its handle with your thumb ...'."""
         first = self.mentions[0]
         g, _ = self.group(first)
         det = self.pick(("the", self.possessive()))
         if self.f.action_id == "0001":
             v = self.pick(ph.GRAB_VERBS)
             self.used_verbs.add(v)
-            head = f"{lead_in()}{v} {self.obj()} by {det} {first.word}{first.inline} with {g}"
+            head = f"{lay.lead_in()}{v} {self.obj()} by {det} {first.word}{first.inline} with {g}"
         else:
-            head = f"{lead_in()}{self.intent_vp()} by {det} {first.word}{first.inline} with {g}"
+            head = f"{lay.lead_in()}{self.intent_vp()} by {det} {first.word}{first.inline} with {g}"
         rest = self._body(self.mentions[1:], False, first_done=True) if len(self.mentions) > 1 else ""
         tail = self._purpose_tail(force=self.f.action_id == "0001")
-        return head + rest + (self._close(head + rest) if tail else "") + tail + trail() + "."
+        return head + rest + (self._close(head + rest) if tail else "") + tail + self._trail(lay) + "."
 
     def _close(self, text: str) -> str:
         """A comma after a trailing avoid phrase ("... rather than the blade, to use it")."""

@@ -10,13 +10,14 @@ every object has passed every stage.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from dexgys.build.measured import measure_facts
@@ -24,9 +25,24 @@ from dexgys.data.contacts import contact_info
 from dexgys.data.dataset import EXTRAS_FILE, record_key
 from dexgys.data.records import Record, atomic_write_json
 from dexgys.errors import DexgysError
+from dexgys.hands import load_hand
 from dexgys.language import GraspFacts, grounded_guidance
 from dexgys.language.guidance import brief_instruction, offline_guidance, record_seed
+from dexgys.language.llm import LLMClient
+from dexgys.language.words import contact_description
+from dexgys.objects import categories, make_object
+from dexgys.objects.decompose import DEFAULTS as COACD
+from dexgys.objects.generator import object_id
+from dexgys.objects.io import write_dataset
+from dexgys.sim.config import default_config_path
 from dexgys.sim.coupled import coupling_summary
+from dexgys.sim.runner import GraspTask, evaluate_tasks
+from dexgys.synthesis.hoir import HOIR, HOIRConfig, JointMapping
+from dexgys.synthesis.human import HumanGraspSynthesizer, SynthesisConfig
+from dexgys.synthesis.pipeline import ObjectStore, human_records, retarget_batch
+from dexgys.synthesis.records import human_batch
+from dexgys.synthesis.select import select_by_q1
+from dexgys.synthesis.settle import ContactSettler, SettleConfig
 
 MAX_PENETRATION = 0.005  # m: the quality filter's bound (with simulated success)
 
@@ -38,10 +54,6 @@ def _build_settle() -> Any:
     keypoint self-penetration term misses it), and DexGraspBench's pre-check fails a pregrasp whose hand
     penetrates itself by more than 1 cm: lambda_self (the weight generated grasps are settled with) removes it.
     """
-    from dataclasses import replace
-
-    from dexgys.synthesis.settle import SettleConfig
-
     return replace(SettleConfig(), lambda_self=3000.0)
 
 
@@ -122,8 +134,6 @@ class BuildConfig:
 
 def plan_objects(cfg: BuildConfig) -> list[tuple[str, int]]:
     """(category, seed) of every object of the build, in a fixed order."""
-    from dexgys.objects import categories
-
     sizes = cfg.sizes()
     cats = cfg.categories or categories()[: sizes.categories]
     unknown = [c for c in cats if c not in categories()]
@@ -138,9 +148,6 @@ def write_objects(cfg: BuildConfig, folder: Path) -> list:
     Objects are procedural and seeded, so this regenerates a build's `objects/` folder byte for byte: a
     dataset can be shipped as its JSON files alone.
     """
-    from dexgys.objects import make_object
-    from dexgys.objects.io import write_dataset
-
     objs = [make_object(c, s) for c, s in plan_objects(cfg)]
     meta = folder / "metaV2" / "object_id.json"
     have = set(json.loads(meta.read_text())) if meta.is_file() else set()
@@ -161,19 +168,10 @@ def stage_key(cfg: BuildConfig, stage: str) -> str:
 
 @functools.lru_cache(maxsize=64)
 def _stage_key(hand: str, oversample: int, settle: bool, protocol: str, stage: str) -> str:
-    import hashlib
-    from importlib import resources
-
-    from dexgys.synthesis.hoir import HOIRConfig, JointMapping
-    from dexgys.synthesis.human import SynthesisConfig
-    from dexgys.synthesis.settle import SettleConfig
-
     intents = resources.files("dexgys.synthesis").joinpath("intents.toml").read_bytes()
     settings: dict[str, Any] = {"human": asdict(SynthesisConfig()), "oversample": oversample,
                                 "intents": hashlib.sha256(intents).hexdigest()}
     if stage in ("robot", "sim"):
-        from dexgys.objects.decompose import DEFAULTS as COACD
-
         settings["coacd"] = COACD  # settling and the simulator collide with the convex pieces
         mapping = JointMapping.load(hand)
         settings["hoir"] = asdict(mapping)
@@ -181,8 +179,6 @@ def _stage_key(hand: str, oversample: int, settle: bool, protocol: str, stage: s
         # key(): asdict less the settling fields added since at their defaults, so the keys stay as they were.
         settings["settle"] = BUILD_SETTLE.key() if settle else None
     if stage == "sim":
-        from dexgys.sim.config import default_config_path
-
         settings["protocol"] = protocol
         settings["sim_config"] = hashlib.sha256(default_config_path().read_bytes()).hexdigest()
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
@@ -206,9 +202,9 @@ class DatasetBuilder:
         self.cfg = cfg
         self.progress = progress or (lambda stage, done, total: None)
         self.objects_dir = cfg.out / "objects"
-        self._human = None
-        self._hoir = None
-        self._settler = None
+        self._human: HumanGraspSynthesizer | None = None
+        self._hoir: HOIR | None = None
+        self._settler: ContactSettler | None = None
 
     # ----- stage helpers ------------------------------------------------------------------------------------
     def _objects(self) -> list:
@@ -220,15 +216,11 @@ class DatasetBuilder:
 
     def human(self, obj) -> list[dict[str, Any]]:
         """The human stage of one object: its synthesised grasps (the best by Q1 per intent variant)."""
-        from dexgys.synthesis.human import HumanGraspSynthesizer
-        from dexgys.synthesis.select import select_by_q1
-
         if self._human is None:
             self._human = HumanGraspSynthesizer()
         seed = record_seed(self.cfg.seed, obj.obj_id, "human") % (2**31)
         n = self.cfg.sizes().grasps_per_object
-        grasps = self._human.synthesize_object(obj, n * self.cfg.human_oversample, seed=seed)
-        records = [g.to_record() for g in grasps]
+        records = human_records(self._human, obj, n * self.cfg.human_oversample, seed)
         if records:
             records = select_by_q1(self._human.hand, records, obj, n)
         # Through JSON, so a stage computed in memory equals one read back from its file.
@@ -236,20 +228,14 @@ class DatasetBuilder:
 
     def robot(self, obj, human: list[dict[str, Any]]) -> list[list[float]]:
         """The robot stage of one object: HOIR of its human grasps, then contact settling."""
-        from dexgys.synthesis.hoir import HOIR
-        from dexgys.synthesis.settle import ContactSettler
-
         if not human:
             return []
         if self._hoir is None:
             self._hoir = HOIR(self.cfg.hand)
         torch.manual_seed(record_seed(self.cfg.seed, obj.obj_id, "robot") % (2**31))
-        pose = torch.tensor([h["pose"] for h in human], dtype=torch.float32)
-        kps = torch.tensor([h["keypoints"] for h in human], dtype=torch.float32)
-        n = self._hoir.cfg.object_points
-        pts, _, _ = obj.sample_points(n, record_seed(self.cfg.seed, obj.obj_id, "cloud") % (2**31))
-        cloud = torch.as_tensor(np.asarray(pts), dtype=torch.float32)[None].expand(len(human), -1, -1)
-        robot = self._hoir.retarget_batched(pose, kps, cloud)
+        batch = human_batch(human, _work(self.cfg, "human", obj.obj_id))
+        cloud_seed = record_seed(self.cfg.seed, obj.obj_id, "cloud") % (2**31)
+        robot = retarget_batch(self._hoir, batch, ObjectStore(None).put(obj), seed=cloud_seed)
         if self.cfg.settle:
             if self._settler is None:
                 self._settler = ContactSettler(self._hoir.robot, BUILD_SETTLE)
@@ -258,8 +244,6 @@ class DatasetBuilder:
 
     def sim(self, obj, robot: list[list[float]]) -> list[dict[str, Any]]:
         """The sim stage of one object: the quality filter's verdict and metrics of each robot grasp."""
-        from dexgys.sim.runner import GraspTask, evaluate_tasks
-
         tasks = [GraspTask(i, obj.obj_id, p) for i, p in enumerate(robot)]
         # Only the verdict, its reason and the metrics are kept: each test may stop once its verdict is known.
         rows = (evaluate_tasks(self.cfg.hand, tasks, {obj.obj_id: obj}, protocol=self.cfg.protocol, workers=1,
@@ -303,7 +287,7 @@ class DatasetBuilder:
         by_cat: dict[str, list[str]] = {}
         for o in objs:
             by_cat.setdefault(o.category, []).append(o.obj_id)
-        for cat, ids in by_cat.items():
+        for ids in by_cat.values():
             order = sorted(ids, key=lambda i: record_seed(self.cfg.seed, "split", i))
             n_test = int(round(len(ids) * self.cfg.test_fraction))
             if len(ids) >= 2:
@@ -316,8 +300,6 @@ class DatasetBuilder:
         if self.cfg.guidance in ("offline", "grounded"):
             return None
         if self.cfg.guidance == "llm":
-            from dexgys.language.llm import LLMClient
-
             return LLMClient.from_env()
         raise BuildError(f"guidance must be 'offline' or 'llm', got {self.cfg.guidance!r}")
 
@@ -327,9 +309,6 @@ class DatasetBuilder:
 
     def assemble(self, objs: list) -> dict[str, Any]:
         """Quality filter, contact information, guidance, split; writes train/test JSON and extras."""
-        from dexgys.hands import load_hand
-        from dexgys.language.words import contact_description
-
         hand = load_hand(self.cfg.hand)
         llm = self._guidance_fn()
         split = self._split(objs)
@@ -394,8 +373,6 @@ class DatasetBuilder:
 
     def stage_counts(self) -> dict[str, int]:
         """Counts over the objects whose every stage is done so far: objects, human, robot, passed_quality."""
-        from dexgys.objects.generator import object_id
-
         out = {"objects": 0, "human": 0, "robot": 0, "passed_quality": 0}
         for c, k in plan_objects(self.cfg):
             oid = object_id(c, k)
@@ -462,8 +439,6 @@ _TASK_BUILDERS: dict[str, DatasetBuilder] = {}
 
 def object_task(cfg: BuildConfig, category: str, seed: int, done: dict[str, Any]) -> dict[str, Any]:
     """A Ray task: the missing stages of the object (category, seed) of a build, computed in memory."""
-    from dexgys.objects import make_object
-
     # One builder per worker process and config: its synthesiser, HOIR and settler are built once.
     key = json.dumps({k: str(v) for k, v in asdict(cfg).items()}, sort_keys=True)
     builder = _TASK_BUILDERS.setdefault(key, DatasetBuilder(cfg))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -55,13 +54,13 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
           limit_objects: int | None, candidates: int | None, iterations: int | None, workers: int,
           intents_file: Path | None) -> None:
     """Synthesise human grasps with intent for every object of a folder (resumable: done objects are kept)."""
+    # Imported here, not at the top: they load torch, and every `dexgys` command imports this module.
     from tqdm import tqdm
 
     from dexgys.objects import ObjectError
     from dexgys.synthesis.human import SynthesisConfig
+    from dexgys.synthesis.human_file import HumanFileError, HumanGraspFile, human_settings, synthesize_into
     from dexgys.synthesis.intents import IntentError, load_intents
-    from dexgys.synthesis.parallel import ObjectSpec, synthesize_objects
-    from dexgys.synthesis.records import write_json_atomic
 
     cfg = SynthesisConfig()
     if candidates:
@@ -70,18 +69,11 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
         cfg.iterations = iterations
     check_output_file(out, "--out", [("intent library", intents_file)], suffixes=(".json",))
     check_shape_folder(objects_dir)
-    settings = {"grasps_per_object": grasps_per_object, "seed": seed, "candidates": cfg.candidates,
-                "iterations": cfg.iterations, "intents": str(intents_file) if intents_file else None}
-    doc = {"format": "dexgys-human-grasps/1", "settings": settings, "done": [], "grasps": []}
-    if out.exists():
-        try:
-            old = json.loads(out.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise click.ClickException(f"{out}: exists but is not valid JSON ({exc}); remove it") from exc
-        if isinstance(old, dict) and old.get("settings") == settings:
-            doc = old
-        else:
-            raise click.ClickException(f"{out}: exists with other settings; remove it or choose another --out")
+    try:
+        file = HumanGraspFile(out, human_settings(grasps_per_object, seed, cfg, intents_file))
+    except HumanFileError as exc:
+        hint = "remove it" if exc.reason == "json" else "remove it or choose another --out"
+        raise click.ClickException(f"{exc}; {hint}") from exc
     try:
         load_intents(intents_file)
     except IntentError as exc:
@@ -89,33 +81,22 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
     plan = _ids(objects_dir, categories, limit_objects)
     if not plan:
         raise InputError(f"--objects {objects_dir}: no object of categories {categories!r}")
-    rank = {oid: k for k, (oid, _) in enumerate(plan)}
-    by_obj: dict[str, list] = {oid: [] for oid in doc["done"]}
-    for g in doc["grasps"]:
-        by_obj.setdefault(g["obj_id"], []).append(g)
-    todo = [(o, c) for o, c in plan if o not in by_obj]
+    todo = file.todo(plan)
     bar = tqdm(total=len(todo), desc="objects", unit="obj")
 
-    def save(i: int, recs: list) -> None:
-        # Objects finish in any order; the file always lists them in the folder's order.
-        by_obj[todo[i][0]] = recs
-        done = sorted(by_obj, key=lambda o: rank.get(o, len(rank)))
-        doc["done"] = done
-        doc["grasps"] = [g for o in done for g in by_obj[o]]
-        write_json_atomic(out, doc)
+    def saved(f: HumanGraspFile) -> None:
         bar.update(1)
-        bar.set_postfix(grasps=len(doc["grasps"]))
+        bar.set_postfix(grasps=len(f.grasps))
 
-    specs = [ObjectSpec(o, root=str(objects_dir), category=c) for o, c in todo]
     try:
-        synthesize_objects(specs, grasps_per_object, seed=seed, config=cfg, workers=workers,
-                           intents=intents_file, on_done=save)
+        synthesize_into(file, todo, objects_dir, grasps_per_object, seed=seed, config=cfg, workers=workers,
+                        intents=intents_file, on_saved=saved)
     except ObjectError as exc:
         # Objects done so far are saved: fix or remove the bad one and rerun to resume.
         raise click.ClickException(f"{objects_dir}: {exc}") from exc
     finally:
         bar.close()
-    click.echo(f"wrote {len(doc['grasps'])} human grasps on {len(doc['done'])} objects to {out}")
+    click.echo(f"wrote {len(file.grasps)} human grasps on {len(file.done)} objects to {out}")
 
 
 @click.command("retarget")
@@ -137,15 +118,19 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
 def retarget(human_file: Path, hand: str, objects_dir: Path | None, out: Path, seed: int,
              batch_size: int | None, mapping: Path | None, mano_model: Path | None, mano_translation: str) -> None:
     """Retarget human grasps (HOIR, 3 steps) onto a robot hand; write DexGYSNet-format records."""
-    import tempfile
-
+    # Imported here, not at the top: they load torch, and every `dexgys` command imports this module.
     from tqdm import tqdm
 
     from dexgys.synthesis.hoir import HOIR, JointMapping, MappingError
-    from dexgys.synthesis.mano import ManoError, has_mano_params, load_mano_model, mano_records
-    from dexgys.synthesis.pipeline import ObjectStore, finger_contacts, retarget_batch
-    from dexgys.synthesis.records import (RecordError, load_human_records, read_json_list, robot_record,
-                                          write_json_atomic)
+    from dexgys.synthesis.mano import ManoError
+    from dexgys.synthesis.pipeline import (
+        ObjectStore,
+        human_batch_with_mano,
+        mano_missing,
+        retarget_batch,
+        robot_records,
+    )
+    from dexgys.synthesis.records import RecordError, read_json_list, write_json_atomic
 
     check_output_file(out, "--out", [("human grasps file", human_file), ("joint mapping", mapping),
                                      ("MANO model", mano_model)], suffixes=(".json",))
@@ -158,30 +143,22 @@ def retarget(human_file: Path, hand: str, objects_dir: Path | None, out: Path, s
         check_shape_folder(objects_dir)
     if mano_model is not None and not mano_model.is_file():
         raise InputError(f"--mano-model {mano_model}: no such file (your MANO_RIGHT.pkl or .npz)")
-    with tempfile.TemporaryDirectory(prefix="dexgys-mano-") as tmp:
-        src = human_file
-        try:
-            recs = read_json_list(human_file)
-            need = [i for i, r in enumerate(recs) if has_mano_params(r) and r.get("keypoints") is None]
-            if need and mano_model is None:
-                raise click.ClickException(
-                    f"{human_file}: {len(need)} record(s) (first: record {need[0]}) carry MANO parameters but no "
-                    "'keypoints'; pass --mano-model MANO_RIGHT.pkl (your MANO model, .pkl or .npz) to compute them")
-            if need:
-                model = load_mano_model(mano_model)  # type: ignore[arg-type]
-                recs = mano_records(recs, model, translation=mano_translation, only_missing=True, source=human_file)
-                src = write_json_atomic(Path(tmp) / human_file.name, recs)
-            batch = load_human_records(src)
-            hoir = HOIR(hand, mapping=JointMapping.load(mapping) if mapping else None)
-        except (RecordError, MappingError, ManoError) as exc:
-            raise click.ClickException(str(exc).replace(str(src), str(human_file))) from exc
+    try:
+        recs = read_json_list(human_file)
+        need = mano_missing(recs)
+        if need and mano_model is None:
+            raise click.ClickException(
+                f"{human_file}: {len(need)} record(s) (first: record {need[0]}) carry MANO parameters but no "
+                "'keypoints'; pass --mano-model MANO_RIGHT.pkl (your MANO model, .pkl or .npz) to compute them")
+        batch = human_batch_with_mano(recs, human_file, mano_model, mano_translation)
+        hoir = HOIR(hand, mapping=JointMapping.load(mapping) if mapping else None)
+    except (RecordError, MappingError, ManoError) as exc:
+        raise click.ClickException(str(exc)) from exc
     if batch_size:
         hoir.cfg.batch_size = batch_size
     store = ObjectStore(objects_dir)
     with tqdm(total=len(batch.records), desc=f"HOIR {hand}", unit="grasp") as bar:
         poses = retarget_batch(hoir, batch, store, seed=seed, progress=bar.update)
-    ids = [r["obj_id"] for r in batch.records]
-    contacts = finger_contacts(hoir, poses, ids, store)
-    recs = [robot_record(r, hand, poses[i].tolist(), contacts[i], i) for i, r in enumerate(batch.records)]
+    recs = robot_records(hoir, hand, batch, poses, store)
     write_json_atomic(out, recs)
     click.echo(f"wrote {len(recs)} {hand} grasps to {out}")

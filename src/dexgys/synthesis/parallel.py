@@ -13,7 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
+
+from dexgys.objects import load_object
 from dexgys.synthesis.human import HumanGraspSynthesizer, SynthesisConfig
+from dexgys.synthesis.intents import load_intents
+from dexgys.synthesis.pipeline import human_records
 
 
 @dataclass(frozen=True)
@@ -26,7 +31,6 @@ class ObjectSpec:
 
     def load(self) -> Any:
         """The ObjectAsset (`dexgys.objects.load_object`)."""
-        from dexgys.objects import load_object
         return load_object(self.obj_id, root=self.root, category=self.category or None)
 
 
@@ -34,29 +38,17 @@ _STATE: dict[str, Any] = {}
 
 
 def _init(config: SynthesisConfig, intents: str | None, one_thread: bool = True) -> None:
-    import torch
-
     if one_thread:
         # One thread per worker process: on a small machine, threads of several processes only contend.
         torch.set_num_threads(1)
     _STATE["synth"] = HumanGraspSynthesizer(config)
     _STATE["library"] = None
     if intents is not None:
-        from dexgys.synthesis.intents import load_intents
         _STATE["library"] = load_intents(Path(intents))
 
 
 def _one(spec: ObjectSpec, grasps: int, seed: int) -> list[dict[str, Any]]:
-    from dexgys.synthesis.intents import IntentError, variants_for
-
-    obj = spec.load()
-    try:
-        vs = variants_for(obj.category, library=_STATE["library"], parts=list(obj.part_names))
-    except IntentError:
-        vs = []
-    if not vs:
-        return []
-    return [g.to_record() for g in _STATE["synth"].synthesize_object(obj, grasps, seed=seed, variants=vs)]
+    return human_records(_STATE["synth"], spec.load(), grasps, seed, library=_STATE["library"])
 
 
 def synthesize_objects(specs: Sequence[ObjectSpec], grasps: int, seed: int = 0,

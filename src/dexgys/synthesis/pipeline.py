@@ -1,4 +1,10 @@
-"""End-to-end helpers: objects from a folder, human synthesis over many objects, HOIR over record files."""
+"""The synthesis pipeline that `dexgys synth human`, `dexgys retarget` and the dataset builder share.
+
+Human grasps of one object over its intent variants (`human_records`); human grasp records with MANO
+parameters turned into keypoints (`human_batch_with_mano`); HOIR over a batch of human grasps on any mix of
+objects (`retarget_batch`); and the DexGYSNet-format records of the result with per-finger contacts
+(`robot_records`). Objects come from a folder or are procedural, loaded once by an `ObjectStore`.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +15,14 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from dexgys.objects import load_object
+from dexgys.objects.loaders import oakink_ids
 from dexgys.synthesis.geometry import ObjectCloud
 from dexgys.synthesis.hoir import HOIR
-from dexgys.synthesis.records import HumanBatch
+from dexgys.synthesis.human import HumanGraspSynthesizer
+from dexgys.synthesis.intents import IntentError, IntentVariant, variants_for
+from dexgys.synthesis.mano import ManoError, has_mano_params, load_mano_model, mano_records
+from dexgys.synthesis.records import HumanBatch, human_batch, robot_record
 
 CONTACT_CLOUD = 4096   # object samples for per-finger part contacts
 CLOUD_SEED = 11
@@ -19,8 +30,19 @@ CLOUD_SEED = 11
 
 def object_ids(root: str | Path) -> list[str]:
     """Ids of the objects in an OakInk-style folder."""
-    from dexgys.objects.loaders import oakink_ids
     return oakink_ids(root)
+
+
+def human_records(synth: HumanGraspSynthesizer, obj: Any, grasps: int, seed: int,
+                  library: dict[str, dict[str, list[IntentVariant]]] | None = None) -> list[dict[str, Any]]:
+    """Up to `grasps` human grasp records on one object, over its intent variants (none if it has none)."""
+    try:
+        vs = variants_for(obj.category, library=library, parts=list(obj.part_names))
+    except IntentError:
+        vs = []
+    if not vs:
+        return []
+    return [g.to_record() for g in synth.synthesize_object(obj, grasps, seed=seed, variants=vs)]
 
 
 class ObjectStore:
@@ -31,10 +53,14 @@ class ObjectStore:
         self._cache: dict[str, Any] = {}
         self._clouds: dict[tuple[str, int, int], ObjectCloud] = {}
 
+    def put(self, obj: Any) -> ObjectStore:
+        """Keep an object already in memory under its id (it is then never loaded); returns the store."""
+        self._cache[obj.obj_id] = obj
+        return self
+
     def get(self, obj_id: str, category: str | None = None):  # type: ignore[no-untyped-def]
         """The object with this id (from the folder, or a procedural id when no folder is given)."""
         if obj_id not in self._cache:
-            from dexgys.objects import load_object
             self._cache[obj_id] = load_object(obj_id, root=self.root, category=category)
         return self._cache[obj_id]
 
@@ -91,3 +117,32 @@ def retarget_batch(hoir: HOIR, batch: HumanBatch, store: ObjectStore, seed: int 
         store.get(r["obj_id"], r.get("cate_id"))
     op = object_points(ids, store, hoir.cfg.object_points, seed)
     return hoir.retarget_batched(batch.poses, batch.keypoints, op, steps, mode, progress)
+
+
+def mano_missing(recs: list[Any]) -> list[int]:
+    """Indices of the records that carry MANO parameters but no keypoints (HOIR needs keypoints)."""
+    return [i for i, r in enumerate(recs) if has_mano_params(r) and r.get("keypoints") is None]
+
+
+def human_batch_with_mano(recs: list[Any], source: str | Path, mano_model: str | Path | None = None,
+                          translation: str = "wrist") -> HumanBatch:
+    """Human grasp records ready for HOIR; those with MANO parameters but no keypoints get them from `mano_model`.
+
+    `translation`: "wrist" (OakInk: MANO's translation is the wrist's position) or "raw" (smplx: added to the
+    model's output). Errors name `source`.
+    """
+    need = mano_missing(recs)
+    if need:
+        if mano_model is None:
+            raise ManoError(f"{source}: {len(need)} record(s) (first: record {need[0]}) carry MANO parameters but "
+                            "no 'keypoints'; a MANO model (MANO_RIGHT.pkl or .npz) is needed to compute them")
+        recs = mano_records(recs, load_mano_model(mano_model), translation=translation, only_missing=True,
+                            source=source)
+    return human_batch(recs, source)
+
+
+def robot_records(hoir: HOIR, hand: str, batch: HumanBatch, poses: Tensor, store: ObjectStore) -> list[dict[str, Any]]:
+    """DexGYSNet-format records of retargeted grasps (`retarget_batch`'s poses), with each finger's contact part."""
+    ids = [r["obj_id"] for r in batch.records]
+    contacts = finger_contacts(hoir, poses, ids, store)
+    return [robot_record(r, hand, poses[i].tolist(), contacts[i], i) for i, r in enumerate(batch.records)]

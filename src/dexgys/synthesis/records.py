@@ -12,8 +12,9 @@ import torch
 from torch import Tensor
 
 from dexgys.atomic import write_json_atomic as _write_json
-from dexgys.geometry import matrix_to_axis_angle
 from dexgys.errors import DexgysError
+from dexgys.geometry import matrix_to_axis_angle
+from dexgys.hands import HandModel, load_hand
 
 
 class RecordError(DexgysError, ValueError):
@@ -69,12 +70,16 @@ def load_human_records(path: str | Path, human=None, fit_iterations: int = 300) 
     Each record needs obj_id, cate_id, action_id and `keypoints` [21][3]; `pose` [27] (the `human` model) is
     optional — without it the pose is fitted to the keypoints; `vertices` [778][3] (MANO) are optional.
     """
-    from dexgys.hands import load_hand
-    recs = read_json_list(path)
+    return human_batch(read_json_list(path), path, human, fit_iterations)
+
+
+def human_batch(recs: list[dict[str, Any]], source: str | Path = "records", human: HandModel | None = None,
+                fit_iterations: int = 300) -> HumanBatch:
+    """Human grasp records (as `load_human_records` reads them) checked and stacked for HOIR; errors name `source`."""
     human = human if human is not None else load_hand("human")
     poses, kps, verts, missing = [], [], [], []
     for i, r in enumerate(recs):
-        where = f"{path}: record {i}"
+        where = f"{source}: record {i}"
         if not isinstance(r, dict):
             raise RecordError(f"{where}: expected an object")
         for key in ("obj_id", "cate_id", "action_id", "keypoints"):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from dexgys.data.builder import BUILD_SETTLE, PRESETS, STAGES, BuildConfig, Preset, stage_key
+from dexgys.build.builder import BUILD_SETTLE, PRESETS, STAGES, BuildConfig, Preset, stage_key
 from dexgys.synthesis.settle import SettleConfig, SettleError, settle_preset, settle_preset_names
 
 # (hand, settle): the keys of the human, robot and sim stages (protocol dexgys-gravity6), as of issue 29.

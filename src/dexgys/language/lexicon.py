@@ -11,7 +11,7 @@ from functools import lru_cache
 from importlib import resources
 
 from dexgys.config import parse_toml
-from dexgys.data.language.facts import DIGITS
+from dexgys.language.facts import DIGITS
 
 _TOKEN = re.compile(r"[a-z0-9]+(?:['-][a-z0-9]+)*|[.,;:!?]")
 

@@ -11,6 +11,7 @@ unchanged and the parameter layout matches the release.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import torch
 import torch.nn.functional as F
@@ -200,12 +201,12 @@ class PoseDecoder(nn.Module):
     @property
     def out_layer(self) -> nn.Linear:
         """The final Linear (QGC zero-initialises it)."""
-        return self.out_layers[-1]
+        return cast(nn.Linear, self.out_layers[-1])
 
     def context_kv(self, context: Tensor) -> list[tuple[Tensor, Tensor]]:
         """Every block's cross-attention keys and values of `context` [B, Lk, C]: a sampler computes them once
         per condition instead of once per denoising step."""
-        return [tr.block.attn2.project_context(context) for tr in self.transformers]
+        return [cast(ContextTransformer, tr).block.attn2.project_context(context) for tr in self.transformers]
 
     def time_terms(self, t: Tensor, dtype: torch.dtype = torch.float32) -> list[Tensor]:
         """Every residual block's additive time term [B, width] for timesteps t [B]: a sampler computes them once
@@ -213,7 +214,7 @@ class PoseDecoder(nn.Module):
         if self.time_embed is None:
             raise ValueError("this decoder has no time input")
         emb = self.time_embed(timestep_embedding(t, self.width).to(dtype))
-        return [res.time_term(emb) for res in self.res_blocks]
+        return [cast(TimeResBlock, res).time_term(emb) for res in self.res_blocks]
 
     def forward(self, x: Tensor, t: Tensor | None, context: Tensor, pad_mask: Tensor | None = None,
                 kv: list[tuple[Tensor, Tensor]] | None = None, terms: list[Tensor] | None = None) -> Tensor:

@@ -10,11 +10,13 @@ decoder's own to the bit on the CPU (tested), in eval mode only (no dropout), wi
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from dexgys.models.blocks import Attention, ContextTransformer, FeedForward, PoseDecoder, TimeResBlock
+from dexgys.models.blocks import GEGLU, Attention, ContextTransformer, FeedForward, PoseDecoder, TimeResBlock
 
 
 def _affine(lin: nn.Linear) -> tuple[Tensor, Tensor | None]:
@@ -33,8 +35,13 @@ class _Norm:
 
     def __init__(self, norm: nn.Module) -> None:
         self.group = isinstance(norm, nn.GroupNorm)
-        self.groups = norm.num_groups if isinstance(norm, nn.GroupNorm) else 0
-        self.shape = (norm.num_channels,) if isinstance(norm, nn.GroupNorm) else tuple(norm.normalized_shape)
+        self.shape: tuple[int, ...]
+        if isinstance(norm, nn.GroupNorm):
+            self.groups, self.shape = norm.num_groups, (norm.num_channels,)
+        elif isinstance(norm, nn.LayerNorm):
+            self.groups, self.shape = 0, tuple(norm.normalized_shape)
+        else:   # the decoder's norms are all one of the two; nothing else has these parameters
+            raise TypeError(f"expected a GroupNorm or LayerNorm, got {type(norm).__name__}")
         self.weight = None if norm.weight is None else norm.weight.detach()
         self.bias = None if norm.bias is None else norm.bias.detach()
         self.eps = norm.eps
@@ -47,8 +54,9 @@ class _Norm:
 
 class _Res:
     def __init__(self, res: TimeResBlock) -> None:
-        self.norm_in, self.lin_in = _Norm(res.in_layers[0]), _affine(res.in_layers[2])
-        self.norm_out, self.lin_out = _Norm(res.out_layers[0]), _affine(res.out_layers[3])
+        # TimeResBlock's layouts: in_layers (norm, SiLU, Linear), out_layers (norm, SiLU, Dropout, Linear).
+        self.norm_in, self.lin_in = _Norm(res.in_layers[0]), _affine(cast(nn.Linear, res.in_layers[2]))
+        self.norm_out, self.lin_out = _Norm(res.out_layers[0]), _affine(cast(nn.Linear, res.out_layers[3]))
         self.timed = res.emb_layers is not None
 
     def __call__(self, x: Tensor, term: Tensor | None) -> Tensor:
@@ -62,7 +70,7 @@ class _Res:
 
 class _Cross:
     def __init__(self, attn: Attention) -> None:
-        self.q, self.out = _affine(attn.to_q), _affine(attn.to_out[0])
+        self.q, self.out = _affine(attn.to_q), _affine(cast(nn.Linear, attn.to_out[0]))   # to_out: Linear, Dropout
         self.heads, self.dim_head = attn.heads, attn.dim_head
 
     def __call__(self, x: Tensor, kv: tuple[Tensor, Tensor], mask: Tensor | None) -> Tensor:
@@ -73,7 +81,8 @@ class _Cross:
 
 class _FF:
     def __init__(self, ff: FeedForward) -> None:
-        self.proj, self.out = _affine(ff.net[0].proj), _affine(ff.net[2])
+        # FeedForward.net: GEGLU, Dropout, Linear.
+        self.proj, self.out = _affine(cast(GEGLU, ff.net[0]).proj), _affine(cast(nn.Linear, ff.net[2]))
 
     def __call__(self, x: Tensor) -> Tensor:
         a, g = _apply(self.proj, x).chunk(2, dim=-1)
@@ -86,7 +95,7 @@ class _Transformer:
         self.norm, self.proj_in, self.proj_out = _Norm(tr.norm), _affine(tr.proj_in), _affine(tr.proj_out)
         self.norm1, self.norm2, self.norm3 = _Norm(blk.norm1), _Norm(blk.norm2), _Norm(blk.norm3)
         # Self-attention over the one token: softmax over one key is 1, the output is to_out(to_v(x)).
-        self.self_v, self.self_out = _affine(blk.attn1.to_v), _affine(blk.attn1.to_out[0])
+        self.self_v, self.self_out = _affine(blk.attn1.to_v), _affine(cast(nn.Linear, blk.attn1.to_out[0]))
         self.cross, self.ff = _Cross(blk.attn2), _FF(blk.ff)
 
     def __call__(self, x: Tensor, kv: tuple[Tensor, Tensor], mask: Tensor | None) -> Tensor:
@@ -109,9 +118,10 @@ class DecoderStep:
             raise ValueError("DecoderStep is for inference: put the decoder in eval mode (dropout) first")
         with torch.no_grad():
             self.inp = _affine(decoder.in_layer)
-            self.res = [_Res(r) for r in decoder.res_blocks]
-            self.transformers = [_Transformer(tr) for tr in decoder.transformers]
-            self.out_norm, self.out = _Norm(decoder.out_layers[0]), _affine(decoder.out_layers[2])
+            self.res = [_Res(cast(TimeResBlock, r)) for r in decoder.res_blocks]
+            self.transformers = [_Transformer(cast(ContextTransformer, tr)) for tr in decoder.transformers]
+            # out_layers: norm, SiLU, Linear.
+            self.out_norm, self.out = _Norm(decoder.out_layers[0]), _affine(cast(nn.Linear, decoder.out_layers[2]))
         self.timed = decoder.time_embed is not None
 
     def __call__(self, x: Tensor, kv: list[tuple[Tensor, Tensor]], pad_mask: Tensor | None = None,

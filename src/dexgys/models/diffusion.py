@@ -8,7 +8,7 @@ so a seeded run gives the same numbers whatever device the model is on.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import Tensor, nn
@@ -24,6 +24,17 @@ def randn(shape: tuple[int, ...] | torch.Size, generator: torch.Generator | None
 
 class GaussianDiffusion(nn.Module):
     """The DDPM forward process q(x_t | x0) and its reverse samplers for a network that predicts x0."""
+
+    # Buffers registered in __init__ (float64 [T]); declared so their type is Tensor, not Tensor | Module.
+    betas: Tensor
+    alphas_cumprod: Tensor
+    alphas_cumprod_prev: Tensor
+    sqrt_alphas_cumprod: Tensor
+    sqrt_one_minus_alphas_cumprod: Tensor
+    posterior_variance: Tensor
+    posterior_log_variance: Tensor
+    posterior_mean_coef_x0: Tensor
+    posterior_mean_coef_xt: Tensor
 
     def __init__(self, steps: int = 100, beta_start: float = 1e-4, beta_end: float = 0.01) -> None:
         super().__init__()
@@ -81,7 +92,8 @@ class GaussianDiffusion(nn.Module):
         return mean, self._at(self.posterior_variance, t, x_t), self._at(self.posterior_log_variance, t, x_t)
 
     @staticmethod
-    def _prior(shape, generator, like: Tensor | None, device, dtype) -> Tensor:
+    def _prior(shape: tuple[int, ...], generator: torch.Generator | None, like: Tensor | None,
+               device: torch.device | str | None, dtype: torch.dtype | None) -> Tensor:
         ref = like if like is not None else torch.empty(0, device=device, dtype=dtype or torch.float32)
         return randn(shape, generator, ref)
 

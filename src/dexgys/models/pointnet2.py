@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
@@ -348,4 +349,5 @@ class PointNet2Encoder(nn.Module):
         xyz, feats = points, features
         for layer in self.layers:
             xyz, feats = layer(xyz, feats)
-        return xyz, feats
+        # There is at least one layer (__init__), and a SetAbstraction always returns features.
+        return xyz, cast(Tensor, feats)

@@ -17,11 +17,12 @@ import json
 from collections import OrderedDict
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
 from dexgys.errors import DexgysError
 
 BACKENDS = ("minilm", "clip")
@@ -110,7 +111,7 @@ class TextBackbone:
         self.folder = folder
         self.tokenizer = tokenizer
         self.model = model.eval().requires_grad_(False)
-        cfg = model.config
+        cfg: Any = model.config   # a transformers PretrainedConfig (nn.Module types attributes as Tensor | Module)
         self.dim = int(cfg.hidden_size)
         self.max_positions = int(cfg.max_position_embeddings)
         self.embed_length = self._embed_length()
@@ -282,7 +283,7 @@ class TextEncoder(nn.Module):
         return self
 
     def _like(self) -> Tensor:
-        return self.adapter[1].weight
+        return cast(nn.Linear, self.adapter[1]).weight   # adapter: LayerNorm, Linear, GELU, Linear
 
     def forward(self, sentences: Sequence[str]) -> tuple[Tensor, Tensor]:
         """Sentences -> token features [B, L, out_dim] and padding mask [B, L] (True at padding)."""

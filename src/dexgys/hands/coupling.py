@@ -13,10 +13,14 @@ range first. Everything is batched and works in numpy and torch alike.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import torch
 from torch import Tensor
+
+# Every operation takes numpy or torch and returns the same kind (not a mix: one call is one library's).
+Arr = TypeVar("Arr", Tensor, np.ndarray)
 
 
 @dataclass(frozen=True)
@@ -28,11 +32,11 @@ class Coupling:
     range: tuple[float, float]
     limits: tuple[tuple[float, float], tuple[float, float]]
 
-    def residual(self, qa, qb):  # type: ignore[no-untyped-def]
+    def residual(self, qa: Arr, qb: Arr) -> Arr:
         """coef . (q_a, q_b) (same type as the inputs)."""
         return self.coef[0] * qa + self.coef[1] * qb
 
-    def violation(self, qa, qb):  # type: ignore[no-untyped-def]
+    def violation(self, qa: Arr, qb: Arr) -> Arr:
         """How far (in the units of `range`) the pair is outside the band; 0 inside."""
         r = self.residual(qa, qb)
         lo, hi = self.range
@@ -40,7 +44,7 @@ class Coupling:
             return torch.relu(lo - r) + torch.relu(r - hi)
         return np.maximum(lo - r, 0.0) + np.maximum(r - hi, 0.0)
 
-    def _split_interval(self, s):  # type: ignore[no-untyped-def]
+    def _split_interval(self, s: Arr) -> tuple[Arr, Arr]:
         """Interval of q_a whose split (q_a, s - q_a) is in the band and the joint limits, for sums s."""
         ca, cb = self.coef
         lo, hi = self.range
@@ -66,7 +70,7 @@ class Coupling:
             raise ValueError(f"coupling {self.joints}: no joint angles satisfy it within the limits")
         return float(ok.min()), float(ok.max())
 
-    def project(self, qa, qb):  # type: ignore[no-untyped-def]
+    def project(self, qa: Arr, qb: Arr) -> tuple[Arr, Arr]:
         """(q_a, q_b) mapped onto the coupling: the same sum (clipped to the feasible sums), split in the band."""
         smin, smax = self._sums
         (la, ua), (lb, ub) = self.limits
@@ -102,14 +106,14 @@ class JointCouplings:
     def __len__(self) -> int:
         return len(self.couplings)
 
-    def violation(self, q):  # type: ignore[no-untyped-def]
+    def violation(self, q: Arr) -> Arr:
         """Per coupling, how far q [..., J] is outside its band: [..., C] (0 where coupled)."""
         lib = torch if isinstance(q, Tensor) else np
         if not self.couplings:
             return lib.zeros(q.shape[:-1] + (0,), dtype=q.dtype)
         return lib.stack([c.violation(q[..., a], q[..., b]) for c, (a, b) in zip(self.couplings, self.index)], -1)
 
-    def project(self, q):  # type: ignore[no-untyped-def]
+    def project(self, q: Arr) -> Arr:
         """q [..., J] with every coupled pair mapped onto its coupling (other joints unchanged)."""
         if not self.couplings:
             return q
@@ -160,7 +164,7 @@ class JointCouplings:
         out[..., ib] = torch.where(keep, qb, s - a)
         return out
 
-    def angle_error(self, q):  # type: ignore[no-untyped-def]
+    def angle_error(self, q: Arr) -> Arr:
         """Per coupling, how far (rad) the mapping moves the follower joint b: [..., C]."""
         lib = torch if isinstance(q, Tensor) else np
         if not self.couplings:

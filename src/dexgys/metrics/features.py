@@ -22,7 +22,7 @@ import torch
 from torch import Tensor
 
 from dexgys.metrics.clouds import CLOUD_POINTS, label_points, object_points
-from dexgys.metrics.feature_nets import FeatureNets, load_feature_nets
+from dexgys.metrics.feature_nets import CloudPointNet, FeatureNets, RenderCNN, load_feature_nets
 from dexgys.metrics.frechet import feature_statistics, frechet_distance
 from dexgys.metrics.renders import RENDER_POINTS, RESOLUTION, render_points
 
@@ -156,7 +156,7 @@ class Table1Features:
         if pose.shape[0] == 0:
             raise ValueError("no grasps to compute features of")
         objs = _as_objects(objects, pose.shape[0])
-        nets = {PFID_KEY: self.nets.pointnet, FID_KEY: self.nets.cnn}
+        nets: dict[str, CloudPointNet | RenderCNN] = {PFID_KEY: self.nets.pointnet, FID_KEY: self.nets.cnn}
         out: dict[str, np.ndarray] = {}
         cache: dict[int, tuple[Tensor, Tensor]] = {}
         for idx, groups in self._chunks(pose, objs):

@@ -63,7 +63,8 @@ def named_contact_scores(hand: Any, poses: Tensor, obj: Any, named: Sequence[tup
     for k, (finger, part) in enumerate(named):
         if finger in names and part in obj.part_names:
             held[:, k] = dist[:, names.index(finger), obj.part_names.index(part)] <= threshold
-    return held.mean(1), held.all(1)
+    # asarray: numpy's stubs type a reduction as "scalar or array"; over axis 1 of [M, K] it is an array [M].
+    return held.mean(1), np.asarray(held.all(1))
 
 
 def palm_direction(hand: Any, poses: Tensor) -> np.ndarray:

@@ -124,8 +124,8 @@ def _last_wall(metrics: Path) -> float | None:
     if not metrics.is_file():
         return None
     with metrics.open(newline="") as f:
-        walls = [row.get("wall_s") for row in csv.DictReader(f)]
-    walls = [float(w) for w in walls if w]
+        raw = [row.get("wall_s") for row in csv.DictReader(f)]
+    walls = [float(w) for w in raw if w]
     return walls[-1] if walls else None
 
 
@@ -236,13 +236,13 @@ def cd_success_figure(scores: dict[str, dict[str, Any] | None], path: Path) -> P
             points.append((r.title, stage["cd_cm2"], stage["success"], r.paper))
     if not points:
         return None
-    import matplotlib
+    import matplotlib  # only when a figure is drawn: a costly import the report's tables do not need
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 4))
-    for title, cd, success, paper in points:
+    for title, cd, success, _paper in points:
         ax.scatter([cd], [100 * success], label=title)
         ax.annotate(title, (cd, 100 * success), fontsize=8, xytext=(3, 3), textcoords="offset points")
     ax.set_xlabel("CD (cm^2, lower is better)")

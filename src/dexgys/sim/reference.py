@@ -336,8 +336,8 @@ def make_references(hand: HandModel, objects: dict[str, Any] | None = None) -> l
     objs = objects or reference_objects()
     cyl, bottle, mug = objs["R_cylinder"], objs[object_id("bottle", BOTTLE_SEED)], objs["R_mug"]
     side = np.array([0.0, -1.0, 0.0])
-    both = {"coacd": True, "hull": True}
-    neither = {"coacd": False, "hull": False}
+    both: dict[str, bool | None] = {"coacd": True, "hull": True}
+    neither: dict[str, bool | None] = {"coacd": False, "hull": False}
     out: list[Reference] = []
     wrap = build_wrap(hand, cyl, tuple(side))
     out.append(Reference(hand.name, cyl.obj_id, "wrap", both, wrap.numpy(), "palm and fingers around a cylinder"))

@@ -106,3 +106,55 @@ def test_no_import_cycle() -> None:
 def test_graph_sees_the_imports(name: str) -> None:
     # A walker that saw no edges would pass the cycle test vacuously.
     assert import_graph()[name]
+
+
+# The layers of docs/architecture.md: a package may import packages of lower layers only (and its own).
+LAYERS: dict[str, int] = {
+    "errors": 0, "atomic": 0, "config": 0, "geometry": 0, "assets": 0, "cluster": 0, "_gl": 0,
+    "hands": 1, "objects": 1,
+    "metrics": 2,
+    "sim": 3, "synthesis": 3,
+    "viz": 4,
+    "data": 5,
+    "language": 6,
+    "models": 7,
+    "training": 8, "inference": 8,
+    "build": 9, "report": 9, "robot": 9,
+    "cli": 10, "dexgys": 10,
+}
+# Packages of one layer that may import each other (none of them imports the other back).
+SAME_LAYER = {("atomic", "errors"), ("config", "errors"), ("assets", "errors"), ("cluster", "errors"),
+              ("assets", "atomic"), ("config", "atomic")}
+
+
+def package_of(module: str) -> str:
+    """The top-level dexgys package of a module (`dexgys` for the package root itself)."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "dexgys"
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Imports that go up a layer or sideways without being listed in SAME_LAYER."""
+    bad = []
+    for src, targets in sorted(graph.items()):
+        a = package_of(src)
+        for dst in sorted(targets):
+            b = package_of(dst)
+            if a == b:
+                continue
+            if LAYERS[b] > LAYERS[a] or (LAYERS[b] == LAYERS[a] and (a, b) not in SAME_LAYER):
+                bad.append(f"{src} -> {dst}")
+    return bad
+
+
+def test_every_package_has_a_layer() -> None:
+    assert {package_of(m) for m in module_files()} <= set(LAYERS)
+
+
+def test_layer_check_finds_an_upward_import() -> None:
+    assert layer_violations({"dexgys.hands.model": {"dexgys.sim.scene"}}) == ["dexgys.hands.model -> dexgys.sim.scene"]
+
+
+def test_no_import_goes_up_a_layer() -> None:
+    bad = layer_violations(import_graph())
+    assert not bad, "imports against the layers of docs/architecture.md: " + "; ".join(bad)

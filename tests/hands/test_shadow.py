@@ -63,15 +63,16 @@ def test_keypoints_match_dexgys_json(shadow, mirror):
     pen = {k.removesuffix("_child"): v for k, v in json.loads((folder / "penetration_points.json").read_text()).items() if v}
     tips = {k.removesuffix("_child"): v for k, v in json.loads((folder / "fingertip.json").read_text()).items() if v}
     anchors = json.loads((folder / "contact_points.json").read_text())
-    assert len(pen) == 15 == shadow._pen_link.numel()
-    got = {shadow.link_names[i]: off for i, off in zip(shadow._pen_link.tolist(), shadow._pen_off.tolist())}
+    pen_links, pen_offs = shadow.penetration_layout
+    assert len(pen) == 15 == pen_links.numel()
+    got = {shadow.link_names[i]: off for i, off in zip(pen_links.tolist(), pen_offs.tolist())}
     for link, off in pen.items():
         assert np.allclose(got[link], off, atol=1e-7)
-    tip_links = [shadow.link_names[i] for i in shadow._tip_link.tolist()]
+    tip_links = [shadow.link_names[i] for i in shadow.fingertip_layout.links.tolist()]
     assert sorted(tip_links) == sorted(tips)
-    for link, off in zip(tip_links, shadow._tip_off.tolist()):
+    for link, off in zip(tip_links, shadow.fingertip_layout.offsets.tolist()):
         assert np.allclose(off, tips[link])
-    assert shadow._anchor_link.numel() == sum(len(v) for v in anchors.values())
+    assert shadow.anchor_layout.links.numel() == sum(len(v) for v in anchors.values())
     assert set(shadow.anchor_fingers) == {"thumb", "index", "middle", "ring", "little"}
 
 

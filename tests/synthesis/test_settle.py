@@ -300,7 +300,7 @@ def test_settler_terms_from_one_kinematics_pass_match_the_hand_model():
     pos, rot = hand.forward_kinematics(pose)
     assert torch.allclose(settler._self_penetration(pos, rot), hand.self_penetration(pose), atol=1e-7)
     anchor, _, _ = settler.targets(pose, geo.part_pts, geo.part_ids, geo.n_parts)
-    picked = settler._link_points(pos, rot, hand._anchor_link[anchor], hand._anchor_off[anchor])
+    picked = settler._link_points(pos, rot, *(x[anchor] for x in hand.anchor_layout))
     every = hand.contact_anchors(pose)
     assert torch.allclose(picked, torch.gather(every, 1, anchor[..., None].expand(-1, -1, 3)), atol=1e-7)
     # The batched pair search keeps the pairs that the pair-by-pair test keeps.

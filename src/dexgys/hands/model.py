@@ -7,13 +7,14 @@ from functools import cached_property
 import mujoco
 import numpy as np
 import torch
+import trimesh
 from torch import Tensor
 
 from dexgys.hands.collision import CollisionShapes, collision_geom_ids
 from dexgys.hands.config import HandConfig, HandConfigError
 from dexgys.hands.coupling import Coupling, JointCouplings
 from dexgys.hands.kinematics import KinematicTree, split_pose
-from dexgys.hands.points import LinkPoints
+from dexgys.hands.points import LinkPoints, PointLayout
 from dexgys.hands.surface import link_meshes, sample_link_surfaces
 
 SEGMENT_WORDS = {1: ["distal"], 2: ["proximal", "distal"], 3: ["proximal", "middle", "distal"]}
@@ -289,13 +290,14 @@ class HandModel:
     def _surface(self, n: int, seed: int) -> tuple[LinkPoints, Tensor]:
         key = (n, seed)
         if key not in self._surface_cache:
-            ids, pts, nrm = sample_link_surfaces(self._surface_meshes, n, seed)
+            ids, pts, nrm = sample_link_surfaces(self.surface_meshes, n, seed)
             link = torch.tensor(ids, dtype=torch.long, device=self.device)
             self._surface_cache[key] = (LinkPoints(link, self._const(pts), len(self.link_names)), self._const(nrm))
         return self._surface_cache[key]
 
     @cached_property
-    def _surface_meshes(self):
+    def surface_meshes(self) -> dict[int, trimesh.Trimesh]:
+        """Link index -> the link's surface mesh in its own frame (visual geoms where it has them); built once."""
         return link_meshes(self.mj_model, visual=True)
 
     def surface_points(self, pose: Tensor, n: int = 1024, seed: int = 0, return_normals: bool = False):
@@ -314,6 +316,26 @@ class HandModel:
     def contact_anchors(self, pose: Tensor) -> Tensor:
         """Contact anchor points [B, A, 3]; `anchor_labels`, `anchor_fingers`, `anchor_segments` describe them."""
         return self._points(self._anchor_link, self._anchor_off, pose)
+
+    @property
+    def anchor_layout(self) -> PointLayout:
+        """The contact anchors as points of their links (the rows of `contact_anchors`)."""
+        return PointLayout(self._anchor_link, self._anchor_off)
+
+    @property
+    def fingertip_layout(self) -> PointLayout:
+        """The fingertips as points of their links (the rows of `fingertips`)."""
+        return PointLayout(self._tip_link, self._tip_off)
+
+    @property
+    def penetration_layout(self) -> PointLayout:
+        """The self-penetration keypoints as points of their links (the rows of `penetration_keypoints`)."""
+        return PointLayout(self._pen_link, self._pen_off)
+
+    @property
+    def penetration_pair_mask(self) -> Tensor:
+        """Which keypoint pairs [K, K] (bool, i < j, on different links) count in `self_penetration`."""
+        return self._pen_mask
 
     @property
     def anchor_links(self) -> list[str]:
@@ -340,7 +362,13 @@ class HandModel:
 
     def self_penetration(self, pose: Tensor) -> Tensor:
         """Sum over keypoint pairs of max(0, 2r - d) [B]: DexGYS's self-penetration energy (metres)."""
-        kp = self.penetration_keypoints(pose)
+        return self.self_penetration_from_points(self.penetration_keypoints(pose))
+
+    def self_penetration_from_points(self, kp: Tensor) -> Tensor:
+        """`self_penetration` [B] of penetration keypoints [B, K, 3] already in the world (the one formula).
+
+        For optimisation loops that move the keypoints with link frames they have already computed.
+        """
         diff = kp[:, :, None] - kp[:, None]
         d = torch.sqrt((diff * diff).sum(-1) + 1e-12)
         e = torch.relu(2.0 * self.penetration_radius - d)

@@ -2,8 +2,21 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from torch import Tensor
+
+
+class PointLayout(NamedTuple):
+    """Points fixed in hand links: link indices [N] (long) and offsets in each link's frame [N, 3] (float64).
+
+    What `HandModel` exposes of its point sets (contact anchors, self-penetration keypoints, fingertips) for
+    callers that move them with link frames they already have (`HandModel.transform_points`, `LinkPoints`).
+    """
+
+    links: Tensor
+    offsets: Tensor
 
 
 class LinkPoints:

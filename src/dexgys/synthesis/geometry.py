@@ -9,9 +9,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.geometry.rotations import quaternion_to_matrix
 from dexgys.hands.collision import collision_geom_ids
 from dexgys.hands.points import LinkPoints
-from dexgys.geometry.rotations import quaternion_to_matrix
 
 _SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
@@ -76,10 +76,11 @@ class RoundedBoxSDF(torch.nn.Module):
         # local = R^T (x - c) for all geoms in one matmul: [B, P, 3] @ [B, 3, 3G].
         local = (points @ r.permute(0, 2, 1, 3).reshape(b, 3, g * 3)).reshape(b, -1, g, 3)
         local = local - (c[:, :, None, :] @ r).squeeze(2)[:, None]
-        return self._rounded_box(local, self.half_ext.to(local), self.radius_.to(local))
+        return self.rounded_box(local, self.half_ext.to(local), self.radius_.to(local))
 
     @staticmethod
-    def _rounded_box(local: Tensor, half: Tensor, radius: Tensor) -> Tensor:
+    def rounded_box(local: Tensor, half: Tensor, radius: Tensor) -> Tensor:
+        """Signed distance [...] of points [..., 3] in a geom's frame to a box of half extents `half` grown by `radius`."""
         q = local.abs() - half
         qmax = q.amax(-1)
         outside = torch.sqrt((q.clamp_min(0.0) ** 2).sum(-1) + 1e-14)
@@ -107,7 +108,7 @@ class RoundedBoxSDF(torch.nn.Module):
             b, g = cb.shape[:2]
             local = (points @ rb.permute(0, 2, 1, 3).reshape(b, 3, g * 3)).reshape(b, -1, g, 3)
             local = local - (cb[:, :, None, :] @ rb).squeeze(2)[:, None]
-            out.append(self._rounded_box(local, self.half_ext[boxes].to(local), self.radius_[boxes].to(local)))
+            out.append(self.rounded_box(local, self.half_ext[boxes].to(local), self.radius_[boxes].to(local)))
         return torch.cat(out, dim=-1), torch.cat([caps, boxes])
 
     @staticmethod
@@ -159,7 +160,7 @@ class RoundedBoxSDF(torch.nn.Module):
         local = ((points[:, :, None, :] - cg)[..., :, None] * rg).sum(-2)
         half = self.half_ext.to(local)[candidates]
         rad = self.radius_.to(local)[candidates]
-        return self._rounded_box(local, half, rad).min(-1).values
+        return self.rounded_box(local, half, rad).min(-1).values
 
 
 def coarse_object_sdf(obj):  # type: ignore[no-untyped-def]
@@ -174,11 +175,6 @@ def coarse_object_sdf(obj):  # type: ignore[no-untyped-def]
 def link_points(hand, link: Tensor, local: Tensor) -> LinkPoints:  # type: ignore[no-untyped-def]
     """Points fixed in hand links as a `LinkPoints` (one GEMM per transform)."""
     return LinkPoints(link.to(hand.device), local.to(device=hand.device, dtype=hand.dtype), len(hand.link_names))
-
-
-def hand_point_sets(hand) -> dict[str, tuple[Tensor, Tensor]]:  # type: ignore[no-untyped-def]
-    """(link ids, local offsets) of a hand's contact anchors and self-penetration keypoints."""
-    return {"anchors": (hand._anchor_link, hand._anchor_off), "penetration": (hand._pen_link, hand._pen_off)}
 
 
 class FingerSurfaces:

@@ -16,10 +16,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from dexgys.geometry import axis_angle_to_matrix, matrix_to_axis_angle
-from dexgys.synthesis.energy import contact_map_from_distance, joint_limit_energy
-from dexgys.synthesis.geometry import FingerSurfaces, RoundedBoxSDF, hand_point_sets, link_points
 from dexgys.errors import DexgysError
+from dexgys.geometry import axis_angle_to_matrix, matrix_to_axis_angle
+from dexgys.hands import load_hand
+from dexgys.synthesis.energy import contact_map_from_distance, joint_limit_energy
+from dexgys.synthesis.geometry import FingerSurfaces, RoundedBoxSDF, link_points
+from dexgys.synthesis.templates import TEMPLATES, template_q
 
 MANO_TIPS = {"thumb": 4, "index": 8, "middle": 12, "ring": 16, "little": 20}
 MANO_MCP = {"index": 5, "middle": 9, "ring": 13}
@@ -154,7 +156,6 @@ class HOIR:
 
     def __init__(self, hand: str | object, config: HOIRConfig | None = None, mapping: JointMapping | None = None,
                  human=None, device: str = "cpu") -> None:  # type: ignore[no-untyped-def]
-        from dexgys.hands import load_hand
         self.robot = load_hand(hand, device=device) if isinstance(hand, str) else hand
         self.human = human if human is not None else load_hand("human", device=self.robot.device)
         self.mapping = mapping or JointMapping.load(self.robot.name)
@@ -164,8 +165,7 @@ class HOIR:
         self.device, self.dtype = self.robot.device, self.robot.dtype
         r, h = self.robot, self.human
         self.fast_sdf = RoundedBoxSDF(r)
-        sets = hand_point_sets(r)
-        self._pen_points = link_points(r, *sets["penetration"])
+        self._pen_points = link_points(r, *r.penetration_layout)
         self._fingers: FingerSurfaces | None = None
         # Step 1 tables.
         rj = [r.joint_names.index(j) for j in self.mapping.joints]
@@ -198,7 +198,6 @@ class HOIR:
         postures (root at the origin), robot joints are solved for the human fingertips, and each mapped
         joint's offset becomes mean(q_robot - scale * q_human). Deterministic; runs once per HOIR.
         """
-        from dexgys.synthesis.templates import TEMPLATES, template_q
         h = self.human
         qs = [h.open_pose(1)[0, 6:]] + [template_q(h, t) for t in TEMPLATES.values()]
         hp = torch.cat([torch.zeros(len(qs), 6, dtype=self.dtype, device=self.device), torch.stack(qs)], 1)
@@ -325,9 +324,7 @@ class HOIR:
                 d = self.fast_sdf.signed_distance_candidates(pts, pos, rot, cand)
                 l_pen = torch.relu(-d).sum(1)
                 l_cmap = ((contact_map_from_distance(d.clamp_min(0.0)) - target_map) ** 2).sum(1)
-                kp = self._pen_points.transform(pos, rot)
-                dd = torch.sqrt(((kp[:, :, None] - kp[:, None]) ** 2).sum(-1) + 1e-12)
-                l_spen = (torch.relu(2.0 * robot.penetration_radius - dd) * robot._pen_mask.to(dd.dtype)).sum((1, 2))
+                l_spen = robot.self_penetration_from_points(self._pen_points.transform(pos, rot))
                 l_joint = joint_limit_energy(pose[:, 6:], lo, hi)
                 loss = (cfg.lambda_pen * l_pen + cfg.lambda_spen * l_spen + cfg.lambda_joint * l_joint
                         + cfg.lambda_cmap * l_cmap)

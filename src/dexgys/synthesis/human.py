@@ -11,8 +11,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.hands import load_hand
 from dexgys.synthesis.energy import contact_map_from_distance, normal_opposition, soft_min
-from dexgys.synthesis.geometry import FingerSurfaces, ObjectCloud, RoundedBoxSDF, coarse_object_sdf, hand_point_sets, link_points
+from dexgys.synthesis.geometry import FingerSurfaces, ObjectCloud, RoundedBoxSDF, coarse_object_sdf, link_points
 from dexgys.synthesis.intents import INTENT_WORDS, IntentVariant, variants_for
 from dexgys.synthesis.templates import TEMPLATES, approach_mask, place_templates, template_q
 
@@ -147,7 +148,6 @@ class HumanGraspSynthesizer:
     """Optimises the `human` hand onto objects for intent variants; keeps grasps that pass acceptance."""
 
     def __init__(self, config: SynthesisConfig | None = None, hand=None, device: str = "cpu") -> None:  # type: ignore[no-untyped-def]
-        from dexgys.hands import load_hand
         self.cfg = config or SynthesisConfig()
         self.hand = hand if hand is not None else load_hand("human", device=device)
         self.device = self.hand.device
@@ -155,10 +155,8 @@ class HumanGraspSynthesizer:
         self.fast_sdf = RoundedBoxSDF(self.hand)
         self._fingers = FingerSurfaces(self.hand, self.fast_sdf)
         h = self.hand
-        sets = hand_point_sets(h)
-        self._anchors = link_points(h, *sets["anchors"])
-        self._pen_points = link_points(h, *sets["penetration"])
-        self._pen_mask = h._pen_mask
+        self._anchors = link_points(h, *h.anchor_layout)
+        self._pen_points = link_points(h, *h.penetration_layout)
         self._surface = link_points(h, *h.surface_samples(self.cfg.hand_points, seed=0)[:2])
         self._check_surface = link_points(h, *h.surface_samples(self.cfg.check_hand_points, seed=1)[:2])
         self._objects: dict[int, _ObjectData] = {}
@@ -175,7 +173,7 @@ class HumanGraspSynthesizer:
     def anchor_groups(self, variant: IntentVariant, per_link: int | None = None) -> list[tuple[str, str, list[int]]]:
         """(finger, part, anchor indices) for every finger the variant specifies (optionally per_link per link)."""
         out = []
-        links = self.hand._anchor_link.tolist()
+        links = self.hand.anchor_layout.links.tolist()
         fingers, segs = self.hand.anchor_fingers, self.hand.anchor_segments
         for c in variant.contacts:
             for f in c.fingers:
@@ -195,10 +193,8 @@ class HumanGraspSynthesizer:
         return out
 
     def _pen_keypoints_energy(self, pos: Tensor, rot: Tensor) -> Tensor:
-        kp = self._pen_points.transform(pos, rot)
-        d = torch.sqrt(((kp[:, :, None] - kp[:, None]) ** 2).sum(-1) + 1e-12)
-        e = torch.relu(2.0 * self.hand.penetration_radius - d)
-        return (e * self._pen_mask.to(e.dtype)).sum((1, 2))
+        """`HandModel.self_penetration` [B] from link frames already computed."""
+        return self.hand.self_penetration_from_points(self._pen_points.transform(pos, rot))
 
     def _contact_tables(self, data: _ObjectData, groups: list[tuple[str, str, list[int]]]
                         ) -> tuple[Tensor, Tensor, Tensor, Tensor]:

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import trimesh
 from torch import Tensor
 
 from dexgys.errors import DexgysError
@@ -244,8 +245,6 @@ class ConvexUnion:
 
     def surface_samples(self, pieces, n: int, seed: int = 0) -> np.ndarray:  # type: ignore[no-untyped-def]
         """Points on the union's boundary: hull surface samples not inside another piece [<= n, 3]."""
-        import trimesh
-
         hulls = [p.convex_hull for p in pieces]
         area = np.array([h.area for h in hulls])
         counts = np.random.default_rng(seed).multinomial(n, area / area.sum())
@@ -465,7 +464,7 @@ class ContactSettler:
             return out
         c, r = sdf.frames(pos, rot)                                                          # [B, G, 3(, 3)]
         local = ((points[b, p] - c[b, g])[:, None, :] @ r[b, g]).squeeze(1)                 # R^T (x - c)
-        d_sel = sdf._rounded_box(local, sdf.half_ext.to(local)[g], sdf.radius_.to(local)[g])
+        d_sel = sdf.rounded_box(local, sdf.half_ext.to(local)[g], sdf.radius_.to(local)[g])
         return out.index_add(0, b, torch.relu(margin - d_sel))
 
     @staticmethod
@@ -477,13 +476,9 @@ class ContactSettler:
         return (r @ off.to(r)[..., None]).squeeze(-1) + t
 
     def _self_penetration(self, pos: Tensor, rot: Tensor) -> Tensor:
-        """`HandModel.self_penetration` [B] from link frames already computed (the same formula)."""
+        """`HandModel.self_penetration` [B] from link frames already computed."""
         hand = self.hand
-        kp = hand.transform_points(hand._pen_link, hand._pen_off, pos, rot)
-        diff = kp[:, :, None] - kp[:, None]
-        d = torch.sqrt((diff * diff).sum(-1) + 1e-12)
-        e = torch.relu(2.0 * hand.penetration_radius - d)
-        return (e * hand._pen_mask.to(e.dtype)).sum((1, 2))
+        return hand.self_penetration_from_points(hand.transform_points(*hand.penetration_layout, pos, rot))
 
     def _near_collision(self, surf: Tensor, union: ConvexUnion) -> Tensor:
         """Per grasp, indices of the hand's collision samples nearest the pieces [B, K]."""
@@ -567,7 +562,7 @@ class ContactSettler:
         part_pts, part_nrm, part_masks = geo.part_pts, geo.part_nrm, geo.part_masks
         anchor, fpart, active = self.targets(pose0, part_pts, geo.part_ids, geo.n_parts)
         # Each grasp's settled anchors as points of their links [B, F]: one frame gather per step, not all anchors.
-        a_link, a_off = hand._anchor_link[anchor], hand._anchor_off[anchor]
+        a_link, a_off = (x[anchor] for x in hand.anchor_layout)
         lo, hi = (v.to(hand.dtype) for v in hand.joint_limits)
         t = pose0[:, :3].clone().requires_grad_()
         r = pose0[:, 3:6].clone().requires_grad_()

@@ -174,7 +174,7 @@ def hand_meshes(hand, pose) -> list[trimesh.Trimesh]:
     pose = torch.as_tensor(pose, dtype=torch.float64).reshape(-1, 6 + hand.dof)[:1]
     pos, rot = hand.forward_kinematics(pose.to(hand.device))
     out = []
-    for link, mesh in hand._surface_meshes.items():
+    for link, mesh in hand.surface_meshes.items():
         tf = np.eye(4)
         tf[:3, :3] = rot[0, link].detach().cpu().numpy()
         tf[:3, 3] = pos[0, link].detach().cpu().numpy()

@@ -77,7 +77,7 @@ def posed_links(hand: Any, pose: np.ndarray) -> dict[str, trimesh.Trimesh]:
     pose_t = torch.as_tensor(np.asarray(pose, dtype=np.float64), dtype=torch.float64).reshape(1, -1)
     pos, rot = hand.forward_kinematics(pose_t.to(hand.device))
     out = {}
-    for link, mesh in hand._surface_meshes.items():
+    for link, mesh in hand.surface_meshes.items():
         tf = np.eye(4)
         tf[:3, :3] = rot[0, link].detach().cpu().numpy()
         tf[:3, 3] = pos[0, link].detach().cpu().numpy()

@@ -116,6 +116,6 @@ def test_the_simulation_is_stable(ref_objects, sim_config) -> None:
     sim = DgnGravity6Simulator(load_hand("shadow"), ref_objects["R_cylinder"], sim_config)
     pose = _ref("wrap")
     q = contraction(sim.hand, sim.obj, pose, sim_config)
-    held, _ = sim._direction(pose, q, (0.0, -1.0, 0.0), early=False)
+    held, _ = sim.run_direction(pose, q, (0.0, -1.0, 0.0), early=False)
     assert held is not None
     assert sim.data.warning[0].number == 0 and np.isfinite(sim.data.qacc).all()

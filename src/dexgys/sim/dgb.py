@@ -214,7 +214,7 @@ class DgbFcSimulator:
                 hh.append(float(c.dist))
         return ho, hh
 
-    def _interp(self, qpos1: np.ndarray, qpos2: np.ndarray) -> None:
+    def interpolate(self, qpos1: np.ndarray, qpos2: np.ndarray) -> None:
         """hand_util.py:274-292 `control_hand_with_interp`: mocap and targets stepped linearly (10 x 10 steps)."""
         dgb = self.cfg.dgb_fc
         m, d = self.model, self.data
@@ -238,8 +238,8 @@ class DgbFcSimulator:
     def _close(self, q: dict[str, np.ndarray]) -> None:
         """fc_mocap.py:25-43: reset to the pregrasp, then pregrasp -> grasp and grasp -> squeeze."""
         self.reset(q["pregrasp_qpos"])
-        self._interp(q["pregrasp_qpos"], q["grasp_qpos"])
-        self._interp(q["grasp_qpos"], q["squeeze_qpos"])
+        self.interpolate(q["pregrasp_qpos"], q["grasp_qpos"])
+        self.interpolate(q["grasp_qpos"], q["squeeze_qpos"])
 
     # ----- the test -----------------------------------------------------------------------------------------
     def run(self, pose: np.ndarray | Any, stop_early: bool = True, replay: bool = False) -> SimResult:

@@ -223,8 +223,8 @@ class DgnGravity6Simulator:
             mujoco.mj_forward(m, d)
         return found
 
-    def _direction(self, pose: np.ndarray, q: np.ndarray, direction: tuple[float, float, float],
-                   early: bool) -> tuple[bool | None, float]:
+    def run_direction(self, pose: np.ndarray, q: np.ndarray, direction: tuple[float, float, float],
+                      early: bool) -> tuple[bool | None, float]:
         """One of the six runs: whether contact remains after `sim_steps` frames (None: diverged), and the drop (m)."""
         g = self.cfg.dgn_gravity6
         m, d, s = self.model, self.data, self.scene
@@ -267,7 +267,7 @@ class DgnGravity6Simulator:
         res.contacts = self._links_touching()
         res.n_contacts = len(res.contacts)
         for name, direction in GRAVITY_DIRECTIONS:
-            held, drop = self._direction(pose, q, direction, early_end)
+            held, drop = self.run_direction(pose, q, direction, early_end)
             if held is None:
                 res.failure_reason, res.detail = UNSTABLE, f"simulation diverged under gravity {name}"
                 return res

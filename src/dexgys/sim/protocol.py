@@ -132,7 +132,7 @@ class GraspSimulator:
         d.ctrl[:] = self.scene.ctrl_matrix @ q
         mujoco.mj_forward(self.model, d)
 
-    def _hand_object_contacts(self) -> tuple[list[str], float]:
+    def hand_object_contacts(self) -> tuple[list[str], float]:
         """Hand links touching the object and the deepest penetration (m, >= 0)."""
         d = self.data
         links: set[str] = set()
@@ -151,7 +151,8 @@ class GraspSimulator:
             depth = max(depth, -float(c.dist))
         return sorted(links), depth
 
-    def _object_offset(self) -> tuple[float, float]:
+    def object_offset(self) -> tuple[float, float]:
+        """The object's displacement from where a test puts it (origin, unrotated): translation (m), angle (deg)."""
         s, d = self.scene, self.data
         pos = d.qpos[s.obj_qadr:s.obj_qadr + 3]
         quat = d.qpos[s.obj_qadr + 3:s.obj_qadr + 7]
@@ -194,7 +195,7 @@ class GraspSimulator:
             done += n
             if not self._finite():
                 return False, float("nan"), float("nan")
-            dt, dr = self._object_offset()
+            dt, dr = self.object_offset()
             if dt >= max_t or dr >= max_r:
                 return False, dt, dr
             if st.enabled:
@@ -204,7 +205,7 @@ class GraspSimulator:
                 left = (steps - done) * dt_step
                 if calm >= need and dt + v * left < max_t and dr + w * left < max_r:
                     return True, dt, dr
-        dt, dr = self._object_offset()
+        dt, dr = self.object_offset()
         return True, dt, dr
 
     # ----- the test -------------------------------------------------------------------------------------------
@@ -244,11 +245,11 @@ class GraspSimulator:
             return self._unstable(res, "approach")
         # Whether the closed hand touches the object at all, before any load: under gravity6 an object that
         # drops out during the squeeze leaves no contact behind, yet it was touched (a slip, not a miss).
-        touched = bool(self._hand_object_contacts()[0])
+        touched = bool(self.hand_object_contacts()[0])
         if protocol == "dexgys-fc":
             if not self.squeeze(ph):
                 return self._unstable(res, "squeeze")
-            res.contacts, _ = self._hand_object_contacts()
+            res.contacts, _ = self.hand_object_contacts()
             res.n_contacts = len(res.contacts)
             self._run_fc(res, stop_early)
         else:
@@ -275,9 +276,9 @@ class GraspSimulator:
     def static_depths(self, ph: dict[str, np.ndarray]) -> tuple[float, float]:
         """Deepest hand-object contact (m) of the grasp and of the pregrasp of `phases` output `ph`, static."""
         self._set(ph["t"], ph["quat"], ph["q"])
-        _, depth = self._hand_object_contacts()
+        _, depth = self.hand_object_contacts()
         self._set(ph["t_pre"], ph["quat"], ph["q_pre"])
-        _, depth_pre = self._hand_object_contacts()
+        _, depth_pre = self.hand_object_contacts()
         return depth, depth_pre
 
     def approach(self, ph: dict[str, np.ndarray]) -> bool:
@@ -327,7 +328,7 @@ class GraspSimulator:
                 if not self.squeeze(ph):
                     ok, dt, dr = False, float("nan"), float("nan")
                 else:
-                    links, _ = self._hand_object_contacts()
+                    links, _ = self.hand_object_contacts()
                     contacts.update(links)
                     ok, dt, dr = self._hold(steps, g6.check_every, g6.max_translation, g6.max_rotation)
                 if not np.isfinite(dt):

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from dexgys.sim.config import load_sim_config
 from dexgys.sim.coupled import map_onto_hand
 from dexgys.sim.protocol import GraspSimulator
 
@@ -73,8 +74,8 @@ def close_grasp(sim: GraspSimulator, pose: np.ndarray) -> Closing:
         m.opt.gravity[:] = gravity
     if not ok:
         return Closing(inf, inf, [], depth, None, inf)
-    dt, dr = sim._object_offset()
-    contacts, _ = sim._hand_object_contacts()
+    dt, dr = sim.object_offset()
+    contacts, _ = sim.hand_object_contacts()
     r_obj = _wxyz_rotation(d.qpos[s.obj_qadr + 3:s.obj_qadr + 7])
     p_obj = d.qpos[s.obj_qadr:s.obj_qadr + 3]
     r_root = _wxyz_rotation(d.qpos[s.root_qadr + 3:s.root_qadr + 7])
@@ -105,8 +106,6 @@ def relax_grasp(sim: GraspSimulator, pose: np.ndarray, rounds: int = DEFAULT_ROU
 def relax_grasps(hand: Any, obj: Any, poses: np.ndarray, rounds: int = DEFAULT_ROUNDS, cfg: Any = None,
                  decomposition: str | None = None) -> tuple[np.ndarray, list[RelaxResult]]:
     """Relaxed grasps [M, 6 + J] of `obj` (an ObjectAsset) and each one's RelaxResult; one model for all."""
-    from dexgys.sim.config import load_sim_config
-
     poses = np.asarray(poses, dtype=float)
     if poses.ndim != 2 or poses.shape[1] != 6 + hand.dof:
         raise ValueError(f"poses must be [M, {6 + hand.dof}], got {tuple(poses.shape)}")

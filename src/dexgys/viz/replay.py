@@ -28,10 +28,10 @@ HAND_RGBA = (0.35, 0.55, 0.9, 1.0)
 OBJECT_RGBA = (0.85, 0.62, 0.2, 1.0)
 # Each protocol's phase methods: a call of `method` starts the phase named, in order of the calls.
 PHASE_METHODS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "dgb-fc": ("_interp", ("pregrasp -> grasp", "grasp -> squeeze")),
+    "dgb-fc": ("interpolate", ("pregrasp -> grasp", "grasp -> squeeze")),
     "dexgys-fc": ("approach", ("pregrasp -> grasp",)),
     "dexgys-gravity6": ("approach", ("pregrasp -> grasp",)),
-    "dgn-gravity6": ("_direction", ("contracted grasp",)),
+    "dgn-gravity6": ("run_direction", ("contracted grasp",)),
 }
 SQUEEZE_METHOD = {"dexgys-fc": "squeeze"}
 GRAVITY_TESTS = ("dgn-gravity6", "dexgys-gravity6")  # protocols whose directions are gravity's (dgb-fc's scene

@@ -158,8 +158,7 @@ def main() -> None:
             res = hoir.retarget(batch.poses[sheet_rows], batch.keypoints[sheet_rows], obj_pts[sheet_rows])
             sheet_poses.append((hoir.robot, res.final))
     if args.sheet and sheet_poses:
-        from dexgys.synthesis.sheet import retarget_sheet
-        from dexgys.viz.render import save_png
+        from dexgys.viz.render import retarget_sheet, save_png
         img = retarget_sheet([store.get(ids[i]) for i in sheet_rows], human, batch.poses[sheet_rows],
                              [h for h, _ in sheet_poses], [p for _, p in sheet_poses], size=256)
         save_png(img, args.sheet)

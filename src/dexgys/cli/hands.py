@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+import numpy as np
 
 from dexgys.cli.checks import PIXELS, SEED, check_hand, check_output_dir, check_output_file
 
@@ -25,23 +26,19 @@ def list_hands() -> None:
         click.echo(f"{name:8s} {cfg.description}  [fingers: {fingers}]")
 
 
-def render_hand_png(name: str, pose: str, out: Path, seed: int, width: int, height: int) -> Path:
-    """Render one hand in the open or a random pose to a PNG file."""
+def _hand_picture(name: str, pose: str, seed: int, width: int, height: int) -> np.ndarray:
+    """Hand NAME in the `--pose` asked for ("open", or "random" joints drawn with `seed`), pictured alone."""
     import torch
 
     from dexgys.hands import load_hand
-    from dexgys.viz.render import hand_meshes, render_meshes, save_png, view_from
+    from dexgys.viz.render import hand_picture
 
     hand = load_hand(name)
     if pose == "open":
         p = hand.open_pose(1)
     else:
         p = hand.random_pose(1, generator=torch.Generator().manual_seed(seed), root=False)
-    meshes = hand_meshes(hand, p)
-    az, el = view_from(hand.config.palm_normal)
-    img = render_meshes(meshes, [(0.78, 0.8, 0.86, 1.0)] * len(meshes), width=width, height=height,
-                        azimuth=az, elevation=el)
-    return save_png(img, out)
+    return hand_picture(hand, p, width, height)
 
 
 @hands.command("show")
@@ -53,12 +50,12 @@ def render_hand_png(name: str, pose: str, out: Path, seed: int, width: int, heig
 @click.option("--height", type=PIXELS, default=640, show_default=True)
 def show(name: str, pose: str, seed: int, out: Path, width: int, height: int) -> None:
     """Render hand NAME to a PNG picture."""
-    from dexgys.viz.render import check_gl
+    from dexgys.viz.render import check_gl, save_png
 
     check_hand(name, "NAME")
     check_output_file(out, "--out", suffixes=(".png",))
     check_gl()
-    path = render_hand_png(name, pose, out, seed, width, height)
+    path = save_png(_hand_picture(name, pose, seed, width, height), out)
     click.echo(f"wrote {path}")
 
 
@@ -67,23 +64,19 @@ def show(name: str, pose: str, seed: int, out: Path, width: int, height: int) ->
 @click.option("--seed", type=SEED, default=0, show_default=True)
 def gallery(out: Path, seed: int) -> None:
     """Render every hand, open and in a random pose, to OUT/<hand>_<pose>.png and one contact sheet."""
-    from dexgys.viz.render import check_gl
-
-    check_output_dir(out, "--out")
-    check_gl()
-    import numpy as np
-    from PIL import Image
     from tqdm import tqdm
 
     from dexgys.hands import available_hands
-    from dexgys.viz.render import save_png, tile
+    from dexgys.viz.render import check_gl, save_png, tile
 
+    check_output_dir(out, "--out")
+    check_gl()
     names = available_hands()
     images = []
     for name in tqdm(names, desc="hands", unit="hand"):
         for pose in ("open", "random"):
-            path = render_hand_png(name, pose, out / f"{name}_{pose}.png", seed, 480, 480)
-            images.append(np.asarray(Image.open(path).convert("RGB")))
+            images.append(_hand_picture(name, pose, seed, 480, 480))
+            save_png(images[-1], out / f"{name}_{pose}.png")
     sheet = save_png(tile(images, 4), out / "gallery.png")
     click.echo(f"wrote {len(images)} pictures and {sheet}")
 

@@ -5,16 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-import numpy as np
 
 from dexgys.cli.checks import PIXELS, InputError, check_output_dir, check_output_file, positive_finite
+from dexgys.viz.palette import PART_COLORS, part_color
 
 # A contact sheet of a whole shape folder: more tiles than this is no picture anyone reads (and gigabytes).
 MAX_TILES = 64
-
-PART_COLORS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
-               (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5),
-               (0.74, 0.74, 0.13), (0.09, 0.75, 0.81)]
 
 
 @click.group("objects")
@@ -47,16 +43,6 @@ def make(cats: str, per_category: int, seed: int, out: Path) -> None:
     click.echo(f"wrote {len(assets)} objects to {out}")
 
 
-def _render_asset(asset, width: int, height: int):  # type: ignore[no-untyped-def]
-    from dexgys.viz.render import render_meshes
-    meshes, colors = [], []
-    for i, _ in enumerate(asset.part_names):
-        meshes.append(asset.part_mesh(i))
-        r, g, b = PART_COLORS[i % len(PART_COLORS)]
-        colors.append((r, g, b, 1.0))
-    return render_meshes(meshes, colors, width=width, height=height)
-
-
 @objects.command("show")
 @click.argument("target")
 @click.option("--root", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
@@ -78,7 +64,7 @@ def show(target: str, root: Path | None, out: Path, scale: float | None, up: str
     from dexgys.objects import load_object
     from dexgys.objects.io import META_DIR
     from dexgys.objects.loaders import load_oakink, oakink_ids
-    from dexgys.viz.render import check_gl, save_png
+    from dexgys.viz.render import check_gl, object_sheet, save_png
 
     p = Path(target)
     folder = root is None and p.is_dir() and (p / META_DIR).is_dir()
@@ -97,16 +83,8 @@ def show(target: str, root: Path | None, out: Path, scale: float | None, up: str
         assets = [load_oakink(p, i, repair=repair or "auto") for i in ids]
     else:
         assets = [load_object(target, root=root, scale=scale, up=up, repair=repair, category=category)]
-    tiles = [_render_asset(a, width, height) for a in assets]
-    cols = int(np.ceil(np.sqrt(len(tiles))))
-    rows = int(np.ceil(len(tiles) / cols))
-    sheet = np.full((rows * height, cols * width, 3), 255, dtype=np.uint8)
-    for k, t in enumerate(tiles):
-        r, c = divmod(k, cols)
-        sheet[r * height:(r + 1) * height, c * width:(c + 1) * width] = t
-    save_png(sheet, out)
+    save_png(object_sheet(assets, width, height), out)
     for a in assets:
         click.echo(f"{a.size_line()}; {a.repair_line()}")
-        click.echo("  parts: " + ", ".join(f"{PART_COLORS[i % len(PART_COLORS)]}={n}"
-                                           for i, n in enumerate(a.part_names)))
+        click.echo("  parts: " + ", ".join(f"{part_color(i, PART_COLORS)[:3]}={n}" for i, n in enumerate(a.part_names)))
     click.echo(f"wrote {out}")

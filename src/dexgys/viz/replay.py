@@ -21,11 +21,13 @@ import mujoco
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from dexgys.atomic import write_bytes_atomic
 from dexgys.errors import DexgysError
+from dexgys.sim.protocols import make_simulator
+from dexgys.viz.palette import HAND_COLOR, REPLAY_OBJECT_COLOR
+from dexgys.viz.render import open_renderer
 
 OBJECT_BODIES = ("object", "dexgys_object", "dgn_object")  # the object body of the dgb, dexgys and dgn scenes
-HAND_RGBA = (0.35, 0.55, 0.9, 1.0)
-OBJECT_RGBA = (0.85, 0.62, 0.2, 1.0)
 # Each protocol's phase methods: a call of `method` starts the phase named, in order of the calls.
 PHASE_METHODS: dict[str, tuple[str, tuple[str, ...]]] = {
     "dgb-fc": ("interpolate", ("pregrasp -> grasp", "grasp -> squeeze")),
@@ -121,8 +123,6 @@ def _label_calls(target: Any, method: str, labels: tuple[str, ...], phase: list[
 def record_test(protocol: str, hand: Any, obj: Any, pose: np.ndarray, cfg: Any,
                 decomposition: str | None = None) -> Recording:
     """Run `protocol`'s test of one pose [6 + J] and record it step by step (the simulator is not changed)."""
-    from dexgys.sim.protocols import make_simulator
-
     sim = make_simulator(protocol, hand, obj, cfg, decomposition)
     rec = Recording(protocol)
     phase = ["pregrasp"]
@@ -221,8 +221,6 @@ def render_frames(rec: Recording, count: int = 120, width: int = 480, height: in
     The camera looks at the object from the side the hand is on at the start, turned 30 degrees (`azimuth`,
     degrees, overrides), from `elevation` degrees (negative: from above).
     """
-    from dexgys.viz.render import _HINT, RenderError
-
     m = rec.model
     if m is None or not rec.frames:
         raise ReplayError("nothing was recorded: the test ran no step and set no pose")
@@ -238,7 +236,7 @@ def render_frames(rec: Recording, count: int = 120, width: int = 480, height: in
         b = int(m.geom_bodyid[g])
         if b == 0:
             continue
-        m.geom_rgba[g] = OBJECT_RGBA if b == obj else HAND_RGBA
+        m.geom_rgba[g] = REPLAY_OBJECT_COLOR if b == obj else HAND_COLOR
     d = mujoco.MjData(m)
     d.qpos[:] = rec.frames[0].qpos
     mujoco.mj_forward(m, d)
@@ -255,10 +253,7 @@ def render_frames(rec: Recording, count: int = 120, width: int = 480, height: in
     cam.azimuth, cam.elevation = azimuth, elevation
     opt = mujoco.MjvOption()
     opt.geomgroup[:] = 1
-    try:
-        renderer = mujoco.Renderer(m, height, width)
-    except Exception as exc:  # the GL backends raise several unrelated types
-        raise RenderError(f"could not create an offscreen OpenGL context ({exc}). {_HINT}") from None
+    renderer = open_renderer(m, height, width)
     verdict = verdict_text(rec.result, rec.protocol)
     ok = bool(rec.result.success) if rec.result is not None else None
     out = []
@@ -290,7 +285,7 @@ def encode_video(frames: list[np.ndarray], suffix: str, fps: float = 20.0) -> by
                      optimize=False)
         return buf.getvalue()
     if suffix == ".mp4":
-        import av
+        import av  # local: about a second to import, and only an MP4 needs it
 
         h, w = frames[0].shape[:2]
         with av.open(buf, mode="w", format="mp4") as container:
@@ -310,8 +305,6 @@ def encode_video(frames: list[np.ndarray], suffix: str, fps: float = 20.0) -> by
 
 def write_video(path: Path, frames: list[np.ndarray], fps: float = 20.0) -> int:
     """Write the frames to `path` (.gif or .mp4) atomically; returns the bytes written."""
-    from dexgys.atomic import write_bytes_atomic
-
     data = encode_video(frames, path.suffix.lower(), fps)
     write_bytes_atomic(path, data)
     return len(data)

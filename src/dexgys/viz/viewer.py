@@ -10,23 +10,31 @@ no network needed) where the page's timeline steps through the grasps, one every
 
 from __future__ import annotations
 
+import contextlib
+import io
+import socket
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 import trimesh
 
+from dexgys.atomic import write_text_atomic
 from dexgys.errors import DexgysError
+from dexgys.viz.palette import (
+    VIEWER_CONTACT_LINK_RGB,
+    VIEWER_CONTACT_POINT_RGB,
+    VIEWER_HAND_RGB,
+    VIEWER_PART_RGB,
+    part_color,
+)
+from dexgys.viz.render import posed_hand_meshes
 
 CONTACT_DISTANCE = 0.005     # m: hand surface points this close to the object are drawn as contacts
 HTML_SECONDS_PER_GRASP = 3.0  # s each grasp shows in the page's timeline
-HAND_RGB = (90, 140, 230)
-CONTACT_LINK_RGB = (40, 200, 220)
-CONTACT_POINT_RGB = (220, 30, 30)
-# Part colours: Okabe-Ito's palette without its blues and black (blue is the hand's), cycled for more parts.
-PART_RGB = [(230, 159, 0), (0, 158, 115), (204, 121, 167), (240, 228, 66), (213, 94, 0), (150, 150, 150)]
 
 
 class ViewerError(DexgysError, RuntimeError):
@@ -72,23 +80,12 @@ def verdict_line(row: dict[str, Any] | None) -> str | None:
 
 def posed_links(hand: Any, pose: np.ndarray) -> dict[str, trimesh.Trimesh]:
     """The hand's surface mesh of each link, posed (object frame), by link name."""
-    import torch
-
-    pose_t = torch.as_tensor(np.asarray(pose, dtype=np.float64), dtype=torch.float64).reshape(1, -1)
-    pos, rot = hand.forward_kinematics(pose_t.to(hand.device))
-    out = {}
-    for link, mesh in hand.surface_meshes.items():
-        tf = np.eye(4)
-        tf[:3, :3] = rot[0, link].detach().cpu().numpy()
-        tf[:3, 3] = pos[0, link].detach().cpu().numpy()
-        out[hand.link_names[link]] = mesh.copy().apply_transform(tf)
-    return out
+    posed = posed_hand_meshes(hand, np.asarray(pose, dtype=np.float64))
+    return {hand.link_names[link]: mesh for link, mesh in posed.items()}
 
 
 def contact_points(hand_mesh: trimesh.Trimesh, asset: Any, distance: float = CONTACT_DISTANCE) -> np.ndarray:
     """Vertices of the hand's surface within `distance` of the object's surface (or inside it), [k, 3]."""
-    import torch
-
     verts = np.asarray(hand_mesh.vertices, dtype=np.float64)
     if not len(verts):
         return np.zeros((0, 3))
@@ -117,12 +114,7 @@ def grasp_views(hand: Any, asset: Any, records: list[tuple[int, Any]],
 
 def _start_server(port: int | None, host: str = "127.0.0.1") -> Any:
     """A viser server on `port` (None: a free one), quiet."""
-    import socket
-
-    import contextlib
-    import io
-
-    import viser
+    import viser  # local: seconds to import (measured 2.7 s), and only the server needs it
 
     if port is None:
         with socket.socket() as s:
@@ -142,7 +134,7 @@ def _object_nodes(server: Any, asset: Any) -> list[tuple[str, tuple[int, int, in
         mesh = asset.part_mesh(part)
         if not len(mesh.faces):
             continue
-        rgb = PART_RGB[k % len(PART_RGB)]
+        rgb = part_color(k, VIEWER_PART_RGB)
         server.scene.add_mesh_simple(f"/object/{part}", np.asarray(mesh.vertices, dtype=np.float32),
                                      np.asarray(mesh.faces, dtype=np.uint32), color=rgb, side="double")
         legend.append((asset.part_labels.get(part, part), rgb))
@@ -153,15 +145,15 @@ def _grasp_nodes(server: Any, view: GraspView, visible: bool) -> list[Any]:
     """Add one grasp's nodes (hand, touching links, contact points); returns their handles."""
     base = f"/grasps/g{view.index}"
     nodes = [server.scene.add_mesh_simple(f"{base}/hand", np.asarray(view.hand.vertices, dtype=np.float32),
-                                          np.asarray(view.hand.faces, dtype=np.uint32), color=HAND_RGB,
+                                          np.asarray(view.hand.faces, dtype=np.uint32), color=VIEWER_HAND_RGB,
                                           visible=visible)]
     if view.contact_links is not None:
         nodes.append(server.scene.add_mesh_simple(
             f"{base}/touching", np.asarray(view.contact_links.vertices, dtype=np.float32),
-            np.asarray(view.contact_links.faces, dtype=np.uint32), color=CONTACT_LINK_RGB, visible=visible))
+            np.asarray(view.contact_links.faces, dtype=np.uint32), color=VIEWER_CONTACT_LINK_RGB, visible=visible))
     if len(view.contact_points):
         nodes.append(server.scene.add_point_cloud(f"{base}/contacts", np.asarray(view.contact_points, np.float32),
-                                                  colors=CONTACT_POINT_RGB, point_size=0.003, visible=visible))
+                                                  colors=VIEWER_CONTACT_POINT_RGB, point_size=0.003, visible=visible))
     return nodes
 
 
@@ -189,8 +181,6 @@ def _camera(server: Any, asset: Any, first: GraspView | None = None) -> None:
 
 def write_html(path: Path, asset: Any, views: list[GraspView], title: str = "") -> int:
     """Write a self-contained page of the grasps (opens offline); its timeline steps through them. Bytes written."""
-    from dexgys.atomic import write_text_atomic
-
     server = _start_server(None)
     try:
         _camera(server, asset, views[0] if views else None)
@@ -217,7 +207,7 @@ def _overlay(asset: Any, views: list[GraspView], title: str) -> str:
     step = HTML_SECONDS_PER_GRASP
     rows = "".join(f"<li><b>{k * step:.0f}-{(k + 1) * step:.0f} s</b> {_escape(v.caption())}</li>"
                    for k, v in enumerate(views))
-    parts = ", ".join(f"<span style='color:rgb{PART_RGB[k % len(PART_RGB)]}'>&#9632;</span> "
+    parts = ", ".join(f"<span style='color:rgb{part_color(k, VIEWER_PART_RGB)}'>&#9632;</span> "
                       f"{_escape(asset.part_labels.get(p, p))}" for k, p in enumerate(asset.part_names))
     return ("<div id='dexgys-grasps' style='position:fixed;top:8px;right:8px;max-width:380px;max-height:60vh;"
             "overflow:auto;background:rgba(255,255,255,0.9);font:12px sans-serif;padding:6px 10px;"
@@ -230,9 +220,6 @@ def _overlay(asset: Any, views: list[GraspView], title: str) -> str:
 
 def _stop(server: Any) -> None:
     """Stop a viser server without its goodbye line."""
-    import contextlib
-    import io
-
     with contextlib.redirect_stdout(io.StringIO()):
         server.stop()
 

@@ -163,16 +163,12 @@ class GraspResult:
     def render(self, path: str | Path, columns: int = 4, size: int = 320) -> Path:
         """A PNG sheet: one picture per grasp (object grey, hand blue), `columns` a row."""
         from dexgys.hands import load_hand
-        from dexgys.viz.render import hand_meshes, render_meshes, save_png, tile
+        from dexgys.viz.render import grasp_scene, render_meshes, save_png, tile
 
         hand = load_hand(self.hand_name)
         images = []
         for pose in self.poses:
-            meshes = hand_meshes(hand, pose[None].cpu())
-            colors = [(0.35, 0.55, 0.9, 1.0)] * len(meshes)
-            if self.object is not None:
-                meshes = [self.object.mesh, *meshes]
-                colors = [(0.75, 0.75, 0.72, 1.0), *colors]
+            meshes, colors = grasp_scene(hand, pose[None].cpu(), self.object.mesh if self.object is not None else None)
             images.append(render_meshes(meshes, colors, width=size, height=size))
         return save_png(tile(images, min(columns, len(images))), path)
 

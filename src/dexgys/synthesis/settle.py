@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import weakref
 from collections import OrderedDict
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -551,170 +551,248 @@ class ContactSettler:
         evaluated once more at the settled pose. What settling could not remove is left in it, and a grasp
         with more left fails the simulated tests more often (docs/grasping.md), so it ranks candidates.
         """
-        cfg, hand = self.cfg, self.hand
+        cfg = self.cfg
         if pose.shape[0] == 0:
             empty = pose.clone()
             return (empty, pose.new_zeros(0)) if return_energy else empty
-        pose0 = pose.detach().to(hand.device, hand.dtype)
-        if cfg.couple:
-            pose0 = hand.couple(pose0)      # the settled grasp starts (and is pulled back) on the couplings
         geo = self._object(obj, seed)
-        part_pts, part_nrm, part_masks = geo.part_pts, geo.part_nrm, geo.part_masks
-        anchor, fpart, active = self.targets(pose0, part_pts, geo.part_ids, geo.n_parts)
-        # Each grasp's settled anchors as points of their links [B, F]: one frame gather per step, not all anchors.
-        a_link, a_off = (x[anchor] for x in hand.anchor_layout)
-        lo, hi = (v.to(hand.dtype) for v in hand.joint_limits)
-        t = pose0[:, :3].clone().requires_grad_()
-        r = pose0[:, 3:6].clone().requires_grad_()
-        q = pose0[:, 6:].clone().requires_grad_()
-        # Adam steps are about lr per iteration: millimetres for the root, a few milliradians for the joints.
-        opt = torch.optim.Adam([{"params": [t], "lr": cfg.lr_t}, {"params": [r], "lr": cfg.lr_r},
-                                {"params": [q], "lr": cfg.lr_q}])
-        base_lr = (cfg.lr_t, cfg.lr_r, cfg.lr_q)
-        w = active.to(hand.dtype)
-        # Early stopping: which grasp of the input each row of the (shrinking) batch is, what the finished ones
-        # ended at, and the last stop_window + 1 values of each row's objective.
-        rows = torch.arange(len(pose0), device=hand.device)
-        done_pose, done_energy = pose0.clone(), pose0.new_zeros(len(pose0))
-        self.steps = torch.full((len(pose0),), cfg.iterations, dtype=torch.long)
-        history: list[Tensor] = []
-        # The simulator collides the convex pieces, which bulge past the mesh over concavities: the grasp is
-        # settled on them, or the test would start with fingers inside the object and knock it away.
-        union, cloud_t = geo.union, geo.cloud
-        margin = cfg.clearance - cfg.press
-        core_planes = PlaneTracker(union)
-        target_mask = part_masks[fpart]                                                  # [B, F, N]
-        off_part = torch.ones(target_mask.shape, dtype=hand.dtype, device=hand.device)   # 1 m: never the nearest
+        run = self._start(pose, geo)
+        # What each grasp of the input ended at; grasps that stop early fill theirs in as they leave the batch.
+        done_pose, done_energy = run.pose0.clone(), run.pose0.new_zeros(len(run.pose0))
+        self.steps = torch.full((len(run.pose0),), cfg.iterations, dtype=torch.long)
         energy: Tensor | None = None
         # With return_energy one evaluation more, without a step: the energy of the pose returned.
         for it in range(cfg.iterations + int(return_energy)):
             if cfg.lr_final != 1.0 and it < cfg.iterations:
                 # Not set at 1.0: the old steps, bit for bit.
                 frac = lr_scale(it, cfg.iterations, cfg.lr_final)
-                for group, lr in zip(opt.param_groups, base_lr):
+                for group, lr in zip(run.opt.param_groups, (cfg.lr_t, cfg.lr_r, cfg.lr_q)):
                     group["lr"] = lr * frac
-            x = torch.cat([t, r, q], 1)
-            # One forward kinematics per step: every point set below is moved by the same link frames.
-            pos, rot = hand.forward_kinematics(x)
-            surf = self._collision.transform(pos, rot) if self._collision is not None else None  # [B, C, 3]
-            if it % cfg.refresh_every == 0:
-                near = self._near(pos.detach(), rot.detach(), cloud_t)
-                if surf is not None:
-                    near_c = self._near_collision(surf.detach(), union)
-            if surf is not None:
-                surf_c = torch.gather(surf, 1, near_c[..., None].expand(-1, -1, 3))
-            core = self._skeleton.transform(pos, rot)                                   # [B, S, 3]
-            if self._self_pairs is not None and it % cfg.refresh_every == 0:
-                self_pairs = self._near_self_pairs(core.detach())
-            if it % cfg.refresh_every == 0 or it % cfg.plane_every == 0:
-                # Between these, a sample keeps its plane: the hand moves a fraction of a millimetre per step.
-                if surf is not None:
-                    planes_c = union.active_planes(surf_c)
-                planes_s = core_planes(core)
-            # The hand's exact collision geometry (what the simulator and the penetration metric use).
-            l_pen = self._hand_overlap(near, pos, rot, margin)
-            # ... and the hand's collision surface against the pieces: the samples above miss a fingertip
-            # poking into a piece's edge between them. Only the samples nearest the pieces can reach them
-            # before the next refresh.
-            if surf is not None:
-                d_c = union.plane_distance(surf_c, planes_c)
-                l_pen = l_pen + torch.relu(margin - d_c).sum(1)
-            # ... and each geom's core against the pieces: the overlap the simulator resolves, walls included.
-            gap = union.plane_distance(core, planes_s) - self._skeleton_radius              # [B, S]
-            l_pen = l_pen + torch.relu(margin - gap).sum(1)
-            a = self._link_points(pos, rot, a_link, a_off)                                # [B, F, 3]
-            # Contact-to-part-sample distances [B, F, N], for the soft normals (with a graph) and the part term.
-            # torch.cdist, batched per grasp: one GEMM over the whole batch (faster in backward) rounds a row
-            # differently with the batch size, and a flipped nearest sample then moves a grasp by millimetres.
-            dp = torch.cdist(a if cfg.fc_tau > 0 else a.detach(), part_pts[None].expand(a.shape[0], -1, -1))
-            if cfg.fc_tau > 0:
-                n_a = soft_normals(a, part_pts, part_nrm, cfg.fc_tau, dist=dp)
-            else:
-                _, n_a = obj.signed_distance(a)
-            if cfg.contact == "core":
-                # The finger's gap to the pieces: touching means gap 0, which is also where penetration starts,
-                # so the two terms agree. Pulling a fixed anchor onto the surface instead pushes the rest of a
-                # fingertip that is not square to it millimetres into the object.
-                far = torch.full_like(gap, 1.0)
-                d_a = torch.where(self._finger_core[None], gap[:, None, :], far[:, None, :]).amin(-1)  # [B, F]
-            else:
-                d_a = union.signed_distance(a)
-            l_contact = (w * (d_a + cfg.press) ** 2).sum(1) / 1e-4
-            # Distance to the target part's samples stops a contact from sliding onto a neighbouring part.
-            with torch.no_grad():
-                nearest = torch.where(target_mask, dp, off_part).argmin(-1)              # [B, F]
-            # Distance to the nearest sample of the part, with a graph only through that sample.
-            dpart = (a - part_pts[nearest]).norm(dim=-1)
-            l_part = (w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
-            if cfg.fc_weights == "squeeze":
-                if it % cfg.refresh_every == 0:
-                    wf = self.squeeze_weights(x, anchor, n_a, w)
-            else:
-                wf = w
-            f = (n_a * wf[..., None]).sum(1)
-            tau = (torch.cross(a - a.mean(1, keepdim=True), n_a, dim=-1) * wf[..., None]).sum(1) / 0.05
-            l_fc = (f ** 2).sum(-1) + (tau ** 2).sum(-1)
-            l_joint = joint_limit_energy(x[:, 6:], lo, hi)
-            l_spen = self._self_penetration(pos, rot)
-            l_self = self.self_overlap(core, self_pairs) if self._self_pairs is not None else torch.zeros_like(l_spen)
-            l_reg = (cfg.lambda_reg_t * ((x[:, :3] - pose0[:, :3]) ** 2).sum(-1) / 1e-4
-                     + cfg.lambda_reg_r * ((x[:, 3:6] - pose0[:, 3:6]) ** 2).sum(-1)
-                     + cfg.lambda_reg_q * ((x[:, 6:] - pose0[:, 6:]) ** 2).sum(-1))
-            l_quality = (cfg.lambda_pen * l_pen + cfg.lambda_contact * l_contact + cfg.lambda_part * l_part
-                         + cfg.lambda_fc * l_fc + cfg.lambda_joint * l_joint + cfg.lambda_spen * l_spen
-                         + cfg.lambda_self * l_self)
+            x = torch.cat([run.t, run.r, run.q], 1)
+            terms = self._terms(run, geo, obj, x, it)
+            l_quality = (cfg.lambda_pen * terms["pen"] + cfg.lambda_contact * terms["contact"]
+                         + cfg.lambda_part * terms["part"] + cfg.lambda_fc * terms["fc"]
+                         + cfg.lambda_joint * terms["joint"] + cfg.lambda_spen * terms["spen"]
+                         + cfg.lambda_self * terms["self"])
             if it == cfg.iterations:
                 energy = l_quality.detach()
                 break
-            loss = l_quality + l_reg
+            loss = l_quality + terms["reg"]
             if self.trace is not None:
-                self.trace.append({k: float(v.detach().sum()) for k, v in dict(
-                    pen=l_pen, contact=l_contact, part=l_part, fc=l_fc, joint=l_joint, spen=l_spen, self=l_self,
-                    reg=l_reg).items()})
-            finished = None
-            if cfg.stop_tol > 0:
-                # The lowest objective so far: Adam's steps make the objective itself jitter, its minimum does not.
-                best = loss.detach() if not history else torch.minimum(history[-1], loss.detach())
-                history = (history + [best])[-(cfg.stop_window + 1):]
-                if len(history) > cfg.stop_window:
-                    # Converged: the lowest objective fell by less than stop_tol of itself over the window.
-                    finished = history[0] - history[-1] <= cfg.stop_tol * history[-1].abs()
-                    if bool(finished.all()):
-                        done_pose[rows], done_energy[rows] = x.detach(), l_quality.detach()
-                        self.steps[rows.cpu()] = it
-                        rows = rows[:0]
-                        break
-                    if bool(finished.any()):
-                        # Returned as they are now, before this step; their energy is the one just evaluated.
-                        done_pose[rows[finished]] = x.detach()[finished]
-                        done_energy[rows[finished]] = l_quality.detach()[finished]
-                        self.steps[rows[finished].cpu()] = it
-                    else:
-                        finished = None
-            opt.zero_grad(set_to_none=True)
-            loss.sum().backward()
-            opt.step()
-            with torch.no_grad():
-                q[:] = hand.clamp_joints(q)
-                if cfg.couple and len(hand.couplings):
-                    q[:] = hand.couplings.project(q)
+                self.trace.append({k: float(v.detach().sum()) for k, v in terms.items()})
+            finished = self._converged(run, loss) if cfg.stop_tol > 0 else None
+            if finished is not None:
+                # Returned as they are now, before this step; their energy is the one just evaluated.
+                done_pose[run.rows[finished]] = x.detach()[finished]
+                done_energy[run.rows[finished]] = l_quality.detach()[finished]
+                self.steps[run.rows[finished].cpu()] = it
+                if bool(finished.all()):
+                    run.rows = run.rows[:0]
+                    break
+            self._step(run, loss)
             if finished is not None:
                 # The rest run on as a smaller batch: every per-grasp tensor (and Adam's state) loses those rows.
-                keep = torch.nonzero(~finished).squeeze(1)
-                b = len(finished)
-                core_planes.keep(keep, b)
-                rows, pose0, anchor, w = rows[keep], pose0[keep], anchor[keep], w[keep]
-                a_link, a_off, target_mask, off_part = a_link[keep], a_off[keep], target_mask[keep], off_part[keep]
-                near, planes_s, wf = near[keep], planes_s[keep], wf[keep]
-                if surf is not None:
-                    near_c, planes_c = near_c[keep], planes_c[keep]
-                history = [h[keep] for h in history]
-                t, r, q, opt = _compact_adam(opt, (t, r, q), keep, b)
-        if len(rows):
-            done_pose[rows] = torch.cat([t, r, q], 1).detach()
+                run.keep(torch.nonzero(~finished).squeeze(1))
+        if len(run.rows):
+            done_pose[run.rows] = torch.cat([run.t, run.r, run.q], 1).detach()
             if energy is not None:
-                done_energy[rows] = energy
+                done_energy[run.rows] = energy
         if return_energy:
-            assert energy is not None or not len(rows)
+            assert energy is not None or not len(run.rows)
             return done_pose, done_energy
         return done_pose
+
+    def _start(self, pose: Tensor, geo: ObjectGeometry) -> _SettleRun:
+        """The state of a `settle` call on grasps `pose` [B, 6 + J]: targets, the optimiser, the caches."""
+        cfg, hand = self.cfg, self.hand
+        pose0 = pose.detach().to(hand.device, hand.dtype)
+        if cfg.couple:
+            pose0 = hand.couple(pose0)      # the settled grasp starts (and is pulled back) on the couplings
+        anchor, fpart, active = self.targets(pose0, geo.part_pts, geo.part_ids, geo.n_parts)
+        # Each grasp's settled anchors as points of their links [B, F]: one frame gather per step, not all anchors.
+        a_link, a_off = (x[anchor] for x in hand.anchor_layout)
+        t = pose0[:, :3].clone().requires_grad_()
+        r = pose0[:, 3:6].clone().requires_grad_()
+        q = pose0[:, 6:].clone().requires_grad_()
+        # Adam steps are about lr per iteration: millimetres for the root, a few milliradians for the joints.
+        opt = torch.optim.Adam([{"params": [t], "lr": cfg.lr_t}, {"params": [r], "lr": cfg.lr_r},
+                                {"params": [q], "lr": cfg.lr_q}])
+        target_mask = geo.part_masks[fpart]                                              # [B, F, N]
+        return _SettleRun(
+            rows=torch.arange(len(pose0), device=hand.device), pose0=pose0, anchor=anchor, w=active.to(hand.dtype),
+            a_link=a_link, a_off=a_off, target_mask=target_mask,
+            off_part=torch.ones(target_mask.shape, dtype=hand.dtype, device=hand.device),  # 1 m: never the nearest
+            t=t, r=r, q=q, opt=opt,
+            # The simulator collides the convex pieces, which bulge past the mesh over concavities: the grasp is
+            # settled on them, or the test would start with fingers inside the object and knock it away.
+            core_planes=PlaneTracker(geo.union))
+
+    def _terms(self, run: _SettleRun, geo: ObjectGeometry, obj: Any, x: Tensor, it: int) -> dict[str, Tensor]:
+        """The objective's terms [b] at poses x of step `it`: pen, contact, part, fc, joint, spen, self, reg."""
+        cfg = self.cfg
+        # The terms are built in the order of the single loop they came from: the backward pass then sums
+        # gradients in the same order, bit for bit.
+        pos, rot, surf_c, core = self._moved_points(run, geo, x, it)
+        l_pen, gap = self._penetration(run, geo.union, pos, rot, surf_c, core)
+        l_contact, l_part, l_fc = self._contact_terms(run, geo, obj, x, pos, rot, gap, it)
+        l_joint = joint_limit_energy(x[:, 6:], *(v.to(self.hand.dtype) for v in self.hand.joint_limits))
+        l_spen = self._self_penetration(pos, rot)
+        l_self = (self.self_overlap(core, run.self_pairs) if self._self_pairs is not None and run.self_pairs is not None
+                  else torch.zeros_like(l_spen))
+        pose0 = run.pose0
+        l_reg = (cfg.lambda_reg_t * ((x[:, :3] - pose0[:, :3]) ** 2).sum(-1) / 1e-4
+                 + cfg.lambda_reg_r * ((x[:, 3:6] - pose0[:, 3:6]) ** 2).sum(-1)
+                 + cfg.lambda_reg_q * ((x[:, 6:] - pose0[:, 6:]) ** 2).sum(-1))
+        return {"pen": l_pen, "contact": l_contact, "part": l_part, "fc": l_fc, "joint": l_joint, "spen": l_spen,
+                "self": l_self, "reg": l_reg}
+
+    def _moved_points(self, run: _SettleRun, geo: ObjectGeometry, x: Tensor, it: int
+                      ) -> tuple[Tensor, Tensor, Tensor | None, Tensor]:
+        """Link frames of poses x, the near collision samples [b, K, 3] (None: off) and the cores [b, S, 3].
+
+        Refreshes what is re-picked every few steps (near object samples, near collision samples, near self
+        pairs, active planes) in `run`.
+        """
+        cfg, union = self.cfg, geo.union
+        refresh = it % cfg.refresh_every == 0
+        # One forward kinematics per step: every point set below is moved by the same link frames.
+        pos, rot = self.hand.forward_kinematics(x)
+        surf = self._collision.transform(pos, rot) if self._collision is not None else None  # [b, C, 3]
+        if refresh:
+            run.near = self._near(pos.detach(), rot.detach(), geo.cloud)
+            if surf is not None:
+                run.near_c = self._near_collision(surf.detach(), union)
+        surf_c = None
+        if surf is not None:
+            assert run.near_c is not None
+            surf_c = torch.gather(surf, 1, run.near_c[..., None].expand(-1, -1, 3))
+        core = self._skeleton.transform(pos, rot)                                       # [b, S, 3]
+        if self._self_pairs is not None and refresh:
+            run.self_pairs = self._near_self_pairs(core.detach())
+        if refresh or it % cfg.plane_every == 0:
+            # Between these, a sample keeps its plane: the hand moves a fraction of a millimetre per step.
+            if surf_c is not None:
+                run.planes_c = union.active_planes(surf_c)
+            run.planes_s = run.core_planes(core)
+        return pos, rot, surf_c, core
+
+    def _penetration(self, run: _SettleRun, union: ConvexUnion, pos: Tensor, rot: Tensor, surf_c: Tensor | None,
+                     core: Tensor) -> tuple[Tensor, Tensor]:
+        """The penetration term [b] and each core point's gap to the pieces [b, S] (for the contact term)."""
+        margin = self.cfg.clearance - self.cfg.press
+        assert run.near is not None and run.planes_s is not None
+        # The hand's exact collision geometry (what the simulator and the penetration metric use).
+        l_pen = self._hand_overlap(run.near, pos, rot, margin)
+        # ... and the hand's collision surface against the pieces: the samples above miss a fingertip
+        # poking into a piece's edge between them. Only the samples nearest the pieces can reach them
+        # before the next refresh.
+        if surf_c is not None:
+            assert run.planes_c is not None
+            d_c = union.plane_distance(surf_c, run.planes_c)
+            l_pen = l_pen + torch.relu(margin - d_c).sum(1)
+        # ... and each geom's core against the pieces: the overlap the simulator resolves, walls included.
+        gap = union.plane_distance(core, run.planes_s) - self._skeleton_radius              # [b, S]
+        l_pen = l_pen + torch.relu(margin - gap).sum(1)
+        return l_pen, gap
+
+    def _contact_terms(self, run: _SettleRun, geo: ObjectGeometry, obj: Any, x: Tensor, pos: Tensor, rot: Tensor,
+                       gap: Tensor, it: int) -> tuple[Tensor, Tensor, Tensor]:
+        """The contact, part and force-balance terms [b] of the settled fingers."""
+        cfg, w = self.cfg, run.w
+        part_pts = geo.part_pts
+        a = self._link_points(pos, rot, run.a_link, run.a_off)                          # [b, F, 3]
+        # Contact-to-part-sample distances [b, F, N], for the soft normals (with a graph) and the part term.
+        # torch.cdist, batched per grasp: one GEMM over the whole batch (faster in backward) rounds a row
+        # differently with the batch size, and a flipped nearest sample then moves a grasp by millimetres.
+        dp = torch.cdist(a if cfg.fc_tau > 0 else a.detach(), part_pts[None].expand(a.shape[0], -1, -1))
+        if cfg.fc_tau > 0:
+            n_a = soft_normals(a, part_pts, geo.part_nrm, cfg.fc_tau, dist=dp)
+        else:
+            _, n_a = obj.signed_distance(a)
+        if cfg.contact == "core":
+            # The finger's gap to the pieces: touching means gap 0, which is also where penetration starts,
+            # so the two terms agree. Pulling a fixed anchor onto the surface instead pushes the rest of a
+            # fingertip that is not square to it millimetres into the object.
+            far = torch.full_like(gap, 1.0)
+            d_a = torch.where(self._finger_core[None], gap[:, None, :], far[:, None, :]).amin(-1)  # [b, F]
+        else:
+            d_a = geo.union.signed_distance(a)
+        l_contact = (w * (d_a + cfg.press) ** 2).sum(1) / 1e-4
+        # Distance to the target part's samples stops a contact from sliding onto a neighbouring part.
+        with torch.no_grad():
+            nearest = torch.where(run.target_mask, dp, run.off_part).argmin(-1)          # [b, F]
+        # Distance to the nearest sample of the part, with a graph only through that sample.
+        dpart = (a - part_pts[nearest]).norm(dim=-1)
+        l_part = (w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
+        if cfg.fc_weights == "squeeze":
+            if it % cfg.refresh_every == 0:
+                run.wf = self.squeeze_weights(x, run.anchor, n_a, w)
+        else:
+            run.wf = w
+        wf = run.wf
+        assert wf is not None
+        f = (n_a * wf[..., None]).sum(1)
+        tau = (torch.cross(a - a.mean(1, keepdim=True), n_a, dim=-1) * wf[..., None]).sum(1) / 0.05
+        return l_contact, l_part, (f ** 2).sum(-1) + (tau ** 2).sum(-1)
+
+    def _converged(self, run: _SettleRun, loss: Tensor) -> Tensor | None:
+        """Early stopping: which rows [b] are done after this objective `loss` [b]; None while none is."""
+        cfg = self.cfg
+        # The lowest objective so far: Adam's steps make the objective itself jitter, its minimum does not.
+        best = loss.detach() if not run.history else torch.minimum(run.history[-1], loss.detach())
+        run.history = (run.history + [best])[-(cfg.stop_window + 1):]
+        if len(run.history) <= cfg.stop_window:
+            return None
+        # Converged: the lowest objective fell by less than stop_tol of itself over the window.
+        finished = run.history[0] - run.history[-1] <= cfg.stop_tol * run.history[-1].abs()
+        return finished if bool(finished.any()) else None
+
+    def _step(self, run: _SettleRun, loss: Tensor) -> None:
+        """One Adam step on the summed objective, then the joints back into their limits (and couplings)."""
+        hand = self.hand
+        run.opt.zero_grad(set_to_none=True)
+        loss.sum().backward()
+        run.opt.step()
+        with torch.no_grad():
+            run.q[:] = hand.clamp_joints(run.q)
+            if self.cfg.couple and len(hand.couplings):
+                run.q[:] = hand.couplings.project(run.q)
+
+
+@dataclass
+class _SettleRun:
+    """What one `ContactSettler.settle` call carries between steps, per grasp still running (row)."""
+
+    rows: Tensor            # [b] which grasp of the input each row is
+    pose0: Tensor           # [b, 6 + J] the starting poses, which the regulariser pulls back to
+    anchor: Tensor          # [b, F] each finger's settled anchor
+    w: Tensor               # [b, F] 1 where the finger settles (has a part within reach), else 0
+    a_link: Tensor          # [b, F] those anchors' links
+    a_off: Tensor           # [b, F, 3] and offsets
+    target_mask: Tensor     # [b, F, N] the samples on each finger's target part
+    off_part: Tensor        # [b, F, N] 1 m: the distance that stands in for samples off the part
+    t: Tensor               # [b, 3] the optimised root translation,
+    r: Tensor               # [b, 3] axis-angle
+    q: Tensor               # [b, J] and joints (leaves)
+    opt: torch.optim.Adam
+    core_planes: PlaneTracker
+    history: list[Tensor] = field(default_factory=list)   # the last stop_window + 1 lowest objectives [b]
+    # Re-picked every refresh_every (plane_every) steps and kept in between.
+    near: Tensor | None = None          # [b, K, 3] object samples nearest the hand
+    near_c: Tensor | None = None        # [b, K] collision samples nearest the pieces
+    planes_c: Tensor | None = None      # [b, K] their active planes
+    planes_s: Tensor | None = None      # [b, S] the cores' active planes
+    self_pairs: Tensor | None = None    # [2, P] core pairs near touching
+    wf: Tensor | None = None            # [b, F] the balance term's finger weights
+
+    def keep(self, keep: Tensor) -> None:
+        """Keep rows `keep` of every per-grasp tensor, the caches and Adam's state (grasps leaving the batch)."""
+        b = len(self.rows)
+        self.core_planes.keep(keep, b)
+        for name in ("rows", "pose0", "anchor", "w", "a_link", "a_off", "target_mask", "off_part", "near",
+                     "near_c", "planes_c", "planes_s", "wf"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, value[keep])
+        self.history = [h[keep] for h in self.history]
+        self.t, self.r, self.q, self.opt = _compact_adam(self.opt, (self.t, self.r, self.q), keep, b)

@@ -6,8 +6,13 @@ from pathlib import Path
 
 import click
 import numpy as np
+from tqdm import tqdm
 
+from dexgys.atomic import write_text_atomic
 from dexgys.cli.checks import PIXELS, SEED, check_hand, check_output_dir, check_output_file
+
+# The commands import the library (torch, MuJoCo: seconds) in their bodies, after their cheap checks: `--help`
+# and a bad option answer at once.
 
 
 @click.group()
@@ -64,13 +69,12 @@ def show(name: str, pose: str, seed: int, out: Path, width: int, height: int) ->
 @click.option("--seed", type=SEED, default=0, show_default=True)
 def gallery(out: Path, seed: int) -> None:
     """Render every hand, open and in a random pose, to OUT/<hand>_<pose>.png and one contact sheet."""
-    from tqdm import tqdm
-
-    from dexgys.hands import available_hands
     from dexgys.viz.render import check_gl, save_png, tile
 
     check_output_dir(out, "--out")
     check_gl()
+    from dexgys.hands import available_hands
+
     names = available_hands()
     images = []
     for name in tqdm(names, desc="hands", unit="hand"):
@@ -86,7 +90,6 @@ def gallery(out: Path, seed: int) -> None:
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="MJCF file to write")
 def export(name: str, out: Path) -> None:
     """Write the MJCF that hand NAME is compiled from (meshes referenced by absolute path)."""
-    from dexgys.atomic import write_text_atomic
     from dexgys.hands import load_hand
 
     check_hand(name, "NAME")

@@ -9,6 +9,9 @@ import click
 from dexgys.cli.checks import PIXELS, InputError, check_output_dir, check_output_file, positive_finite
 from dexgys.viz.palette import PART_COLORS, part_color
 
+# The commands import the library (trimesh, torch, MuJoCo: seconds) in their bodies, after their cheap checks:
+# `--help` and a bad option answer at once.
+
 # A contact sheet of a whole shape folder: more tiles than this is no picture anyone reads (and gigabytes).
 MAX_TILES = 64
 

@@ -334,7 +334,10 @@ class HandModel:
 
     @property
     def penetration_pair_mask(self) -> Tensor:
-        """Which keypoint pairs [K, K] (bool, i < j, on different links) count in `self_penetration`."""
+        """Which keypoint pairs [K, K] (bool) count in `self_penetration`: i < j, on different links.
+
+        With the config's `exclude_adjacent`, pairs on a parent link and its child are left out as well.
+        """
         return self._pen_mask
 
     @property
@@ -364,12 +367,12 @@ class HandModel:
         """Sum over keypoint pairs of max(0, 2r - d) [B]: DexGYS's self-penetration energy (metres)."""
         return self.self_penetration_from_points(self.penetration_keypoints(pose))
 
-    def self_penetration_from_points(self, kp: Tensor) -> Tensor:
+    def self_penetration_from_points(self, keypoints: Tensor) -> Tensor:
         """`self_penetration` [B] of penetration keypoints [B, K, 3] already in the world (the one formula).
 
         For optimisation loops that move the keypoints with link frames they have already computed.
         """
-        diff = kp[:, :, None] - kp[:, None]
+        diff = keypoints[:, :, None] - keypoints[:, None]
         d = torch.sqrt((diff * diff).sum(-1) + 1e-12)
         e = torch.relu(2.0 * self.penetration_radius - d)
         return (e * self._pen_mask.to(e.dtype)).sum((1, 2))

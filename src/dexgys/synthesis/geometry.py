@@ -80,7 +80,7 @@ class RoundedBoxSDF(torch.nn.Module):
 
     @staticmethod
     def rounded_box(local: Tensor, half: Tensor, radius: Tensor) -> Tensor:
-        """Signed distance [...] of points [..., 3] in a geom's frame to a box of half extents `half` grown by `radius`."""
+        """Signed distance [...] of points [..., 3] (geom frame) to a box of half extents `half` grown by `radius`."""
         q = local.abs() - half
         qmax = q.amax(-1)
         outside = torch.sqrt((q.clamp_min(0.0) ** 2).sum(-1) + 1e-14)

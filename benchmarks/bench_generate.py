@@ -83,7 +83,7 @@ def untrained_generator(preset: str, device: str = "cpu") -> Any:
     from dexgys.models.idgc import IDGC, idgc_preset
     from dexgys.models.qgc import QGC, qgc_preset
     from dexgys.training.config import load_train_config
-    from dexgys.training.export import DEFAULT_SAMPLER
+    from dexgys.models.checkpoint import DEFAULT_SAMPLER
 
     try:
         icfg, qcfg = idgc_preset(preset), qgc_preset(preset)
@@ -102,7 +102,7 @@ def load_generator(args: argparse.Namespace) -> tuple[Any, str, bool]:
     """(generator, description of the model, trained?)."""
     from dexgys.inference.generator import PRETRAINED_DIR, Generator, InferenceError
     from dexgys.training.errors import TrainError
-    from dexgys.training.export import MODEL_FILE
+    from dexgys.models.checkpoint import MODEL_FILE
 
     if args.model is not None and args.untrained is not None:
         fail("pass either --model or --untrained, not both")

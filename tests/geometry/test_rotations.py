@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -13,6 +15,7 @@ from dexgys.geometry import (
     quaternion_multiply,
     quaternion_to_matrix,
     rot6d_to_matrix,
+    rotation_angle,
 )
 
 
@@ -75,3 +78,14 @@ def test_gradients_finite_at_identity():
     assert torch.isfinite(aa.grad).all()
     assert torch.autograd.gradcheck(axis_angle_to_matrix, (torch.randn(3, 3, dtype=torch.float64, requires_grad=True),))
     assert torch.autograd.gradcheck(rot6d_to_matrix, (torch.randn(3, 6, dtype=torch.float64, requires_grad=True),))
+
+
+def test_rotation_angle_matches_scipy():
+    a, b = Rotation.random(50, random_state=1), Rotation.random(50, random_state=2)
+    ra, rb = (torch.tensor(r.as_matrix(), dtype=torch.float64) for r in (a, b))
+    ref = (a.inv() * b).magnitude()
+    assert np.allclose(rotation_angle(ra, rb).numpy(), ref, atol=1e-9)
+    # Accurate at the ends, where arccos((trace - 1) / 2) loses digits.
+    small = torch.tensor(Rotation.from_rotvec([[1e-7, 0, 0], [0, math.pi - 1e-7, 0]]).as_matrix())
+    eye = torch.eye(3, dtype=torch.float64).expand(2, 3, 3)
+    assert np.allclose(rotation_angle(eye, small).numpy(), [1e-7, math.pi - 1e-7], rtol=1e-6)

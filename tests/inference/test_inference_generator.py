@@ -20,7 +20,7 @@ TEXT = "To use the mug, pinch its handle with the thumb and index finger."
 def trained(tmp_path_factory):
     pytest.importorskip("dexgys.models.text")
     from dexgys.training.config import load_train_config
-    from dexgys.training.export import export_model
+    from dexgys.models.checkpoint import export_model
     from dexgys.training.run import train_all
     from dexgys.training.toy import write_toy_dataset
 
@@ -59,7 +59,7 @@ def test_exported_refine_step_is_the_default(trained, gen, tmp_path):
     """`export --refine-step` sets what generate() uses when not told; an explicit step still wins."""
     from dexgys.inference import Generator
     from dexgys.training.errors import ExportError
-    from dexgys.training.export import export_model
+    from dexgys.models.checkpoint import export_model
 
     doc = export_model(trained[0] / "run", tmp_path / "m", refine_step=0.5)
     half = Generator.from_pretrained(tmp_path / "m")
@@ -78,7 +78,7 @@ def test_exported_refine_step_is_the_default(trained, gen, tmp_path):
 
 
 def test_portable_paths(tmp_path):
-    from dexgys.training.export import portable_path
+    from dexgys.models.checkpoint import portable_path
 
     assert portable_path(tmp_path / "data" / "set", base=tmp_path) == "data/set"
     assert portable_path("/elsewhere/data", base=tmp_path) == "/elsewhere/data"  # outside: kept as given

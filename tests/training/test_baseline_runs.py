@@ -66,7 +66,7 @@ def test_shipped_baseline_configs_load() -> None:
 @pytest.mark.parametrize("kind", sorted(TABLES))
 def test_baseline_trains_exports_and_generates(kind, data, tmp_path) -> None:
     from dexgys.inference.generator import Generator
-    from dexgys.training.export import export_model
+    from dexgys.models.checkpoint import export_model
     from dexgys.training.run import train_all
 
     s = train_all(_cfg(data, kind), tmp_path / "run", progress=False)
@@ -87,7 +87,7 @@ def test_baseline_trains_exports_and_generates(kind, data, tmp_path) -> None:
 
 def test_qgc_plugs_into_a_baseline(data, tmp_path) -> None:
     from dexgys.inference.generator import Generator
-    from dexgys.training.export import export_model
+    from dexgys.models.checkpoint import export_model
     from dexgys.training.run import train_all
 
     s = train_all(_cfg(data, "graspcvae", refiner="qgc"), tmp_path / "run", progress=False)
@@ -102,7 +102,7 @@ def test_qgc_plugs_into_a_baseline(data, tmp_path) -> None:
 def test_evaluate_model_scores_a_baseline_without_qgc(data, tmp_path) -> None:
     from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
     from dexgys.inference.generator import Generator
-    from dexgys.training.export import export_model
+    from dexgys.models.checkpoint import export_model
     from dexgys.training.run import train_all
 
     train_all(_cfg(data, "graspcvae"), tmp_path / "run", progress=False)
@@ -118,7 +118,7 @@ def test_evaluate_model_scores_a_baseline_without_qgc(data, tmp_path) -> None:
 def test_report_paper_evaluates_what_is_there_and_reuses_scores(data, tmp_path, monkeypatch) -> None:
     from dexgys.inference.evaluate import EvalConfig
     from dexgys.report import paper as report
-    from dexgys.training.export import export_model
+    from dexgys.models.checkpoint import export_model
     from dexgys.training.run import train_all
 
     train_all(_cfg(data, "graspcvae", refiner="qgc"), tmp_path / "run", progress=False)

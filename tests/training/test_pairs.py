@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 import torch
@@ -11,6 +9,7 @@ from scipy.spatial.transform import Rotation
 from torch import nn
 
 from dexgys.data.dataset import DexGYSDataset
+from dexgys.models.checkpoint import weights_digest
 from dexgys.training.config import PairsConfig
 from dexgys.training.pairs import (
     QGCPairDataset,
@@ -19,9 +18,7 @@ from dexgys.training.pairs import (
     load_pairs,
     make_pairs,
     match_nearest,
-    rotation_angle,
     pairs_identity,
-    weights_digest,
 )
 from dexgys.training.toy import write_toy_dataset
 
@@ -32,17 +29,6 @@ def _poses(n, seed, dof=4):
     aa = torch.tensor(Rotation.random(n, random_state=seed).as_rotvec(), dtype=torch.float32)
     q = torch.rand(n, dof, generator=g)
     return torch.cat([t, aa, q], 1)
-
-
-def test_rotation_angle_matches_scipy():
-    a, b = Rotation.random(50, random_state=1), Rotation.random(50, random_state=2)
-    ra, rb = (torch.tensor(r.as_matrix(), dtype=torch.float64) for r in (a, b))
-    ref = (a.inv() * b).magnitude()
-    assert np.allclose(rotation_angle(ra, rb).numpy(), ref, atol=1e-9)
-    # Accurate at the ends, where arccos((trace - 1) / 2) loses digits.
-    small = torch.tensor(Rotation.from_rotvec([[1e-7, 0, 0], [0, math.pi - 1e-7, 0]]).as_matrix())
-    eye = torch.eye(3, dtype=torch.float64).expand(2, 3, 3)
-    assert np.allclose(rotation_angle(eye, small).numpy(), [1e-7, math.pi - 1e-7], rtol=1e-6)
 
 
 def test_cost_matrix_vs_brute_force():

@@ -31,7 +31,7 @@ def _initial(cfg, stage="idgc"):
 
 @pytest.mark.parametrize("where", ["run", "trainer", "checkpoint", "model"])
 def test_init_loads_the_source_weights(trained, where, tmp_path):
-    from dexgys.training.export import export_model
+    from dexgys.models.checkpoint import export_model
 
     cfg, base = trained
     src = load_checkpoint(latest_checkpoint(base / "run" / "idgc"))["model"]

@@ -154,7 +154,7 @@ def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_wor
 def export(run_dir: Path, out: Path, dtype: str, which: str, max_mb: float, refine_step: float,
            guidance_scale: float) -> None:
     """Export RUN_DIR (from `dexgys train all`) into a compact model folder for `dexgys generate --model`."""
-    from dexgys.training.export import DEFAULT_SAMPLER, MODEL_FILE, export_model
+    from dexgys.models.checkpoint import DEFAULT_SAMPLER, MODEL_FILE, export_model
 
     check_output_dir(out, "--out", [("run folder", run_dir)])
     if out.is_dir() and any(out.iterdir()) and not (out / MODEL_FILE).is_file():

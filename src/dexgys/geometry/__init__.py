@@ -10,6 +10,7 @@ from dexgys.geometry.rotations import (
     quaternion_multiply,
     quaternion_to_matrix,
     rot6d_to_matrix,
+    rotation_angle,
 )
 
 __all__ = [
@@ -22,4 +23,5 @@ __all__ = [
     "quaternion_multiply",
     "quaternion_to_matrix",
     "rot6d_to_matrix",
+    "rotation_angle",
 ]

@@ -176,3 +176,14 @@ def matrix_to_euler(m: Tensor, convention: str = "XYZ") -> Tensor:
     first = _angle_from_tait_bryan(convention[0], convention[1], m[..., i2], False, tait_bryan)
     third = _angle_from_tait_bryan(convention[2], convention[1], m[..., i0, :], True, tait_bryan)
     return torch.stack([first, central, third], dim=-1)
+
+
+def rotation_angle(r1: Tensor, r2: Tensor) -> Tensor:
+    """Geodesic angle (rad, in [0, pi]) between rotation matrices [..., 3, 3] (broadcast).
+
+    atan2(|sin|, cos) of the relative rotation stays accurate near 0 and pi, where arccos of the trace does not.
+    """
+    r = r1.transpose(-1, -2) @ r2
+    cos = (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0) / 2.0
+    v = torch.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
+    return torch.atan2(0.5 * v.norm(dim=-1), cos)

@@ -16,14 +16,29 @@ import numbers
 import os
 import re
 import warnings
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor, nn
+
+from dexgys.data.records import validate_record
 from dexgys.errors import DexgysError
+from dexgys.models.checkpoint import (
+    DEFAULT_SAMPLER,
+    MODEL_FILE,
+    load_stage_model,
+    load_trainable_state_dict,
+    pick_checkpoint,
+    read_model_folder,
+    resolve_device,
+)
+from dexgys.models.idgc import DDIM_STEPS
+from dexgys.models.qgc import is_valid_step
+from dexgys.models.registry import ModelKindError, model_kind
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained" / "shadow"
 
@@ -82,8 +97,6 @@ def check_memory(grasps: int, what: str = "grasps") -> None:
 
 def check_device(device: Any) -> torch.device:
     """`device` as a torch.device (auto: CUDA when available); InferenceError for a name torch does not know."""
-    from dexgys.training.trainer import resolve_device
-
     if isinstance(device, torch.device):
         return resolve_device(device)
     name = str(device).strip().lower() if device is not None else "auto"
@@ -139,8 +152,6 @@ class GraspResult:
     def to_records(self, cate_id: str | None = None, obj_id: str | None = None, action_id: str = "0001",
                    guidance: str | Sequence[str] | None = None) -> list[dict[str, Any]]:
         """DexGYSNet record dicts (validated); ids default to the object's, guidance to the sentences used."""
-        from dexgys.data.records import validate_record
-
         if (cate_id is None or obj_id is None) and self.object is None:
             raise InferenceError("the grasps were made for a bare point cloud: pass cate_id and obj_id")
         cate_id = cate_id if cate_id is not None else self.object.category
@@ -182,8 +193,6 @@ class Generator:
 
     def __init__(self, idgc: nn.Module, qgc: nn.Module | None, meta: dict[str, Any],
                  device: str | torch.device = "cpu") -> None:
-        from dexgys.training.export import DEFAULT_SAMPLER
-
         self.device = torch.device(device)
         self.idgc = idgc.to(self.device).eval()
         self.qgc = qgc.to(self.device).eval() if qgc is not None else None
@@ -199,9 +208,7 @@ class Generator:
     @classmethod
     def from_pretrained(cls, path: str | Path | None = None, device: str | torch.device = "cpu") -> Generator:
         """Load a model folder made by `dexgys export` (None: the model shipped in dexgys/pretrained/shadow)."""
-        from dexgys.hands import load_hand
-        from dexgys.training.export import MODEL_FILE, read_model_folder
-        from dexgys.training.trainer import load_trainable_state_dict
+        from dexgys.hands import available_hands, load_hand  # local: about 2.5 s to import (trimesh)
 
         folder = Path(path) if path is not None else PRETRAINED_DIR
         if not (folder / MODEL_FILE).is_file():
@@ -215,16 +222,12 @@ class Generator:
         dev = check_device(device)
         doc, states = read_model_folder(folder)
         meta_file = folder / MODEL_FILE
-        from dexgys.hands import available_hands
-
         if doc["hand"] not in available_hands():
             raise InferenceError(f"{meta_file}: field 'hand' is {doc['hand']!r}, not a hand dexgys knows "
                                  f"({', '.join(available_hands())})")
         hand = load_hand(doc["hand"], device=dev)
 
         def build(stage: str) -> nn.Module:
-            from dexgys.models.registry import ModelKindError, model_kind
-
             info = doc[stage]
             weights = folder / info["weights"]
             try:
@@ -252,9 +255,6 @@ class Generator:
     @classmethod
     def from_run(cls, run_dir: str | Path, device: str | torch.device = "cpu", which: str = "best") -> Generator:
         """Load straight from a training run folder (RUN_DIR/idgc and, when present, RUN_DIR/qgc)."""
-        from dexgys.training.export import DEFAULT_SAMPLER
-        from dexgys.training.run import load_stage_model, pick_checkpoint
-
         run_dir = Path(run_dir)
         if not (run_dir / "idgc").is_dir():
             raise InferenceError(f"{run_dir}: no idgc/ folder; not a `dexgys train all` run folder")
@@ -373,9 +373,6 @@ class Generator:
             raise InferenceError(f"n_points must be an integer in [16, 65536], got {n_points!r}")
         if refine and self.qgc is None:
             raise InferenceError("this model has no QGC (refinement); pass refine=False (CLI --no-refine)")
-        from dexgys.models.idgc import DDIM_STEPS
-        from dexgys.models.qgc import is_valid_step
-
         refine_step = self.refine_step if refine_step is None else refine_step
         if not is_valid_step(refine_step) or not refine_step <= MAX_REFINE_STEP:
             raise InferenceError(f"refine_step must be a finite number >= 0 and <= {MAX_REFINE_STEP:g} (1: the "

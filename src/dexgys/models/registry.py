@@ -7,11 +7,13 @@ refiner stage's ("qgc", or "none" to train no refiner). Checkpoints and model fo
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import import_module
-from typing import Any, Callable
+from typing import Any
 
 from dexgys.errors import DexgysError
+from dexgys.models._config import strict_from_dict
 
 
 class ModelKindError(DexgysError, ValueError):
@@ -28,7 +30,7 @@ class ModelKind:
     cls: str
     config_cls: str
     title: str                     # how tables name it
-    # Wraps the training (and validation) view of the data: (dataset, indices) -> dataset; None: IndexSubset.
+    # Wraps the training (and validation) view of the data: (dataset, indices) -> dataset; "": a plain subset.
     dataset: str = ""
     # Fills config keys that depend on the training data: (table, wrapped training set) -> table.
     prepare: str = ""
@@ -41,8 +43,6 @@ class ModelKind:
 
     def build(self, table: dict[str, Any], hand: Any, text_model_dir: str | None = None) -> Any:
         """An untrained network from its config table (unknown keys refused)."""
-        from dexgys.models._config import strict_from_dict
-
         cfg = strict_from_dict(self.load("config_cls"), dict(table))
         cls = self.load()
         return cls(cfg, hand) if self.stage == "qgc" else cls(cfg, hand, text_model_dir)
@@ -79,14 +79,11 @@ def model_kind(name: str, stage: str | None = None) -> ModelKind:
     return k
 
 
-def wrap_dataset(kind: ModelKind, base: Any, indices: Any) -> Any:
-    """The kind's training view of `base` restricted to `indices` (IndexSubset unless the kind has its own)."""
-    hooks: dict[str, Callable[[Any, Any], Any]] = {"grouped_targets": _grouped_targets}
-    if not kind.dataset:
-        from dexgys.training.split import IndexSubset
-
-        return IndexSubset(base, indices)
-    return hooks[kind.dataset](base, indices)
+def dataset_view(kind: ModelKind) -> Callable[[Any, Sequence[int]], Any] | None:
+    """The kind's own training view, (dataset, indices) -> dataset, or None when a plain subset serves."""
+    # The plain subset belongs to the training package; models only name the views they need themselves.
+    hooks: dict[str, Callable[[Any, Sequence[int]], Any]] = {"grouped_targets": _grouped_targets}
+    return hooks[kind.dataset] if kind.dataset else None
 
 
 def prepare_table(kind: ModelKind, table: dict[str, Any], train_set: Any, total_steps: int) -> dict[str, Any]:
@@ -95,8 +92,9 @@ def prepare_table(kind: ModelKind, table: dict[str, Any], train_set: Any, total_
     return hooks[kind.prepare](dict(table), train_set, total_steps) if kind.prepare else dict(table)
 
 
-def _grouped_targets(base: Any, indices: Any) -> Any:
+def _grouped_targets(base: Any, indices: Sequence[int]) -> Any:
     """DGTR's view: items with their (object, intent) group's target set."""
+    # Local: the registry names every kind without importing their modules (torch and the text encoder).
     from dexgys.models.baselines.dgtr import GroupedTargets
 
     return GroupedTargets(base, indices)

@@ -103,7 +103,7 @@ TABLES: dict[str, tuple[str, tuple[str, ...], tuple[Row, ...]]] = {
 
 def find_model(runs: Path, name: str) -> Path | None:
     """RUNS/NAME when it is a model folder (model.json) or a run folder (idgc/), else None."""
-    from dexgys.training.export import MODEL_FILE
+    from dexgys.models.checkpoint import MODEL_FILE
 
     path = runs / name
     if (path / MODEL_FILE).is_file() or (path / "idgc").is_dir():
@@ -114,7 +114,7 @@ def find_model(runs: Path, name: str) -> Path | None:
 def load_generator(path: Path) -> Any:
     """The Generator of a model folder or of a run folder."""
     from dexgys.inference.generator import Generator
-    from dexgys.training.export import MODEL_FILE
+    from dexgys.models.checkpoint import MODEL_FILE
 
     return Generator.from_pretrained(path) if (path / MODEL_FILE).is_file() else Generator.from_run(path)
 
@@ -133,7 +133,7 @@ def _last_wall(metrics: Path) -> float | None:
 
 def training_seconds(path: Path) -> float | None:
     """Training wall time (s, all stages) of a run folder, or of the run a model folder was exported from."""
-    from dexgys.training.export import MODEL_FILE
+    from dexgys.models.checkpoint import MODEL_FILE
 
     folders: list[Path] = []
     if (path / MODEL_FILE).is_file():

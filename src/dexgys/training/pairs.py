@@ -13,7 +13,6 @@ its own under `<pairs file>.work/`, so a killed run resumes where it stopped; th
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import sys
@@ -26,27 +25,17 @@ from torch import Tensor, nn
 from torch.utils.data import Dataset
 
 from dexgys.atomic import write_text_atomic
-from dexgys.geometry import axis_angle_to_matrix
+from dexgys.geometry import axis_angle_to_matrix, rotation_angle
+from dexgys.models.checkpoint import save_torch
 from dexgys.training.config import PairsConfig
 from dexgys.training.errors import TrainError
-from dexgys.training.trainer import collate, mix_seed, save_torch
+from dexgys.training.trainer import collate, mix_seed
 
 PAIRS_FORMAT = "dexgys-qgc-pairs"
 PAIRS_VERSION = 1
 
 
 # ----- cost and matching ---------------------------------------------------------------------------------------
-def rotation_angle(r1: Tensor, r2: Tensor) -> Tensor:
-    """Geodesic angle (rad, in [0, pi]) between rotation matrices [..., 3, 3] (broadcast).
-
-    atan2(|sin|, cos) of the relative rotation stays accurate near 0 and pi, where arccos of the trace does not.
-    """
-    r = r1.transpose(-1, -2) @ r2
-    cos = (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0) / 2.0
-    v = torch.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
-    return torch.atan2(0.5 * v.norm(dim=-1), cos)
-
-
 def grasp_cost(a: Tensor, b: Tensor, w_r: float, w_q: float) -> Tensor:
     """Cost matrix [M, K] between dex_grasp rows a [M, 6+J] and b [K, 6+J] (float64)."""
     a, b = a.double(), b.double()
@@ -111,17 +100,6 @@ def match_nearest(coarse: Tensor, coarse_groups: Sequence[Hashable], targets: Te
 
 
 # ----- making the pairs ----------------------------------------------------------------------------------------
-def weights_digest(state: dict[str, Tensor]) -> str:
-    """sha256 (16 hex) of a state dict's names and values: identifies the IDGC the pairs came from."""
-    h = hashlib.sha256()
-    for k in sorted(state):
-        t = state[k].detach().cpu().contiguous()
-        h.update(k.encode())
-        h.update(str(t.dtype).encode())
-        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
-    return h.hexdigest()[:16]
-
-
 def pairs_identity(identity: dict[str, Any] | None, cfg: PairsConfig, n_records: int) -> dict[str, Any]:
     """What a pairs file is made from (the caller's identity, the pair settings, the record count), as JSON data."""
     return json.loads(json.dumps({**(identity or {}), "pairs": _pairs_dict(cfg), "records": n_records}))

@@ -24,19 +24,23 @@ import torch
 from torch import nn
 
 from dexgys.atomic import write_json_atomic
-from dexgys.training.config import RESUME_FREE_KEYS, TrainConfig, from_dict
-from dexgys.training.errors import TrainConfigError, TrainError
-from dexgys.training.split import ObjectSplit, split_objects
-from dexgys.training.trainer import (
-    Trainer,
-    dist_info,
-    init_process_group,
+from dexgys.data.dataset import DexGYSDataset
+from dexgys.models.checkpoint import (
+    build_model,
     latest_checkpoint,
     load_checkpoint,
-    load_trainable_state_dict,
-    mix_seed,
+    load_initial_weights,
+    load_stage_model,
+    pick_checkpoint,
     resolve_device,
+    weights_digest,
 )
+from dexgys.models.registry import ModelKind, dataset_view, model_kind, prepare_table
+from dexgys.training.config import RESUME_FREE_KEYS, TrainConfig, from_dict
+from dexgys.training.errors import TrainConfigError, TrainError
+from dexgys.training.pairs import QGCPairDataset, load_pairs, make_pairs, pairs_identity, pairs_ready
+from dexgys.training.split import IndexSubset, ObjectSplit, split_objects
+from dexgys.training.trainer import Trainer, dist_info, init_process_group, mix_seed, steps_per_epoch
 
 CONFIG_FILE = "train_config.json"
 _STAGE_TAG = {"idgc": 0x1D6C, "qgc": 0x06C}
@@ -50,59 +54,13 @@ def model_table(cfg: TrainConfig, stage: str) -> dict[str, Any]:
     return table
 
 
-def build_model(stage: str, table: dict[str, Any], hand: Any, kind: str | None = None) -> nn.Module:
-    """An untrained network of the stage's `kind` (default: the stage's own, IDGC or QGC) from its config table."""
-    from dexgys.models.registry import model_kind
-
-    try:
-        return model_kind(kind or stage, stage).build(table, hand)
-    except (TypeError, ValueError) as exc:
-        raise TrainConfigError(f"[{stage}.model]: {exc}") from exc
-
-
-def stage_kind(cfg: TrainConfig, stage: str) -> Any:
+def stage_kind(cfg: TrainConfig, stage: str) -> ModelKind:
     """The registered ModelKind a stage of the config trains."""
-    from dexgys.models.registry import model_kind
-
     return model_kind(cfg.stage(stage).kind_of(stage), stage)
-
-
-def load_stage_model(checkpoint: str | Path, device: str | torch.device = "cpu") -> tuple[nn.Module, dict[str, Any]]:
-    """Rebuild a trained IDGC or QGC from one of this package's checkpoints; returns (model in eval mode, ckpt)."""
-    from dexgys.hands import load_hand
-
-    ck = load_checkpoint(checkpoint)
-    meta = ck.get("meta") or {}
-    if meta.get("stage") not in _STAGE_TAG or "model_config" not in meta:
-        raise TrainError(f"{checkpoint}: checkpoint does not say which model it holds (no meta.stage)")
-    device = torch.device(device)
-    hand = load_hand(meta["model_config"].get("hand", "shadow"), device=device)
-    model = build_model(meta["stage"], meta["model_config"], hand, meta.get("kind"))
-    load_trainable_state_dict(model, ck["model"], str(checkpoint))
-    return model.to(device).eval(), ck
-
-
-def pick_checkpoint(path: str | Path, which: str = "best") -> Path:
-    """A checkpoint file itself, or in a trainer folder `best.pt` (which="best", when present) or the latest."""
-    path = Path(path)
-    if path.is_file():
-        return path
-    if not path.is_dir():
-        raise TrainError(f"{path}: no such checkpoint or run folder")
-    if which not in ("best", "last"):
-        raise TrainError(f"which must be 'best' or 'last', got {which!r}")
-    if which == "best" and (path / "best.pt").is_file():
-        return path / "best.pt"
-    latest = latest_checkpoint(path)
-    if latest is None:
-        raise TrainError(f"{path}: no checkpoint (step_*.pt or best.pt) in this folder")
-    return latest
 
 
 def _datasets(cfg: TrainConfig) -> tuple[Any, Any, ObjectSplit]:
     """The training file twice (train and validation views keep separate epochs) and the object split."""
-    from dexgys.data.dataset import DexGYSDataset
-
     d = cfg.data
     if not d.root:
         raise TrainConfigError(f"{cfg.source or 'config'}: no data folder: set `data.root` or pass --data DIR")
@@ -178,15 +136,11 @@ def _build(cfg: TrainConfig, stage: str, device: torch.device, train_set: Any = 
 
     `train_set`: the stage's training view, for kinds whose config depends on it (DGTR's target sets).
     """
-    from dexgys.hands import load_hand
-    from dexgys.models.registry import prepare_table
-    from dexgys.training.warmstart import load_initial_weights
+    from dexgys.hands import load_hand  # local: dexgys.hands costs about 2.5 s to import (trimesh)
 
     kind = stage_kind(cfg, stage)
     table = model_table(cfg, stage)
     if train_set is not None:
-        from dexgys.training.trainer import steps_per_epoch
-
         optim = cfg.stage(stage).optim
         total = optim.total_steps(steps_per_epoch(len(train_set), optim.batch_size))
         table = prepare_table(kind, table, train_set, total)
@@ -210,10 +164,8 @@ def train_idgc(cfg: TrainConfig, out: str | Path, resume: bool = False, progress
         _prepare_dir(out, cfg, resume)
         device = resolve_device(cfg.run.device, dist_info().local_rank)
         train, val, split = _datasets(cfg)
-        from dexgys.models.registry import wrap_dataset
-
         kind = stage_kind(cfg, "idgc")
-        train_view, val_view = wrap_dataset(kind, train, split.train), wrap_dataset(kind, val, split.val)
+        train_view, val_view = _view(kind, train, split.train), _view(kind, val, split.val)
         model, init = _build(cfg, "idgc", device, train_view)
         trainer = Trainer(model, train_view, out, cfg.idgc.optim, cfg.run,
                           val_view, name="idgc", num_workers=cfg.data.num_workers, resume=True,
@@ -223,9 +175,14 @@ def train_idgc(cfg: TrainConfig, out: str | Path, resume: bool = False, progress
         return trainer.fit()
 
 
-def _wait_for_pairs(path: Path, identity: dict[str, Any], poll: float = 5.0) -> None:
-    from dexgys.training.pairs import pairs_ready
+def _view(kind: ModelKind, base: Any, indices: list[int]) -> Any:
+    """The kind's training (or validation) view of `base` restricted to `indices`; a plain IndexSubset unless
+    the kind has its own (DGTR's grouped target sets)."""
+    view = dataset_view(kind)
+    return view(base, indices) if view is not None else IndexSubset(base, indices)
 
+
+def _wait_for_pairs(path: Path, identity: dict[str, Any], poll: float = 5.0) -> None:
     while not pairs_ready(path, identity):
         time.sleep(poll)
 
@@ -234,8 +191,6 @@ def train_qgc(cfg: TrainConfig, out: str | Path, idgc_checkpoint: str | Path, pa
               resume: bool = False, progress: bool = True, stop_after: int | None = None) -> dict[str, Any]:
     """Make QGC's pairs with a trained generator (checkpoint or trainer folder of any generator kind: QGC as a
     plug-in for a baseline), then train QGC into `out`."""
-    from dexgys.training.pairs import QGCPairDataset, load_pairs, make_pairs, pairs_identity, weights_digest
-
     out = Path(out)
     with _undo_failed_start(out):
         _prepare_dir(out, cfg, resume)

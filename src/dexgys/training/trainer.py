@@ -22,7 +22,6 @@ import io
 import math
 import os
 import random
-import re
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -36,13 +35,21 @@ import torch.distributed as dist
 from torch import Tensor, nn
 from torch.utils.data import DataLoader, Dataset
 
-from dexgys.atomic import write_bytes_atomic, write_text_atomic
+from dexgys.atomic import write_text_atomic
+from dexgys.models.checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    checkpoint_files,
+    latest_checkpoint,
+    load_checkpoint,
+    load_trainable_state_dict,
+    resolve_device,
+    save_torch,
+    trainable_state_dict,
+)
 from dexgys.training.config import OptimConfig, RunConfig
 from dexgys.training.errors import TrainError
 
-CHECKPOINT_FORMAT = "dexgys-train-checkpoint"
-CHECKPOINT_VERSION = 1
-_STEP_FILE = re.compile(r"^step_(\d{8,})\.pt$")
 RUN_MARKERS = ("metrics.csv", "best.pt", "tb")
 TIME_COLUMNS = ("wall_s", "data_s", "step_s")  # wall-clock numbers: the only columns that differ between reruns
 
@@ -163,18 +170,6 @@ def dist_info() -> DistInfo:
     return DistInfo(int(os.environ.get("RANK", "0")), world, int(os.environ.get("LOCAL_RANK", "0")))
 
 
-def resolve_device(device: str | torch.device | None, local_rank: int = 0) -> torch.device:
-    """`auto` -> CUDA when available, else CPU; under torchrun, `cuda` means this process's GPU."""
-    name = str(device) if device is not None else "auto"
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise TrainError(f"device {name!r} asked for, but CUDA is not available here (use --device cpu)")
-    if name == "cuda":
-        return torch.device("cuda", local_rank)
-    return torch.device(name)
-
-
 def seed_step(seed: int, device: torch.device) -> None:
     """Seed the global RNGs a step draws from: CPU, and the step's GPU (torch.manual_seed is ~100x slower)."""
     torch.default_generator.manual_seed(seed)
@@ -215,27 +210,6 @@ def set_rng_state(state: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-# ----- model state ---------------------------------------------------------------------------------------------
-def frozen_parameter_names(model: nn.Module) -> set[str]:
-    """Parameters that do not train (e.g. a frozen text backbone): left out of checkpoints and exports."""
-    return {n for n, p in model.named_parameters() if not p.requires_grad}
-
-
-def trainable_state_dict(model: nn.Module) -> dict[str, Tensor]:
-    """The state dict without frozen parameters (buffers are kept: they may be learnt statistics)."""
-    frozen = frozen_parameter_names(model)
-    return {k: v for k, v in model.state_dict().items() if k not in frozen}
-
-
-def load_trainable_state_dict(model: nn.Module, state: dict[str, Tensor], source: str = "") -> None:
-    """Load a `trainable_state_dict`; anything missing other than frozen parameters is an error."""
-    result = model.load_state_dict(state, strict=False)
-    missing = sorted(set(result.missing_keys) - frozen_parameter_names(model))
-    if missing or result.unexpected_keys:
-        raise TrainError(f"{source}: weights do not fit the model (missing {missing[:5]}, "
-                         f"unexpected {sorted(result.unexpected_keys)[:5]}); was it trained with another config?")
-
-
 class _LossModule(nn.Module):
     """Routes `forward` to `loss`, so that DistributedDataParallel sees the computation it must synchronise."""
 
@@ -254,47 +228,6 @@ def cosine_factor(step: int, total: int, lr: float, lr_min: float, warmup: int =
     span = max(1, total - warmup)
     s = min(max(step - warmup, 0), span)
     return (lr_min + 0.5 * (lr - lr_min) * (1.0 + math.cos(math.pi * s / span))) / lr
-
-
-# ----- files ---------------------------------------------------------------------------------------------------
-def checkpoint_files(run_dir: str | Path) -> list[tuple[int, Path]]:
-    """(step, path) of the periodic checkpoints in a run folder, oldest first."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        return []
-    found = []
-    for p in run_dir.iterdir():
-        m = _STEP_FILE.match(p.name)
-        if m:
-            found.append((int(m.group(1)), p))
-    return sorted(found)
-
-
-def latest_checkpoint(run_dir: str | Path) -> Path | None:
-    """The newest periodic checkpoint of a run folder, or None."""
-    files = checkpoint_files(run_dir)
-    return files[-1][1] if files else None
-
-
-def save_torch(obj: Any, path: str | Path) -> Path:
-    """torch.save through a temp file and os.replace (a killed process never leaves half a checkpoint)."""
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    return write_bytes_atomic(path, buf.getvalue())
-
-
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read a trainer checkpoint (TrainError when it is not one)."""
-    path = Path(path)
-    if not path.is_file():
-        raise TrainError(f"{path}: no such checkpoint")
-    try:
-        ck = torch.load(path, map_location=map_location, weights_only=False)
-    except Exception as exc:  # torch raises several types for truncated or foreign files
-        raise TrainError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        raise TrainError(f"{path}: not a dexgys training checkpoint")
-    return ck
 
 
 class MetricsLog:

@@ -36,6 +36,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.utils.data import Dataset
 
+from dexgys.geometry import rotation_angle
 from dexgys.models.baselines.common import (Checkpointable, ConditionEncoders, EncoderFields, GraspLossFields,
                                             grasp_terms, no_guidance, pick, total)
 from dexgys.models.blocks import PoseDecoder
@@ -116,8 +117,6 @@ class DGTR(Checkpointable, nn.Module):
         """Matching cost [Q, K] between normalised poses x [Q, D] and y [K, D]."""
         s = self.codec.slices()
         cfg = self.cfg
-        from dexgys.training.pairs import rotation_angle
-
         c = cfg.cost_translation * torch.cdist(x[:, s["translation"]], y[:, s["translation"]], p=1)
         c = c + cfg.cost_joints * torch.cdist(x[:, s["joints"]], y[:, s["joints"]], p=1)
         r = rotation_angle(self.codec.rotation_matrix(x)[:, None], self.codec.rotation_matrix(y)[None])

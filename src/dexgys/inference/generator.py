@@ -19,7 +19,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
@@ -39,6 +39,9 @@ from dexgys.models.checkpoint import (
 from dexgys.models.idgc import DDIM_STEPS
 from dexgys.models.qgc import is_valid_step
 from dexgys.models.registry import ModelKindError, model_kind
+
+if TYPE_CHECKING:
+    from dexgys.hands import HandModel
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained" / "shadow"
 
@@ -122,6 +125,59 @@ def check_candidates(candidates: Any, n: int, settle: bool) -> None:
         raise InferenceError("candidates are ranked by their settling energy: they need settle on")
 
 
+def _check_counts(n: Any, seed: Any, batch_size: Any, n_points: Any) -> None:
+    """InferenceError unless n, seed, batch_size and n_points (None: the model's) are integers in their ranges."""
+    if not _is_int(n) or n < 1:
+        raise InferenceError(f"n must be an integer >= 1, got {n!r}")
+    if not _is_int(seed) or not 0 <= seed <= MAX_SEED:
+        raise InferenceError(f"seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
+    if not _is_int(batch_size) or batch_size < 1:
+        raise InferenceError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+    if n_points is not None and (not _is_int(n_points) or not 16 <= n_points <= 65536):
+        raise InferenceError(f"n_points must be an integer in [16, 65536], got {n_points!r}")
+
+
+def _check_scale(obj: Any, scale: Any) -> None:
+    """InferenceError unless `scale` is None, or a finite number > 0 with a mesh file as the object."""
+    if scale is None:
+        return
+    if isinstance(scale, bool) or not isinstance(scale, numbers.Real) or not (math.isfinite(scale) and cast(float, scale) > 0):
+        raise InferenceError(f"scale must be a finite number > 0, got {scale!r}")
+    if not (isinstance(obj, (str, Path)) and Path(str(obj)).exists()):
+        raise InferenceError("scale applies to a mesh file; the object is "
+                             f"{obj if isinstance(obj, (str, Path)) else type(obj).__name__!r}, "
+                             "which is used as it is (load it yourself to rescale it)")
+
+
+def _check_mesh_uses(asset: Any, settle: bool, relax: bool, relax_rounds: Any) -> None:
+    """InferenceError when settling or relaxing lacks the object's mesh, or relax_rounds is not an integer >= 0."""
+    if settle and asset is None:
+        raise InferenceError("settle needs the object's mesh (its surface and convex pieces): pass a mesh "
+                             "file, a category name or an ObjectAsset instead of bare points")
+    if relax and asset is None:
+        raise InferenceError("relax needs the object's mesh (it is simulated): pass a mesh file, a category "
+                             "name or an ObjectAsset instead of bare points")
+    bad_rounds = isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0
+    if relax and relax_rounds is not None and bad_rounds:
+        raise InferenceError(f"relax_rounds must be an integer >= 0, got {relax_rounds!r}")
+
+
+def _settle(settler: Any, coarse: Tensor, poses: Tensor, asset: Any, seed: int, batch_size: int,
+            candidates: int | None, sentences: int, n: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """(coarse, settled poses, poses before settling, settling energy); with candidates, the n lowest-energy
+    grasps of every sentence, lowest first."""
+    unsettled = poses.float().cpu()
+    poses, energy = settler(poses, asset, seed=seed, batch_size=batch_size, return_energy=True)
+    energy = energy.float().cpu()
+    if candidates is not None:
+        from dexgys.inference.contact import select_lowest  # local: imports MuJoCo and trimesh (seconds)
+
+        keep = select_lowest(energy, sentences, n)
+        on = keep.to(poses.device)
+        coarse, poses, unsettled, energy = coarse[on], poses[on], unsettled[keep], energy[keep]
+    return coarse, poses, unsettled, energy
+
+
 @dataclass
 class GraspResult:
     """Generated grasps of one object: final `poses` and IDGC's `coarse` ones, [M, 6 + J] each.
@@ -173,6 +229,7 @@ class GraspResult:
 
     def render(self, path: str | Path, columns: int = 4, size: int = 320) -> Path:
         """A PNG sheet: one picture per grasp (object grey, hand blue), `columns` a row."""
+        # Local: dexgys.hands and the renderer load trimesh and pyrender (seconds); few callers render.
         from dexgys.hands import load_hand
         from dexgys.viz.render import hand_meshes, render_meshes, save_png, tile
 
@@ -194,12 +251,13 @@ class Generator:
     def __init__(self, idgc: nn.Module, qgc: nn.Module | None, meta: dict[str, Any],
                  device: str | torch.device = "cpu") -> None:
         self.device = torch.device(device)
-        self.idgc = idgc.to(self.device).eval()
-        self.qgc = qgc.to(self.device).eval() if qgc is not None else None
+        # Any registered kind (IDGC or a baseline; QGC): they share `sample` and `hand`, not a typed base class.
+        self.idgc: Any = idgc.to(self.device).eval()
+        self.qgc: Any = qgc.to(self.device).eval() if qgc is not None else None
         self.meta = meta
-        self.hand = idgc.hand
+        self.hand = cast("HandModel", idgc.hand)
         self.n_points = int(meta.get("n_points", 4096))
-        self.sampler_defaults = dict(meta.get("sampler") or DEFAULT_SAMPLER)
+        self.sampler_defaults: dict[str, Any] = dict(meta.get("sampler") or DEFAULT_SAMPLER)
         self.refine_step = float(meta.get("refine_step", 1.0))  # `dexgys export --refine-step`
         self._settlers: dict[Any, Any] = {}
         self._warned_long_text = False
@@ -296,7 +354,7 @@ class Generator:
         `obj`: an ObjectAsset; a mesh file (metres unless `scale`); a category name (make_object(category, seed));
         a procedural id ("mug_0003"); or points [N, 3] (array or tensor), bbox-centred here and offset back.
         """
-        from dexgys.objects import ObjectAsset, ObjectError, categories, load_object, make_object
+        from dexgys.objects import ObjectAsset, ObjectError, categories, load_object, make_object  # local: trimesh
 
         n = n_points or self.n_points
         if isinstance(obj, (np.ndarray, Tensor)):
@@ -358,25 +416,68 @@ class Generator:
         `couple` maps every grasp onto the hand's joint couplings (the Shadow Hand's distal pairs; False keeps
         the network's 22 independent joints, as DexGYSNet's poses are).
         """
+        # Every argument is checked before the work starts (and the object is made before the checks that need it).
+        sentences = self._sentences(text)
+        _check_counts(n, seed, batch_size, n_points)
+        refine_step = self._refine_step(refine, refine_step)
+        steps, eta = self._sampler_settings(sampler, steps, eta)
+        _check_scale(object, scale)
+        check_candidates(candidates, n, settle)
+        drawn = n if candidates is None else candidates
+        check_memory(len(sentences) * drawn)
+        asset, pts, offset = self.object_points(object, seed, n_points, scale)
+        _check_mesh_uses(asset, settle, relax, relax_rounds)
+        guidance_scale = self._guidance_scale(guidance_scale)
+        settler = self._settler(settle_config) if settle else None
+        pts = pts.to(self.device)
+        coarse, poses = self._sample(pts, sentences, drawn, seed, sampler, steps, float(eta), float(guidance_scale),
+                                     refine_step if refine else None, batch_size)
+        offset = offset.to(poses)
+        coarse, poses, coupling_error = self._fit_hand(coarse, poses, offset, couple)
+        unsettled, energy = None, None
+        if settler is not None:
+            coarse, poses, unsettled, energy = _settle(settler, coarse, poses, asset, int(seed), batch_size,
+                                                       candidates, len(sentences), n)
+        unrelaxed, relaxed = None, None
+        if relax:
+            poses, unrelaxed, relaxed = self._relax(poses, asset, relax_rounds)
+        extra = {"seed": seed, "sampler": sampler, "candidates": candidates,
+                 "steps": self.diffusion_steps if sampler == "ddpm" else steps,  # that ran
+                 "eta": float(eta) if sampler == "ddim" else None,
+                 "refine_step": float(refine_step) if refine else None,
+                 "guidance_scale": float(guidance_scale),
+                 "couple": bool(couple), "coupling_error_before": coupling_error,
+                 "settle": asdict(settler.config) if settler is not None else None,
+                 "relax": relaxed}
+        return GraspResult(poses=poses.float().cpu(), coarse=coarse.float().cpu(),
+                           guidance=[s for s in sentences for _ in range(n)],
+                           joint_names=list(self.hand.joint_names), joint_values=self._joint_values(poses),
+                           hand_points=self._hand_points(poses, batch_size), points=(pts.cpu() + offset.cpu()),
+                           object=asset, hand_name=self.hand.name, refined=refine,
+                           unsettled=unsettled, unrelaxed=unrelaxed, settle_energy=energy, extra=extra)
+
+    # ----- the pieces of `generate` ----------------------------------------------------------------------------
+    def _sentences(self, text: str | Sequence[str]) -> list[str]:
+        """The guidance sentences of `text` (one or a list), each checked (one past the token limit warns)."""
         sentences = [text] if isinstance(text, str) else list(text) if isinstance(text, (list, tuple)) else None
         if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
             raise InferenceError("text must be a non-empty sentence or a list of them")
         for s in sentences:
             self.check_sentence(s, strict=False)
-        if not _is_int(n) or n < 1:
-            raise InferenceError(f"n must be an integer >= 1, got {n!r}")
-        if not _is_int(seed) or not 0 <= seed <= MAX_SEED:
-            raise InferenceError(f"seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
-        if not _is_int(batch_size) or batch_size < 1:
-            raise InferenceError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        if n_points is not None and (not _is_int(n_points) or not 16 <= n_points <= 65536):
-            raise InferenceError(f"n_points must be an integer in [16, 65536], got {n_points!r}")
+        return sentences
+
+    def _refine_step(self, refine: bool, refine_step: float | None) -> float:
+        """The QGC residual scale to use (None: the model's), checked; refining needs a QGC."""
         if refine and self.qgc is None:
             raise InferenceError("this model has no QGC (refinement); pass refine=False (CLI --no-refine)")
         refine_step = self.refine_step if refine_step is None else refine_step
         if not is_valid_step(refine_step) or not refine_step <= MAX_REFINE_STEP:
             raise InferenceError(f"refine_step must be a finite number >= 0 and <= {MAX_REFINE_STEP:g} (1: the "
                                  f"trained refinement), got {refine_step!r}")
+        return refine_step
+
+    def _sampler_settings(self, sampler: str, steps: int | None, eta: float | None) -> tuple[int | None, float]:
+        """(steps, eta) for `sampler`: the model's defaults when it is the sampler the model was exported with."""
         if sampler not in ("ddpm", "ddim"):
             raise InferenceError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
         total_steps = self.diffusion_steps
@@ -392,49 +493,40 @@ class Generator:
             eta = float(self.sampler_defaults.get("eta", 0.0)) if own else 0.0
         if isinstance(eta, bool) or not isinstance(eta, numbers.Real) or not 0.0 <= eta <= 1.0:
             raise InferenceError(f"eta must be a number in [0, 1], got {eta!r}")
-        if scale is not None:
-            if isinstance(scale, bool) or not isinstance(scale, numbers.Real) or not (math.isfinite(scale)
-                                                                                   and scale > 0):
-                raise InferenceError(f"scale must be a finite number > 0, got {scale!r}")
-            if not (isinstance(object, (str, Path)) and Path(str(object)).exists()):
-                raise InferenceError("scale applies to a mesh file; the object is "
-                                     f"{object if isinstance(object, (str, Path)) else type(object).__name__!r}, "
-                                     "which is used as it is (load it yourself to rescale it)")
-        check_candidates(candidates, n, settle)
-        check_memory(len(sentences) * (n if candidates is None else candidates))
-        asset, pts, offset = self.object_points(object, seed, n_points, scale)
-        if settle and asset is None:
-            raise InferenceError("settle needs the object's mesh (its surface and convex pieces): pass a mesh "
-                                 "file, a category name or an ObjectAsset instead of bare points")
-        if relax and asset is None:
-            raise InferenceError("relax needs the object's mesh (it is simulated): pass a mesh file, a category "
-                                 "name or an ObjectAsset instead of bare points")
-        bad_rounds = isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0
-        if relax and relax_rounds is not None and bad_rounds:
-            raise InferenceError(f"relax_rounds must be an integer >= 0, got {relax_rounds!r}")
-        check_candidates(candidates, n, settle)
+        return steps, eta
+
+    def _guidance_scale(self, guidance_scale: float | None) -> float:
+        """The classifier-free guidance scale to use (None: the model's default), checked to lie in [0, 20]."""
         if guidance_scale is None:
             guidance_scale = float(self.sampler_defaults.get("guidance_scale", 1.0))
         if isinstance(guidance_scale, bool) or not isinstance(guidance_scale, numbers.Real) or not (
                 math.isfinite(guidance_scale) and 0.0 <= guidance_scale <= 20.0):
             raise InferenceError(f"guidance_scale must be a number in [0, 20], got {guidance_scale!r}")
-        drawn = n if candidates is None else candidates
-        settler = self._settler(settle_config) if settle else None
-        pts = pts.to(self.device)
+        return guidance_scale
+
+    def _sample(self, pts: Tensor, sentences: list[str], drawn: int, seed: int, sampler: str, steps: int | None,
+                eta: float, guidance_scale: float, refine_step: float | None, batch_size: int
+                ) -> tuple[Tensor, Tensor]:
+        """(IDGC's coarse grasps, the grasps after QGC's refinement, or the coarse ones with refine_step None),
+        [len(sentences) * drawn, 6 + J] each, around the origin."""
         cloud = pts[None].expand(len(sentences), -1, -1)
         # A CPU generator: the diffusion draws its noise there, so a seed gives the same grasps on any device.
         g = torch.Generator().manual_seed(int(seed))
         coarse = self.idgc.sample(cloud, sentences, n=drawn, sampler=sampler, steps=steps,
-                                 eta=float(eta), generator=g, guidance_scale=float(guidance_scale))
+                                 eta=eta, generator=g, guidance_scale=guidance_scale)
         coarse = coarse.reshape(len(sentences) * drawn, -1)
-        poses = coarse
-        if refine:
-            assert self.qgc is not None
-            # Every grasp is of the same object: its tokens are encoded once, not once per grasp.
-            obj_tokens = self.qgc.encode_object(pts[None])
-            poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1), step=float(refine_step),
-                                        object_tokens=obj_tokens) for c in coarse.split(batch_size)])
-        offset = offset.to(poses)
+        if refine_step is None:
+            return coarse, coarse
+        assert self.qgc is not None
+        # Every grasp is of the same object: its tokens are encoded once, not once per grasp.
+        obj_tokens = self.qgc.encode_object(pts[None])
+        poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1), step=float(refine_step),
+                                    object_tokens=obj_tokens) for c in coarse.split(batch_size)])
+        return coarse, poses
+
+    def _fit_hand(self, coarse: Tensor, poses: Tensor, offset: Tensor, couple: bool) -> tuple[Tensor, Tensor, float]:
+        """(coarse, poses) within the joint limits, coupled when asked, moved back by `offset`; and the mean
+        coupling error of the poses before coupling."""
         coarse, poses = coarse.clone(), poses.clone()
         # The networks do not bound joint angles; a robot (and the simulator) cannot go past the limits, nor
         # move a coupled pair apart (the Shadow's distal joints): `couple` maps the grasps onto the hand as built.
@@ -445,43 +537,26 @@ class Generator:
             coarse, poses = self.hand.couple(coarse), self.hand.couple(poses)
         coarse[:, :3] += offset
         poses[:, :3] += offset
-        unsettled, energy = None, None
-        if settler is not None:
-            unsettled = poses.float().cpu()
-            poses, energy = settler(poses, asset, seed=int(seed), batch_size=batch_size, return_energy=True)
-            energy = energy.float().cpu()
-            if candidates is not None:
-                from dexgys.inference.contact import select_lowest
+        return coarse, poses, coupling_error
 
-                keep = select_lowest(energy, len(sentences), n)
-                on = keep.to(poses.device)
-                coarse, poses, unsettled, energy = coarse[on], poses[on], unsettled[keep], energy[keep]
-        unrelaxed, chosen = None, None
-        if relax:
-            from dexgys.sim.relax import DEFAULT_ROUNDS, relax_grasps
+    def _relax(self, poses: Tensor, asset: Any, rounds: int | None) -> tuple[Tensor, Tensor, dict[str, Any]]:
+        """(relaxed poses, the poses before, {"rounds", "chosen"}): MuJoCo closes the hand on the object."""
+        from dexgys.sim.relax import DEFAULT_ROUNDS, relax_grasps  # local: imports MuJoCo and trimesh (seconds)
 
-            relax_rounds = DEFAULT_ROUNDS if relax_rounds is None else relax_rounds
-            unrelaxed = poses.float().cpu()
-            relaxed, info = relax_grasps(self.hand, asset, poses.double().cpu().numpy(), rounds=relax_rounds)
-            chosen = [r.chosen for r in info]
-            poses = torch.as_tensor(relaxed, dtype=poses.dtype, device=poses.device)
-        hand_pts = torch.cat([self.hand.surface_points(p, n=1024) for p in poses.split(batch_size)])
+        rounds = DEFAULT_ROUNDS if rounds is None else rounds
+        unrelaxed = poses.float().cpu()
+        relaxed, info = relax_grasps(self.hand, asset, poses.double().cpu().numpy(), rounds=rounds)
+        poses = torch.as_tensor(relaxed, dtype=poses.dtype, device=poses.device)
+        return poses, unrelaxed, {"rounds": rounds, "chosen": [r.chosen for r in info]}
+
+    def _hand_points(self, poses: Tensor, batch_size: int) -> Tensor:
+        """The hand's surface points [M, 1024, 3] (float32, CPU) at every pose."""
+        return torch.cat([self.hand.surface_points(p, n=1024) for p in poses.split(batch_size)]).float().cpu()
+
+    def _joint_values(self, poses: Tensor) -> list[dict[str, float]]:
+        """Every pose's joint angles by joint name."""
         names = list(self.hand.joint_names)
-        poses_cpu = poses.float().cpu()
-        joints = [dict(zip(names, (float(v) for v in p[6:].tolist()))) for p in poses_cpu]
-        return GraspResult(poses=poses_cpu, coarse=coarse.float().cpu(),
-                           guidance=[s for s in sentences for _ in range(n)], joint_names=names,
-                           joint_values=joints, hand_points=hand_pts.float().cpu(), points=(pts.cpu() + offset.cpu()),
-                           object=asset, hand_name=self.hand.name, refined=refine,
-                           unsettled=unsettled, unrelaxed=unrelaxed, settle_energy=energy,
-                           extra={"seed": seed, "sampler": sampler, "candidates": candidates,
-                                  "steps": self.diffusion_steps if sampler == "ddpm" else steps,  # that ran
-                                  "eta": float(eta) if sampler == "ddim" else None,
-                                  "refine_step": float(refine_step) if refine else None,
-                                  "guidance_scale": float(guidance_scale),
-                                  "couple": bool(couple), "coupling_error_before": coupling_error,
-                                  "settle": asdict(settler.config) if settler is not None else None,
-                                  "relax": {"rounds": relax_rounds, "chosen": chosen} if relax else None})
+        return [dict(zip(names, (float(v) for v in p[6:].tolist()))) for p in poses.float().cpu()]
 
     def check_sentence(self, sentence: str, strict: bool = True) -> None:
         """Raise InferenceError unless `sentence` has words and fits the text encoder, which would cut it short.
@@ -511,6 +586,7 @@ class Generator:
 
     def _settler(self, config: Any = None) -> Any:
         """The GraspSettler for `config` (None: GENERATED_SETTLE), made once per config."""
+        # Local: settling loads MuJoCo and trimesh (seconds), for the calls that settle only.
         from dexgys.inference.contact import GraspSettler
         from dexgys.synthesis.settle import SettleConfig
 

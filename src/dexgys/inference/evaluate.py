@@ -12,6 +12,7 @@ the `n` of the K with the lowest settling energy (`Generator.generate(candidates
 
 from __future__ import annotations
 
+import hashlib
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -22,8 +23,18 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.data.dataset import DexGYSDataset
+from dexgys.inference.contact import select_lowest, settle_config
+from dexgys.inference.generator import InferenceError, check_candidates
 from dexgys.inference.intent_eval import intent_scores, query_intent, swap_test
+from dexgys.inference.query_log import QueryLog, QueryLogError
+from dexgys.metrics import contact_distance, contact_map, diversity_std, grasp_q1, hand_chamfer, max_penetration
+from dexgys.metrics.features import Table1Features
+from dexgys.models.registry import REGISTRY
+from dexgys.objects.views import random_camera, single_view_points
 from dexgys.sim.protocols import PROTOCOLS
+from dexgys.sim.relax import DEFAULT_ROUNDS, relax_grasps
+from dexgys.sim.runner import GraspTask, evaluate_tasks
 
 STAGES = ("idgc", "idgc+qgc")
 SETTLED = "idgc+qgc+settle"
@@ -71,8 +82,6 @@ OBSERVATIONS = ("full", "partial")
 def _single_view(obj: Any, gen: Any, seed: int, k: int) -> np.ndarray:
     """What one depth camera sees of `obj` for query k: its visible surface from a seeded random camera (exact
     visibility by ray casting)."""
-    from dexgys.objects.views import random_camera, single_view_points
-
     rng = np.random.default_rng([seed, k, 32])
     return single_view_points(obj, random_camera(obj, rng), gen.n_points, seed=rng, method="rays")
 
@@ -111,8 +120,6 @@ _ROW_FORMAT = 2   # query-log rows: 2 adds the intent scores (named contacts, ap
 
 def _weights_digest(gen: Any) -> str:
     """SHA-256 of the generator's parameters and buffers (names, dtypes, shapes, values): which model ran."""
-    import hashlib
-
     h = hashlib.sha256()
     for part, net in (("idgc", gen.idgc), ("qgc", gen.qgc)):
         if net is None:
@@ -126,15 +133,11 @@ def _weights_digest(gen: Any) -> str:
 
 def _selection_stages(hand: Any, obj: Any, res: Any, cfg: EvalConfig) -> tuple[Tensor, ...]:
     """Per active stage the grasps of one query drawn with candidates: the first n, then the selected n."""
-    from dexgys.inference.contact import select_lowest
-
     n = cfg.n
     assert res.unsettled is not None and res.settle_energy is not None
     picked = res.poses[select_lowest(res.settle_energy, 1, n)]
     out = (res.coarse[:n], res.unsettled[:n], res.poses[:n], picked)
     if cfg.relax:
-        from dexgys.sim.relax import relax_grasps
-
         relaxed, _ = relax_grasps(hand, obj, picked.double().numpy(), rounds=cfg.relax_rounds)
         out += (torch.as_tensor(relaxed, dtype=picked.dtype),)
     return out
@@ -160,13 +163,43 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     `pool`: a `dexgys.cluster.RayPool`; the queries and the simulations run as its tasks (the swap test here),
     with the scores of a local run.
     """
-    from dexgys.data.dataset import DexGYSDataset
-    from dexgys.metrics import contact_distance, contact_map, hand_chamfer
-    from dexgys.sim.runner import GraspTask, evaluate_tasks
+    cfg, settle_cfg = _checked_config(cfg or EvalConfig())
+    ds, all_qs, qs = _split_queries(gen, root, split, objects, cfg)
+    active, refine = _active_stages(gen, cfg)
+    threads = torch.get_num_threads()  # of the generation: poses are bit-reproducible for one count only
+    log = None
+    if checkpoint is not None:
+        key = {"config": {k: v for k, v in asdict(cfg).items() if k not in _RESUMABLE}, "rows": _ROW_FORMAT,
+               "split": split, "root": str(root), "objects": None if objects is None else str(objects),
+               "model": _weights_digest(gen), "torch_threads": threads,
+               "queries": [[ds.records[first].obj_id, text] for first, text, _ in qs]}
+        try:
+            log = QueryLog(checkpoint, key)
+        except QueryLogError as exc:
+            raise InferenceError(str(exc)) from None
+    rows = _Rows(active, log)
+    assets = _score_queries(gen, ds, qs, cfg, settle_cfg, active, rows, progress, pool)
+    features = _Table1Targets(gen.hand, ds, qs, assets) if cfg.features else None
+    stages, failures = _stage_scores(gen.hand, assets, cfg, active, rows, features, sim_progress, pool)
+    # Poses are bit-reproducible for one torch thread count only (summation order): a borderline verdict can
+    # flip between runs with different counts, so the count is part of the record.
+    kind = getattr(gen, "kind", "idgc")
+    out = {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
+           **({"model_kind": kind} if kind != "idgc" else {}),
+           "grasps": len(qs) * cfg.n, "sampling": rows.sampling, "torch_threads": threads,
+           "stages": stages}
+    if cfg.swap:
+        out["swap"] = _swap_scores(gen, ds, qs, all_qs, cfg, refine)
+    if failures:
+        out["failures"] = failures  # {stage: {protocol: {reason: fraction of all grasps}}}
+    if features is not None:
+        out["feature_nets"] = features.table1.weights_id  # FID / P-FID compare only among runs with the same networks
+    return out
 
-    from dexgys.inference.generator import InferenceError, check_candidates
 
-    cfg = cfg or EvalConfig()
+# ----- the pieces of `evaluate_model` --------------------------------------------------------------------------
+def _checked_config(cfg: EvalConfig) -> tuple[EvalConfig, Any]:
+    """(cfg with the relaxation rounds filled in, the SettleConfig or None); InferenceError for a bad setting."""
     if cfg.grouping not in ("official", "paper"):
         raise InferenceError(f"grouping must be 'official' or 'paper', got {cfg.grouping!r}")
     bad = [p for p in cfg.protocols if p not in PROTOCOLS]
@@ -178,17 +211,22 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
         raise InferenceError("relax scores the settled grasps: it needs settle on")
     check_candidates(cfg.candidates, cfg.n, cfg.settle)
     if cfg.relax and cfg.relax_rounds is None:
-        from dexgys.sim.relax import DEFAULT_ROUNDS
-
         cfg = replace(cfg, relax_rounds=DEFAULT_ROUNDS)  # the scores record the rounds that were run
     settle_cfg = None
     if cfg.settle:
-        from dexgys.inference.contact import settle_config
-
         try:
             settle_cfg = settle_config(cfg.settle_overrides)
         except ValueError as exc:
             raise InferenceError(str(exc)) from None
+    return cfg, settle_cfg
+
+
+Query = tuple[int, str, list[int]]  # (first record index, guidance, target record indices)
+
+
+def _split_queries(gen: Any, root: str | Path, split: str, objects: str | Path | None, cfg: EvalConfig
+                   ) -> tuple[Any, list[Query], list[Query]]:
+    """(the dataset, every query of the split, the queries to score: `max_queries` of them)."""
     hand = gen.hand
     if split == "heldout":
         # The training file's objects that were held out for validation: a split to tune inference settings on
@@ -205,55 +243,62 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     qs = subsample(qs, cfg.max_queries)
     if not qs:
         raise InferenceError(f"{ds.path}: no records to evaluate")
+    return ds, all_qs, qs
+
+
+def _active_stages(gen: Any, cfg: EvalConfig) -> tuple[tuple[str, ...], bool]:
+    """(the rows the run scores, whether the model refines with a QGC)."""
     select = cfg.candidates is not None
     refine = gen.qgc is not None  # a generator alone (a baseline without the plug-in QGC) has the first row only
     if not refine and (cfg.settle or select):
         raise InferenceError("settling and selection rows score QGC's grasps: this model has no QGC")
     active = (STAGES if refine else STAGES[:1]) + ((SETTLED,) if cfg.settle else ()) + \
         ((SELECTED,) if select else ()) + (((SELECTED_RELAXED if select else RELAXED),) if cfg.relax else ())
-    per: dict[str, dict[str, list[float]]] = {
-        s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": [], "named_share": [], "named_all": [], "approach_ok": []}
-        for s in active}
-    div: dict[str, dict[str, list[float]]] = {s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []}
-                                              for s in active}
-    tasks: dict[str, list] = {s: [] for s in active}
-    threads = torch.get_num_threads()  # of the generation: poses are bit-reproducible for one count only
-    log = None
-    if checkpoint is not None:
-        from dexgys.inference.query_log import QueryLog, QueryLogError
+    return active, refine
 
-        key = {"config": {k: v for k, v in asdict(cfg).items() if k not in _RESUMABLE}, "rows": _ROW_FORMAT,
-               "split": split, "root": str(root), "objects": None if objects is None else str(objects),
-               "model": _weights_digest(gen), "torch_threads": threads,
-               "queries": [[ds.records[first].obj_id, text] for first, text, _ in qs]}
-        try:
-            log = QueryLog(checkpoint, key)
-        except QueryLogError as exc:
-            raise InferenceError(str(exc)) from None
 
-    def absorb(row: dict[str, Any], obj_id: str) -> None:
-        for stage in active:
+class _Rows:
+    """The scored queries' rows, added up per stage (and logged when the run can resume), in query order."""
+
+    def __init__(self, active: tuple[str, ...], log: QueryLog | None) -> None:
+        self.active = active
+        self.log = log
+        self.per: dict[str, dict[str, list[float]]] = {
+            s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": [], "named_share": [], "named_all": [],
+                "approach_ok": []} for s in active}
+        self.div: dict[str, dict[str, list[float]]] = {
+            s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []} for s in active}
+        self.tasks: dict[str, list[GraspTask]] = {s: [] for s in active}
+        # The sampling settings of the run: the first scored query's.
+        self.sampling = log.rows[0]["sampling"] if log is not None and log.rows else None
+
+    def absorb(self, row: dict[str, Any], obj_id: str) -> None:
+        """Add one query's row (per-grasp metrics, diversity, poses to simulate)."""
+        for stage in self.active:
             for m, v in row["per"][stage].items():
-                per[stage][m] += v
+                self.per[stage][m] += v
             for m, v in row["div"][stage].items():
-                div[stage][m].append(v)
-            base = len(tasks[stage])
-            tasks[stage] += [GraspTask(base + j, obj_id, p) for j, p in enumerate(row["poses"][stage])]
+                self.div[stage][m].append(v)
+            base = len(self.tasks[stage])
+            self.tasks[stage] += [GraspTask(base + j, obj_id, p) for j, p in enumerate(row["poses"][stage])]
 
-    def keep_row(row: dict[str, Any], used: dict[str, Any], sampling: dict[str, Any] | None,
-                 obj_id: str) -> dict[str, Any]:
-        """Log and add up one scored query; the sampling settings of the run (the first scored query's)."""
-        sampling = sampling if sampling is not None else used
+    def keep(self, row: dict[str, Any], used: dict[str, Any], obj_id: str) -> None:
+        """Log and add up one newly scored query whose generation used the sampling settings `used`."""
+        self.sampling = self.sampling if self.sampling is not None else used
         if row["query"] == 0:
-            row["sampling"] = sampling
-        if log is not None:
-            log.append(row)
-        absorb(row, obj_id)
-        return sampling
+            row["sampling"] = self.sampling
+        if self.log is not None:
+            self.log.append(row)
+        self.absorb(row, obj_id)
 
+
+def _score_queries(gen: Any, ds: Any, qs: list[Query], cfg: EvalConfig, settle_cfg: Any, active: tuple[str, ...],
+                   rows: _Rows, progress: Callable[[int, int], None] | None, pool: Any | None) -> dict[str, Any]:
+    """Score every query into `rows` (taking the logged rows of a stopped run as they are); returns the objects
+    by obj_id (their distance fields released: the simulation needs only the meshes)."""
+    log = rows.log
     assets: dict[str, Any] = {}
     prev = None
-    sampling = log.rows[0]["sampling"] if log is not None and log.rows else None
     jobs: list[tuple[int, Any, tuple[Any, ...]]] = []   # queries still to score: (k, obj_id, score_query's args)
     for k, (first, text, idx) in enumerate(qs):
         rec = ds.records[first]
@@ -264,7 +309,7 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             prev.release()
         assets[rec.obj_id] = prev = obj
         if log is not None and k < len(log.rows):
-            absorb(log.rows[k], rec.obj_id)  # finished before the run was stopped
+            rows.absorb(log.rows[k], rec.obj_id)  # finished before the run was stopped
             if progress:
                 progress(k + 1, len(qs))
             continue
@@ -276,27 +321,60 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             jobs.append((k, rec.obj_id, args))
             continue
         row, used = score_query(gen, *args)
-        sampling = keep_row(row, used, sampling, rec.obj_id)
+        rows.keep(row, used, rec.obj_id)
         if progress:
             progress(k + 1, len(qs))
     if pool is not None and jobs:
-        # Rows arrive in any order; the log and the sums take them in query order, as a local run does.
-        gen_ref = pool.put(gen)
-        ready: dict[int, tuple[dict[str, Any], dict[str, Any]]] = {}
-        nxt = 0
-        for i, result in pool.map_unordered(score_query, [(gen_ref, *args) for _, _, args in jobs]):
-            ready[i] = result
-            while nxt in ready:
-                row, used = ready.pop(nxt)
-                sampling = keep_row(row, used, sampling, jobs[nxt][1])
-                nxt += 1
-                if progress:
-                    progress(jobs[nxt - 1][0] + 1, len(qs))
+        _score_on_pool(gen, jobs, rows, pool, progress, len(qs))
     if prev is not None:
         prev.release()
-    stages: dict[str, dict[str, float]] = {}
+    return assets
+
+
+def _score_on_pool(gen: Any, jobs: list[tuple[int, Any, tuple[Any, ...]]], rows: _Rows, pool: Any,
+                   progress: Callable[[int, int], None] | None, total: int) -> None:
+    """Score the queries of `jobs` as the pool's tasks into `rows`."""
+    # Rows arrive in any order; the log and the sums take them in query order, as a local run does.
+    gen_ref = pool.put(gen)
+    ready: dict[int, tuple[dict[str, Any], dict[str, Any]]] = {}
+    nxt = 0
+    for i, result in pool.map_unordered(score_query, [(gen_ref, *args) for _, _, args in jobs]):
+        ready[i] = result
+        while nxt in ready:
+            row, used = ready.pop(nxt)
+            rows.keep(row, used, jobs[nxt][1])
+            nxt += 1
+            if progress:
+                progress(jobs[nxt - 1][0] + 1, total)
+
+
+class _Table1Targets:
+    """The Frechet distances of Table 1, with this project's own feature networks (dexgys.metrics.features):
+    every stage's grasps against the targets of the same queries."""
+
+    def __init__(self, hand: Any, ds: Any, qs: list[Query], assets: dict[str, Any]) -> None:
+        self.table1 = Table1Features(hand)
+        self.hand = hand
+        self.target_idx = sorted({i for _, _, idx in qs for i in idx})
+        self.target_poses = torch.tensor([ds.records[i].dex_grasp for i in self.target_idx], dtype=hand.dtype)
+        self.target_objs = [assets[ds.records[i].obj_id] for i in self.target_idx]
+
+    def distances(self, tasks: list[GraspTask], assets: dict[str, Any]) -> dict[str, Any]:
+        """FID and P-FID of the grasps of `tasks` (None when there are fewer than two on either side)."""
+        if len(self.target_idx) >= 2 and len(tasks) >= 2:   # a covariance needs two feature vectors
+            poses = torch.tensor([t.pose for t in tasks], dtype=self.hand.dtype)
+            return self.table1.distances(poses, [assets[t.obj_id] for t in tasks], self.target_poses,
+                                        self.target_objs)
+        return {"fid_dexgys": None, "pfid_dexgys": None}
+
+
+def _stage_scores(hand: Any, assets: dict[str, Any], cfg: EvalConfig, active: tuple[str, ...], rows: _Rows,
+                  features: _Table1Targets | None, sim_progress: Callable[[int, int], None] | None, pool: Any | None
+                  ) -> tuple[dict[str, dict[str, float | None]], dict[str, dict[str, dict[str, float]]]]:
+    """(every stage's row of scores, the fractions of failing grasps by stage, protocol and reason)."""
+    stages: dict[str, dict[str, float | None]] = {}
     protocols = list(dict.fromkeys(cfg.protocols))
-    sim_total, sim_done = sum(len(t) for t in tasks.values()) * len(protocols), 0
+    sim_total, sim_done = sum(len(t) for t in rows.tasks.values()) * len(protocols), 0
 
     def sim_step(k: int) -> None:
         nonlocal sim_done
@@ -305,29 +383,14 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
             sim_progress(sim_done, sim_total)
 
     failures: dict[str, dict[str, dict[str, float]]] = {}
-    features = None
-    if cfg.features:
-        # The Frechet distances of Table 1, with this project's own feature networks (dexgys.metrics.features):
-        # every stage's grasps against the targets of the same queries.
-        from dexgys.metrics.features import Table1Features
-
-        features = Table1Features(hand)
-        target_idx = sorted({i for _, _, idx in qs for i in idx})
-        target_poses = torch.tensor([ds.records[i].dex_grasp for i in target_idx], dtype=hand.dtype)
-        target_objs = [assets[ds.records[i].obj_id] for i in target_idx]
     for stage in active:
-        row = {m: (float(np.mean(v)) if v else None) for m, v in per[stage].items()}
+        row = {m: (float(np.mean(v)) if v else None) for m, v in rows.per[stage].items()}
         if features is not None:
-            if len(target_idx) >= 2 and len(tasks[stage]) >= 2:   # a covariance needs two feature vectors
-                poses = torch.tensor([t.pose for t in tasks[stage]], dtype=hand.dtype)
-                row.update(features.distances(poses, [assets[t.obj_id] for t in tasks[stage]], target_poses,
-                                              target_objs))
-            else:
-                row.update({"fid_dexgys": None, "pfid_dexgys": None})
-        row.update({f"div_{m}": float(np.mean(v)) for m, v in div[stage].items()})
+            row.update(features.distances(rows.tasks[stage], assets))
+        row.update({f"div_{m}": float(np.mean(v)) for m, v in rows.div[stage].items()})
         if cfg.simulate:
             for protocol in protocols:
-                sims = evaluate_tasks(hand.name, tasks[stage], assets, protocol=protocol, workers=cfg.workers,
+                sims = evaluate_tasks(hand.name, rows.tasks[stage], assets, protocol=protocol, workers=cfg.workers,
                                       metrics=False, progress=sim_step, pool=pool)
                 row[f"success_{protocol}"] = float(np.mean([bool(r["success"]) for r in sims]))
                 if protocol == protocols[0]:
@@ -340,38 +403,32 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
                 failures.setdefault(stage, {})[protocol] = {k: v / len(sims) for k, v in reasons.most_common()}
             row["success"] = row[f"success_{cfg.protocols[0]}"]
         stages[stage] = row
-    # Poses are bit-reproducible for one torch thread count only (summation order): a borderline verdict can
-    # flip between runs with different counts, so the count is part of the record.
-    kind = getattr(gen, "kind", "idgc")
-    out = {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
-           **({"model_kind": kind} if kind != "idgc" else {}),
-           "grasps": len(qs) * cfg.n, "sampling": sampling, "torch_threads": threads,
-           "stages": stages}
-    if cfg.swap:
-        pairs = subsample(qs, cfg.swap_queries)
-        kw = {"sampler": cfg.sampler, "steps": cfg.steps, "eta": cfg.eta, "refine_step": cfg.refine_step,
-              "guidance_scale": cfg.guidance_scale, **({} if refine else {"refine": False})}
+    return stages, failures
 
-        def chamfer(poses: Tensor, targets: Tensor) -> Tensor:
-            a, b = hand.surface_points(poses, n=cfg.hand_points), hand.surface_points(targets, n=cfg.hand_points)
-            return _nearest_target(a, b, lambda x, y: hand_chamfer(x, y, reduction="mean")) * 1e4
 
-        def contact_gap(poses: Tensor, targets: Tensor, obj: Any) -> Tensor:
-            pts, _, _ = obj.sample_points(cfg.object_points, 0)
-            op = torch.as_tensor(np.asarray(pts), dtype=hand.dtype)
-            ma = contact_map(op[None].expand(len(poses), -1, -1), hand.surface_points(poses, n=cfg.hand_points))
-            mb = contact_map(op[None].expand(len(targets), -1, -1), hand.surface_points(targets, n=cfg.hand_points))
-            return _nearest_target(ma, mb, lambda x, y: contact_distance(x, y, reduction="mean"))
+def _swap_scores(gen: Any, ds: Any, qs: list[Query], all_qs: list[Query], cfg: EvalConfig, refine: bool
+                 ) -> dict[str, Any]:
+    """The swap test (dexgys.inference.intent_eval) on `swap_queries` of the scored queries."""
+    hand = gen.hand
+    pairs = subsample(qs, cfg.swap_queries)
+    kw = {"sampler": cfg.sampler, "steps": cfg.steps, "eta": cfg.eta, "refine_step": cfg.refine_step,
+          "guidance_scale": cfg.guidance_scale, **({} if refine else {"refine": False})}
 
-        with torch.no_grad():
-            swap = swap_test(gen, ds, pairs, cfg.n, cfg.seed, kw, chamfer, contact_gap, among=all_qs)
-        swap.pop("rows", None)
-        out["swap"] = swap
-    if failures:
-        out["failures"] = failures  # {stage: {protocol: {reason: fraction of all grasps}}}
-    if features is not None:
-        out["feature_nets"] = features.weights_id  # FID / P-FID compare only among runs with the same networks
-    return out
+    def chamfer(poses: Tensor, targets: Tensor) -> Tensor:
+        a, b = hand.surface_points(poses, n=cfg.hand_points), hand.surface_points(targets, n=cfg.hand_points)
+        return _nearest_target(a, b, lambda x, y: hand_chamfer(x, y, reduction="mean")) * 1e4
+
+    def contact_gap(poses: Tensor, targets: Tensor, obj: Any) -> Tensor:
+        pts, _, _ = obj.sample_points(cfg.object_points, 0)
+        op = torch.as_tensor(np.asarray(pts), dtype=hand.dtype)
+        ma = contact_map(op[None].expand(len(poses), -1, -1), hand.surface_points(poses, n=cfg.hand_points))
+        mb = contact_map(op[None].expand(len(targets), -1, -1), hand.surface_points(targets, n=cfg.hand_points))
+        return _nearest_target(ma, mb, lambda x, y: contact_distance(x, y, reduction="mean"))
+
+    with torch.no_grad():
+        swap = swap_test(gen, ds, pairs, cfg.n, cfg.seed, kw, chamfer, contact_gap, among=all_qs)
+    swap.pop("rows", None)
+    return swap
 
 
 def score_query(gen: Any, obj: Any, seen: Any, k: int, text: str, targets: list[list[float]], intent: Any,
@@ -380,8 +437,6 @@ def score_query(gen: Any, obj: Any, seen: Any, k: int, text: str, targets: list[
 
     `seen` is what the model is given (`obj`, or a single-view cloud of it); the metrics use `obj`.
     """
-    from dexgys.metrics import contact_distance, contact_map, diversity_std, grasp_q1, hand_chamfer, max_penetration
-
     hand = gen.hand
     select = cfg.candidates is not None
     res = gen.generate(seen, text, n=cfg.candidates if select else cfg.n, seed=cfg.seed + k,
@@ -426,8 +481,6 @@ def stage_names(result: dict[str, Any]) -> dict[str, str]:
     kind = result.get("model_kind")
     if not kind or kind == "idgc":
         return dict(STAGE_NAMES)
-    from dexgys.models.registry import REGISTRY
-
     title = REGISTRY[kind].title if kind in REGISTRY else kind
     return {k: v.replace("IDGC", title, 1) for k, v in STAGE_NAMES.items()}
 

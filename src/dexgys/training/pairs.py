@@ -17,12 +17,14 @@ import json
 import shutil
 import sys
 from collections.abc import Callable, Hashable, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import Tensor, nn
 from torch.utils.data import Dataset
+from tqdm import tqdm
 
 from dexgys.atomic import write_text_atomic
 from dexgys.geometry import axis_angle_to_matrix, rotation_angle
@@ -52,7 +54,7 @@ def chamfer_cost(hand: Any, n_points: int = 1024, pair_chunk: int = 32) -> Calla
     The surface clouds are the hand's fixed-seed samples (`hand.surface_points(pose, n_points)`, the same as
     the evaluation's CD); pairs are compared `pair_chunk` at a time to bound the [pairs, n, n] distance tensor.
     """
-    from dexgys.metrics import hand_chamfer
+    from dexgys.metrics import hand_chamfer  # local: dexgys.metrics loads trimesh and pyrender (seconds)
 
     def cost(a: Tensor, b: Tensor) -> Tensor:
         with torch.no_grad():
@@ -123,8 +125,6 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
     `identity` (JSON-able: which IDGC, which data) is stored; an existing file with the same identity is reused,
     and batches already done under `<path>.work/` for it are kept.
     """
-    from tqdm import tqdm
-
     path = Path(path)
     identity = pairs_identity(identity, cfg, len(dataset))
     if pairs_ready(path, identity):
@@ -171,8 +171,6 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
 
 
 def _pairs_dict(cfg: PairsConfig) -> dict[str, Any]:
-    from dataclasses import asdict
-
     d = asdict(cfg)
     if d["match"] == "pose":
         # Pairs files from before the chamfer matcher carry no `match` key: keep their identity valid.

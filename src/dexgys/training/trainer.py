@@ -25,7 +25,7 @@ import random
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +33,9 @@ import numpy as np
 import torch
 import torch.distributed as dist
 from torch import Tensor, nn
+from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
 
 from dexgys.atomic import write_text_atomic
 from dexgys.models.checkpoint import (
@@ -347,121 +349,142 @@ class Trainer:
     # ----- the loop --------------------------------------------------------------------------------------------
     def fit(self) -> dict[str, Any]:
         """Train to the last step (or `stop_after`); returns a summary (step, best validation loss, files)."""
-        from tqdm import tqdm
-
         main = self.dist.is_main
         self._init_dist()
         try:
             resume_from = self._check_run_dir()
             model = self.model.to(self.device)
             opt, sched = self._optimizer(model)
-            step, epoch, pos, wall, best, acc = 0, 0, 0, 0.0, math.inf, _Window()
-            if resume_from is not None:
-                # On the CPU: RNG states must stay CPU tensors; the optimiser moves its state to the parameters.
-                ck = load_checkpoint(resume_from, map_location="cpu")
-                load_trainable_state_dict(model, ck["model"], str(resume_from))
-                opt.load_state_dict(ck["optimizer"])
-                sched.load_state_dict(ck["scheduler"])
-                step, epoch, pos, wall = ck["step"], ck["epoch"], ck["batch_in_epoch"], ck["wall_time"]
-                best = ck.get("best_val", math.inf)
-                acc = _Window.from_state(ck.get("window"), self.device)
-                set_rng_state(ck["rng"])
-                o = self.optim_cfg
-                for g in opt.param_groups:  # the same expression LambdaLR uses: exact when the schedule is unchanged
-                    g["lr"] = g["initial_lr"] * cosine_factor(step, self.total_steps, o.lr, o.lr_min, o.warmup_steps)
-                if ck.get("total_steps") != self.total_steps and main:
-                    print(f"{self.name}: schedule length changed from {ck.get('total_steps')} to "
-                          f"{self.total_steps} steps on resume", file=sys.stderr)
+            st = _RunState() if resume_from is None else self._resume(resume_from, model, opt, sched)
             if main:
                 self.out.mkdir(parents=True, exist_ok=True)
             log = MetricsLog(self.out / "metrics.csv", enabled=main)
             if main:
-                log.truncate(step)
-            tb = self._tensorboard(step) if main and self.run_cfg.tensorboard else None
+                log.truncate(st.step)
+            tb = self._tensorboard(st.step) if main and self.run_cfg.tensorboard else None
             ddp = None
             if self.dist.world > 1:
-                from torch.nn.parallel import DistributedDataParallel
-
                 ids = [self.device.index] if self.device.type == "cuda" else None
                 ddp = DistributedDataParallel(_LossModule(model), device_ids=ids,
                                               find_unused_parameters=self.find_unused_parameters)
-            forward = ddp if ddp is not None else model.loss
-            params = [p for p in model.parameters() if p.requires_grad]
-            remaining = self.total_steps - step
-            if self.stop_after is not None:
-                remaining = min(remaining, max(0, self.stop_after - step))
-            last_ckpt = resume_from
-            model.train()
-            loader = self._loader(epoch, pos, remaining)
-            t_seg = time.perf_counter()
-            t_data = time.perf_counter()
-            with tqdm(total=self.total_steps, initial=step, desc=self.name, unit="step", file=sys.stderr,
-                      disable=not (self.progress and main), dynamic_ncols=True) as bar:
-                for batch in loader if remaining > 0 else ():
-                    t0 = time.perf_counter()
-                    acc.data_s += t0 - t_data
-                    batch = to_device(batch, self.device)
-                    seed_step(mix_seed(self.run_cfg.seed, step, self.dist.rank, 0x7E1), self.device)
-                    lr = opt.param_groups[0]["lr"]
-                    opt.zero_grad(set_to_none=True)
-                    out = forward(batch)
-                    if "loss" not in out:
-                        raise TrainError(f"{self.name}: model.loss(batch) returned no 'loss' entry "
-                                         f"(keys: {sorted(out)})")
-                    out["loss"].backward()
-                    terms = {k: v.detach() for k, v in out.items() if isinstance(v, Tensor) and v.numel() == 1}
-                    if self.optim_cfg.grad_clip > 0:
-                        terms["grad_norm"] = torch.nn.utils.clip_grad_norm_(params, self.optim_cfg.grad_clip)
-                    opt.step()
-                    sched.step()
-                    step += 1
-                    pos += 1
-                    if pos >= self.steps_per_epoch:
-                        epoch, pos = epoch + 1, 0
-                    acc.add(terms)
-                    acc.step_s += time.perf_counter() - t0
-                    done = step >= self.total_steps or (self.stop_after is not None and step >= self.stop_after)
-                    row: dict[str, Any] = {}
-                    if step % self.run_cfg.log_every == 0 or done:
-                        row.update(acc.flush(self.name, step))
-                    val_due = self.val_set is not None and (
-                        (self.run_cfg.val_every and step % self.run_cfg.val_every == 0) or step == self.total_steps)
-                    if val_due:
-                        val = self.validate(model)
-                        row.update({f"val_{k}": v for k, v in val.items()})
-                        if main and val["loss"] < best:
-                            best = val["loss"]
-                            self._save_best(model, step, epoch, val)
-                    now = wall + time.perf_counter() - t_seg
-                    if row and main:
-                        row = {"step": step, "epoch": round(step / self.steps_per_epoch, 6), "lr": lr,
-                               **row, "wall_s": round(now, 3)}
-                        log.append(row)
-                        if tb is not None:
-                            self._tb_write(tb, row)
-                        if "loss" in row:
-                            bar.set_postfix(loss=f"{row['loss']:.4g}", refresh=False)
-                    bar.update(1)
-                    if self.on_step is not None:
-                        self.on_step(step, {k: v for k, v in row.items() if isinstance(v, float)})
-                    if step % self.run_cfg.checkpoint_every == 0 or done:
-                        last_ckpt = self._checkpoint(model, opt, sched, step, epoch, pos, now, best, acc)
-                        if tb is not None:
-                            tb.flush()
-                    if done:
-                        break
-                    t_data = time.perf_counter()
+            last_ckpt = self._train(model, ddp, opt, sched, st, log, tb, resume_from)
             if tb is not None:
                 tb.close()
             if ddp is not None:
                 dist.barrier()
-            return {"step": step, "total_steps": self.total_steps, "best_val": best if best < math.inf else None,
+            return {"step": st.step, "total_steps": self.total_steps,
+                    "best_val": st.best if st.best < math.inf else None,
                     "checkpoint": str(last_ckpt) if last_ckpt else None,
                     "best": str(self.out / "best.pt") if (self.out / "best.pt").is_file() else None,
-                    "finished": step >= self.total_steps}
+                    "finished": st.step >= self.total_steps}
         finally:
             if self._created_group and dist.is_initialized():
                 dist.destroy_process_group()
+
+    def _resume(self, path: Path, model: nn.Module, opt: torch.optim.Optimizer, sched: Any) -> _RunState:
+        """Restore the weights, optimiser, schedule, RNG states and position of the checkpoint at `path`."""
+        # On the CPU: RNG states must stay CPU tensors; the optimiser moves its state to the parameters.
+        ck = load_checkpoint(path, map_location="cpu")
+        load_trainable_state_dict(model, ck["model"], str(path))
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        st = _RunState(ck["step"], ck["epoch"], ck["batch_in_epoch"], ck["wall_time"], ck.get("best_val", math.inf),
+                       _Window.from_state(ck.get("window"), self.device))
+        set_rng_state(ck["rng"])
+        o = self.optim_cfg
+        for g in opt.param_groups:  # the same expression LambdaLR uses: exact when the schedule is unchanged
+            g["lr"] = g["initial_lr"] * cosine_factor(st.step, self.total_steps, o.lr, o.lr_min, o.warmup_steps)
+        if ck.get("total_steps") != self.total_steps and self.dist.is_main:
+            print(f"{self.name}: schedule length changed from {ck.get('total_steps')} to "
+                  f"{self.total_steps} steps on resume", file=sys.stderr)
+        return st
+
+    def _train(self, model: nn.Module, ddp: nn.Module | None, opt: torch.optim.Optimizer, sched: Any,
+               st: _RunState, log: MetricsLog, tb: Any, last_ckpt: Path | None) -> Path | None:
+        """The steps from `st` to the end (or `stop_after`), logged, validated and checkpointed; the last
+        checkpoint written (`last_ckpt` when none is)."""
+        forward = ddp if ddp is not None else model.loss
+        params = [p for p in model.parameters() if p.requires_grad]
+        remaining = self.total_steps - st.step
+        if self.stop_after is not None:
+            remaining = min(remaining, max(0, self.stop_after - st.step))
+        model.train()
+        loader = self._loader(st.epoch, st.pos, remaining)
+        t_seg = time.perf_counter()
+        t_data = time.perf_counter()
+        with tqdm(total=self.total_steps, initial=st.step, desc=self.name, unit="step", file=sys.stderr,
+                  disable=not (self.progress and self.dist.is_main), dynamic_ncols=True) as bar:
+            for batch in loader if remaining > 0 else ():
+                t0 = time.perf_counter()
+                st.window.data_s += t0 - t_data
+                lr = opt.param_groups[0]["lr"]
+                self._step(forward, params, opt, sched, batch, st)
+                st.window.step_s += time.perf_counter() - t0
+                done = st.step >= self.total_steps or (self.stop_after is not None and st.step >= self.stop_after)
+                row = self._row(model, st, done)
+                now = st.wall + time.perf_counter() - t_seg
+                if row and self.dist.is_main:
+                    row = self._write_row(row, st, lr, now, log, tb, bar)
+                bar.update(1)
+                if self.on_step is not None:
+                    self.on_step(st.step, {k: v for k, v in row.items() if isinstance(v, float)})
+                if st.step % self.run_cfg.checkpoint_every == 0 or done:
+                    last_ckpt = self._checkpoint(model, opt, sched, st.step, st.epoch, st.pos, now, st.best, st.window)
+                    if tb is not None:
+                        tb.flush()
+                if done:
+                    break
+                t_data = time.perf_counter()
+        return last_ckpt
+
+    def _step(self, forward: Callable[[dict[str, Any]], dict[str, Tensor]], params: list[nn.Parameter],
+              opt: torch.optim.Optimizer, sched: Any, batch: dict[str, Any], st: _RunState) -> None:
+        """One optimiser step on `batch` (the model's noise seeded by the step), then `st` one step on."""
+        batch = to_device(batch, self.device)
+        seed_step(mix_seed(self.run_cfg.seed, st.step, self.dist.rank, 0x7E1), self.device)
+        opt.zero_grad(set_to_none=True)
+        out = forward(batch)
+        if "loss" not in out:
+            raise TrainError(f"{self.name}: model.loss(batch) returned no 'loss' entry (keys: {sorted(out)})")
+        out["loss"].backward()
+        terms = {k: v.detach() for k, v in out.items() if isinstance(v, Tensor) and v.numel() == 1}
+        if self.optim_cfg.grad_clip > 0:
+            terms["grad_norm"] = torch.nn.utils.clip_grad_norm_(params, self.optim_cfg.grad_clip)
+        opt.step()
+        sched.step()
+        st.step += 1
+        st.pos += 1
+        if st.pos >= self.steps_per_epoch:
+            st.epoch, st.pos = st.epoch + 1, 0
+        st.window.add(terms)
+
+    def _row(self, model: nn.Module, st: _RunState, done: bool) -> dict[str, Any]:
+        """The step's metrics row: the window's mean terms when a log row is due, the validation terms when
+        validation is; `best.pt` saved on a new best validation loss."""
+        row: dict[str, Any] = {}
+        if st.step % self.run_cfg.log_every == 0 or done:
+            row.update(st.window.flush(self.name, st.step))
+        val_due = self.val_set is not None and (
+            (self.run_cfg.val_every and st.step % self.run_cfg.val_every == 0) or st.step == self.total_steps)
+        if val_due:
+            val = self.validate(model)
+            row.update({f"val_{k}": v for k, v in val.items()})
+            if self.dist.is_main and val["loss"] < st.best:
+                st.best = val["loss"]
+                self._save_best(model, st.step, st.epoch, val)
+        return row
+
+    def _write_row(self, row: dict[str, Any], st: _RunState, lr: float, now: float, log: MetricsLog, tb: Any,
+                   bar: Any) -> dict[str, Any]:
+        """`row` with its step, epoch, lr and wall time, appended to metrics.csv (and TensorBoard) and shown."""
+        row = {"step": st.step, "epoch": round(st.step / self.steps_per_epoch, 6), "lr": lr,
+               **row, "wall_s": round(now, 3)}
+        log.append(row)
+        if tb is not None:
+            self._tb_write(tb, row)
+        if "loss" in row:
+            bar.set_postfix(loss=f"{row['loss']:.4g}", refresh=False)
+        return row
 
     def _loader(self, epoch: int, pos: int, steps: int) -> DataLoader:
         n = len(self.train_set)  # type: ignore[arg-type]
@@ -513,7 +536,7 @@ class Trainer:
 
     # ----- outputs ---------------------------------------------------------------------------------------------
     def _tensorboard(self, step: int) -> Any:
-        from torch.utils.tensorboard import SummaryWriter
+        from torch.utils.tensorboard import SummaryWriter  # local: about 0.4 s to import, for runs that log there
 
         # purge_step hides events a killed run wrote after the checkpoint this run resumes from.
         tb_dir = self.out / "tb"
@@ -591,3 +614,15 @@ class _Window:
             w.sums = {k: v.to(device) for k, v in state["sums"].items()}
             w.count = int(state["count"])
         return w
+
+
+@dataclass
+class _RunState:
+    """Where a run stands: steps done, the place in the epoch, training time, best validation loss, log window."""
+
+    step: int = 0
+    epoch: int = 0
+    pos: int = 0
+    wall: float = 0.0
+    best: float = math.inf
+    window: _Window = field(default_factory=_Window)

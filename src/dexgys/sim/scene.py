@@ -9,10 +9,10 @@ import mujoco
 import numpy as np
 import trimesh
 
+from dexgys.errors import DexgysError
 from dexgys.hands import HandModel
 from dexgys.sim.config import SimConfig
 from dexgys.sim.hand_xml import control_matrix, hand_spec
-from dexgys.errors import DexgysError
 
 MOCAP = "dexgys_mocap"
 OBJECT = "dexgys_object"
@@ -81,6 +81,20 @@ def build_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | 
     """Compile the hand as built (free joint + mocap weld) and the object (free, convex pieces)."""
     act = cfg.actuation_for(hand.name)
     spec = hand_spec(hand, act)
+    _set_options(spec, cfg)
+    _float_hand(spec, hand, cfg)
+    n_pieces = _add_object(spec, obj, cfg, decomposition or cfg.object.decomposition)
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_AUTO
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise SceneError(f"MuJoCo could not compile hand {hand.name!r} with object "
+                         f"{getattr(obj, 'obj_id', '?')}: {exc}") from exc
+    return _index_scene(model, hand, act, n_pieces)
+
+
+def _set_options(spec: mujoco.MjSpec, cfg: SimConfig) -> None:
+    """The solver settings of `cfg.physics`, with gravity off."""
     p = cfg.physics
     opt = spec.option
     opt.timestep = p.timestep
@@ -92,6 +106,9 @@ def build_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | 
     opt.ls_iterations = p.ls_iterations
     opt.gravity = [0.0, 0.0, 0.0]
 
+
+def _float_hand(spec: mujoco.MjSpec, hand: HandModel, cfg: SimConfig) -> None:
+    """The hand's contacts, optional gravity compensation, and its root on a free joint welded to a mocap body."""
     root = spec.body(hand.config.root)
     if root is None:
         raise SceneError(f"hand {hand.name!r}: root body {hand.config.root!r} not in its model")
@@ -115,7 +132,10 @@ def build_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | 
     # Weld data: anchor (3), relative pose (7), torque scale; identity relative pose holds the root on the mocap.
     eq.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1] + [0] * (len(eq.data) - 11), dtype=float)
 
-    pieces = [m for m in object_pieces(obj, decomposition or cfg.object.decomposition)
+
+def _add_object(spec: mujoco.MjSpec, obj: Any, cfg: SimConfig, decomposition: str) -> int:
+    """The object as a free body of convex mesh pieces with the inertia of its solid mesh; the piece count."""
+    pieces = [m for m in object_pieces(obj, decomposition)
               if len(m.vertices) >= 4 and m.convex_hull.volume > _MIN_PIECE_VOLUME]
     if not pieces:
         raise SceneError(f"object {getattr(obj, 'obj_id', '?')}: no convex piece with volume")
@@ -138,13 +158,11 @@ def build_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | 
         g.group = 3
         g.mass = 0.0
         _contact_params(g, cfg)
-    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_AUTO
-    try:
-        model = spec.compile()
-    except ValueError as exc:
-        raise SceneError(f"MuJoCo could not compile hand {hand.name!r} with object "
-                         f"{getattr(obj, 'obj_id', '?')}: {exc}") from exc
+    return len(pieces)
 
+
+def _index_scene(model: mujoco.MjModel, hand: HandModel, act: Any, n_pieces: int) -> Scene:
+    """The compiled model with the addresses and ids a protocol reads."""
     jnt = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in hand.joint_names]
     if min(jnt) < 0:
         raise SceneError(f"hand {hand.name!r}: joints missing from the scene")
@@ -158,7 +176,7 @@ def build_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | 
         obj_qadr=int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "dexgys_object_free")]),
         obj_dadr=int(model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "dexgys_object_free")]),
         obj_body=obj_body, mocap_id=int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, MOCAP)]),
-        hand_bodies=np.array(hand_bodies), n_pieces=len(pieces), ctrl_matrix=_ctrl_matrix(model, hand, act),
+        hand_bodies=np.array(hand_bodies), n_pieces=n_pieces, ctrl_matrix=_ctrl_matrix(model, hand, act),
     )
 
 

@@ -20,7 +20,7 @@ from dexgys.atomic import write_json_atomic, write_text_atomic
 from dexgys.errors import DexgysError
 from dexgys.inference.evaluate import EvalConfig, evaluate_model
 from dexgys.inference.generator import Generator
-from dexgys.training.export import MODEL_FILE
+from dexgys.models.checkpoint import MODEL_FILE
 
 
 class ReportError(DexgysError, RuntimeError):

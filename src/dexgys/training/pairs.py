@@ -13,40 +13,31 @@ its own under `<pairs file>.work/`, so a killed run resumes where it stopped; th
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import sys
 from collections.abc import Callable, Hashable, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import Tensor, nn
 from torch.utils.data import Dataset
+from tqdm import tqdm
 
 from dexgys.atomic import write_text_atomic
-from dexgys.geometry import axis_angle_to_matrix
+from dexgys.geometry import axis_angle_to_matrix, rotation_angle
+from dexgys.models.checkpoint import save_torch
 from dexgys.training.config import PairsConfig
 from dexgys.training.errors import TrainError
-from dexgys.training.trainer import collate, mix_seed, save_torch
+from dexgys.training.trainer import collate, mix_seed
 
 PAIRS_FORMAT = "dexgys-qgc-pairs"
 PAIRS_VERSION = 1
 
 
 # ----- cost and matching ---------------------------------------------------------------------------------------
-def rotation_angle(r1: Tensor, r2: Tensor) -> Tensor:
-    """Geodesic angle (rad, in [0, pi]) between rotation matrices [..., 3, 3] (broadcast).
-
-    atan2(|sin|, cos) of the relative rotation stays accurate near 0 and pi, where arccos of the trace does not.
-    """
-    r = r1.transpose(-1, -2) @ r2
-    cos = (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0) / 2.0
-    v = torch.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
-    return torch.atan2(0.5 * v.norm(dim=-1), cos)
-
-
 def grasp_cost(a: Tensor, b: Tensor, w_r: float, w_q: float) -> Tensor:
     """Cost matrix [M, K] between dex_grasp rows a [M, 6+J] and b [K, 6+J] (float64)."""
     a, b = a.double(), b.double()
@@ -63,7 +54,7 @@ def chamfer_cost(hand: Any, n_points: int = 1024, pair_chunk: int = 32) -> Calla
     The surface clouds are the hand's fixed-seed samples (`hand.surface_points(pose, n_points)`, the same as
     the evaluation's CD); pairs are compared `pair_chunk` at a time to bound the [pairs, n, n] distance tensor.
     """
-    from dexgys.metrics import hand_chamfer
+    from dexgys.metrics import hand_chamfer  # local: dexgys.metrics loads trimesh and pyrender (seconds)
 
     def cost(a: Tensor, b: Tensor) -> Tensor:
         with torch.no_grad():
@@ -111,17 +102,6 @@ def match_nearest(coarse: Tensor, coarse_groups: Sequence[Hashable], targets: Te
 
 
 # ----- making the pairs ----------------------------------------------------------------------------------------
-def weights_digest(state: dict[str, Tensor]) -> str:
-    """sha256 (16 hex) of a state dict's names and values: identifies the IDGC the pairs came from."""
-    h = hashlib.sha256()
-    for k in sorted(state):
-        t = state[k].detach().cpu().contiguous()
-        h.update(k.encode())
-        h.update(str(t.dtype).encode())
-        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
-    return h.hexdigest()[:16]
-
-
 def pairs_identity(identity: dict[str, Any] | None, cfg: PairsConfig, n_records: int) -> dict[str, Any]:
     """What a pairs file is made from (the caller's identity, the pair settings, the record count), as JSON data."""
     return json.loads(json.dumps({**(identity or {}), "pairs": _pairs_dict(cfg), "records": n_records}))
@@ -145,8 +125,6 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
     `identity` (JSON-able: which IDGC, which data) is stored; an existing file with the same identity is reused,
     and batches already done under `<path>.work/` for it are kept.
     """
-    from tqdm import tqdm
-
     path = Path(path)
     identity = pairs_identity(identity, cfg, len(dataset))
     if pairs_ready(path, identity):
@@ -193,8 +171,6 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
 
 
 def _pairs_dict(cfg: PairsConfig) -> dict[str, Any]:
-    from dataclasses import asdict
-
     d = asdict(cfg)
     if d["match"] == "pose":
         # Pairs files from before the chamfer matcher carry no `match` key: keep their identity valid.

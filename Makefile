@@ -5,7 +5,7 @@ PYTEST_ARGS ?=
 # CI sizes for the slow end-to-end tests (smaller than the acceptance sweeps; raise them locally).
 export DEXGYS_OBJECT_SEEDS ?= 8
 
-.PHONY: setup demo gallery test test-fast bench clean
+.PHONY: setup demo gallery lint test test-fast bench clean
 
 setup:
 	@./scripts/setup.sh
@@ -19,8 +19,16 @@ demo: setup
 gallery: setup
 	@source scripts/env.sh && .venv/bin/dexgys hands gallery --out out/gallery
 
+# ruff (lint and format) and mypy, configured in pyproject.toml; part of `make test` and so of CI.
+LINT = .venv/bin/ruff check src tests benchmarks && .venv/bin/ruff format --check -q src tests benchmarks \
+	&& .venv/bin/mypy
+
+lint: setup
+	@$(LINT)
+
 test:
 	@DEXGYS_SETUP_BROWSER=1 ./scripts/setup.sh
+	@$(LINT)
 	@source scripts/env.sh && DEXGYS_RUN_SLOW=1 .venv/bin/python -m pytest $(PYTEST_ARGS)
 
 test-fast: setup

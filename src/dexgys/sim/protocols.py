@@ -50,6 +50,26 @@ def legacy_protocol(name: str) -> str:
     return _RENAMED.get(name, name)
 
 
+def protocol_decomposition(protocol: str, cfg: SimConfig, override: str | None = None) -> str:
+    """The object collision shape `protocol` builds under `cfg` ("coacd" or "hull"); `override` wins when given."""
+    if override is not None:
+        return override
+    if protocol == "dgb-fc":
+        return cfg.dgb_fc.decomposition
+    if protocol == "dgn-gravity6":
+        return cfg.dgn_gravity6.decomposition
+    return cfg.object.decomposition
+
+
+def protocol_aggregate(protocol: str, cfg: SimConfig) -> str | None:
+    """What a success of a gravity6 protocol counts under `cfg` ("any" / "all" of six directions), else None."""
+    if protocol == "dgn-gravity6":
+        return cfg.dgn_gravity6.aggregate
+    if protocol == "dexgys-gravity6":
+        return cfg.dexgys_gravity6.aggregate
+    return None
+
+
 class Simulator(Protocol):
     """What every protocol's simulator offers: one model per (hand, object), grasps run one by one."""
 

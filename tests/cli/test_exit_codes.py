@@ -72,17 +72,6 @@ def test_mujoco_log_is_reported_and_removed(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "MUJOCO_LOG.TXT").read_text() == "older line\n"
 
 
-def test_torn_query_log_is_removed(tmp_path):
-    from dexgys.cli.evaluate_model import drop_torn_log
-
-    log = tmp_path / "s.json.partial.jsonl"
-    log.write_text('{"format": "dexgys-evaluate-mo')  # killed while the header was written
-    assert drop_torn_log(log) and not log.exists()
-    log.write_text('{"format": "x"}\n{"query": 0')  # a whole header: the log continues, its torn row is dropped later
-    assert not drop_torn_log(log) and log.exists()
-    assert not drop_torn_log(tmp_path / "absent.jsonl")
-
-
 def test_failed_training_start_leaves_nothing(tmp_path, capsys):
     """A start that fails (a record without dex_grasp) leaves no run folder: the fixed command is not refused."""
     from dexgys.training.config import load_train_config

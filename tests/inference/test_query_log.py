@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from dexgys.inference.query_log import FORMAT, QueryLog, QueryLogError
+from dexgys.inference.query_log import FORMAT, QueryLog, QueryLogError, drop_torn_log, partial_path
 
 KEY = {"config": {"n": 8, "sampler": "ddim", "protocols": ["dexgys-fc"]}, "queries": [["P1", "hold it"], ["P2", "x"]]}
 
@@ -70,3 +70,17 @@ def test_a_header_torn_by_a_kill_starts_the_log_afresh(tmp_path) -> None:
     log = QueryLog(path, KEY)
     assert log.rows == []
     assert QueryLog(path, KEY).rows == []                      # and reads back as a fresh log
+
+
+def test_partial_path_is_beside_the_scores(tmp_path) -> None:
+    assert partial_path(tmp_path / "scores.json") == tmp_path / "scores.json.partial.jsonl"
+    assert str(partial_path("a/b.json")) == "a/b.json.partial.jsonl"  # a str path too
+
+
+def test_torn_query_log_is_removed(tmp_path) -> None:
+    log = tmp_path / "s.json.partial.jsonl"
+    log.write_text('{"format": "dexgys-evaluate-mo')  # killed while the header was written
+    assert drop_torn_log(log) and not log.exists()
+    log.write_text('{"format": "x"}\n{"query": 0')  # a whole header: the log continues, its torn row is dropped later
+    assert not drop_torn_log(log) and log.exists()
+    assert not drop_torn_log(tmp_path / "absent.jsonl")

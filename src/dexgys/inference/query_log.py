@@ -103,3 +103,21 @@ class QueryLog:
     def remove(self) -> None:
         """Delete the log (the run's result is written elsewhere)."""
         self.path.unlink(missing_ok=True)
+
+
+def partial_path(out: str | Path) -> Path:
+    """Where a run that writes its scores to `out` keeps its finished queries until it is done."""
+    out = Path(out)
+    return out.with_name(out.name + ".partial.jsonl")
+
+
+def drop_torn_log(log: Path) -> bool:
+    """Remove a query log that a kill cut off inside its first line (no whole line: nothing to continue from)."""
+    if not log.is_file():
+        return False
+    with open(log, "rb") as f:
+        head = f.read(1 << 20)
+    if b"\n" in head:
+        return False
+    log.unlink()
+    return True

@@ -20,6 +20,7 @@ from dexgys.atomic import write_json_atomic, write_text_atomic
 from dexgys.errors import DexgysError
 from dexgys.inference.evaluate import EvalConfig, evaluate_model
 from dexgys.inference.generator import Generator
+from dexgys.inference.query_log import partial_path
 from dexgys.training.export import MODEL_FILE
 
 
@@ -177,12 +178,12 @@ def evaluate_all(data: Path, runs: Path, out: Path, base: Any, names: list[str] 
         log(f"{name}: evaluating {path}")
         f.parent.mkdir(parents=True, exist_ok=True)
         result = evaluate_model(load_generator(path), data, "test", cfg=cfg,
-                                checkpoint=f.with_name(f.name + ".partial.jsonl"))
+                                checkpoint=partial_path(f))
         result["model"] = {"name": name, "path": str(path), "config": model.config,
                            "train_command": f"dexgys train all --config {model.config} --data {data} --out RUN",
                            "training_s": training_seconds(path)}
         write_json_atomic(f, result, indent=1)
-        f.with_name(f.name + ".partial.jsonl").unlink(missing_ok=True)
+        partial_path(f).unlink(missing_ok=True)
         scores[name] = result
     return scores
 

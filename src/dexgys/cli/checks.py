@@ -17,8 +17,14 @@ from pathlib import Path
 from typing import Any
 
 import click
+import torch
 
+from dexgys.data.dataset import EXTRAS_FILE, SPLIT_FILES
 from dexgys.errors import DexgysError
+from dexgys.hands import available_hands
+from dexgys.inference.generator import MAX_TEXT_CHARS
+from dexgys.objects import ObjectError
+from dexgys.objects.loaders import oakink_ids
 
 # Seeds feed numpy (non-negative) and torch generators; 2**32 - 1 is what every RNG in the pipeline accepts.
 MAX_SEED = 2**32 - 1
@@ -127,8 +133,6 @@ def device_name(ctx: click.Context, param: click.Parameter, value: str | None) -
     if not _DEVICE.match(v):
         raise click.BadParameter(f"{value!r} is not a device; use auto, cpu, cuda or cuda:N", ctx=ctx, param=param)
     if v.startswith("cuda"):
-        import torch
-
         if not torch.cuda.is_available():
             raise click.BadParameter(f"{value!r}: CUDA is not available here (use cpu or auto)", ctx=ctx,
                                      param=param)
@@ -140,8 +144,6 @@ def device_name(ctx: click.Context, param: click.Parameter, value: str | None) -
 
 def check_text(text: str, option: str = "--text") -> str:
     """A guidance sentence: words (at least one letter), at most the generator's MAX_TEXT_CHARS characters."""
-    from dexgys.inference.generator import MAX_TEXT_CHARS
-
     if not text.strip():
         raise InputError(f"{option}: the sentence is empty (or only spaces)")
     if not any(c.isalpha() for c in text):
@@ -186,9 +188,6 @@ def check_json_list(path: Path, what: str = "records") -> list[Any]:
 
 def check_shape_folder(folder: Path, option: str = "--objects") -> list[str]:
     """The object ids of an OakInk-style shape folder; InputError when it is none or holds no object."""
-    from dexgys.objects import ObjectError
-    from dexgys.objects.loaders import oakink_ids
-
     try:
         ids = oakink_ids(folder)
     except ObjectError as exc:
@@ -202,8 +201,6 @@ def check_shape_folder(folder: Path, option: str = "--objects") -> list[str]:
 
 def check_hand(name: str, option: str = "--hand") -> str:
     """A hand name dexgys knows."""
-    from dexgys.hands import available_hands
-
     names = available_hands()
     if name not in names:
         raise InputError(f"{option}: unknown hand {name!r}; choose from {', '.join(names)}")
@@ -214,8 +211,6 @@ def check_dataset(root: Path, option: str = "ROOT", splits: tuple[str, ...] = ("
                   need: tuple[str, ...] = ()) -> dict[str, Path]:
     """The record files of a DexGYSNet folder ({split: path}), each checked to be readable JSON: a list of
     records, its extras and build summary JSON objects. `need`: splits that must be there."""
-    from dexgys.data.dataset import EXTRAS_FILE, SPLIT_FILES
-
     found: dict[str, Path] = {}
     for split in splits:
         for pattern in SPLIT_FILES:

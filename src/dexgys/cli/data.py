@@ -4,23 +4,36 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import click
+from tqdm import tqdm
 
-from dexgys.cli.checks import SEED, InputError, check_dataset, check_json_list, check_output_dir, \
-    check_output_file, check_shape_folder
+from dexgys.cli.checks import (
+    InputError,
+    check_dataset,
+    check_json_list,
+    check_output_dir,
+    check_output_file,
+    check_shape_folder,
+)
 from dexgys.cli.cluster_options import check_ray, ray_option, ray_pool
-from dexgys.sim.protocols import PROTOCOLS
+from dexgys.cli.options import protocol_option, robot_hand_option, seed_option, sim_workers_option
+from dexgys.build.builder import PRESETS, QUALITY, BuildConfig, BuildError, DatasetBuilder, write_objects
+from dexgys.build.filter import filter_dataset
+from dexgys.build.stats import dataset_stats, format_stats, plot_stats
+from dexgys.build.verify import verify_dataset
+from dexgys.data.records import RecordError
+from dexgys.hands import load_hand
+from dexgys.objects import categories as known_categories
 
 
 def _categories(text: str | None) -> list[str] | None:
     """--categories as a list, every name a known category (InputError naming the unknown ones)."""
     if text is None:
         return None
-    from dexgys.objects import categories
-
     names = [c.strip() for c in text.split(",") if c.strip()]
-    known = categories()
+    known = known_categories()
     bad = [c for c in names if c not in known]
     if bad or not names:
         raise InputError(f"--categories: unknown categories {bad or [text]}; known: {', '.join(known)}")
@@ -39,8 +52,6 @@ def data() -> None:
 @click.option("--json", "as_json", is_flag=True, help="print the statistics as JSON")
 def stats(root: Path, out: Path | None, as_json: bool) -> None:
     """Counts by category, intent and hand, guidance length and vocabulary, quality summary."""
-    from dexgys.build.stats import dataset_stats, format_stats, plot_stats
-
     files = check_dataset(root)
     out = out or root / "stats.png"
     check_output_file(out, "--out", [(f"{split} records", p) for split, p in files.items()], suffixes=(".png",))
@@ -56,14 +67,9 @@ def stats(root: Path, out: Path | None, as_json: bool) -> None:
               help="Object folder [default: ROOT/objects].")
 @click.option("--limit", type=click.IntRange(min=1), default=None, help="Check only the first records.")
 @click.option("--no-sim", is_flag=True, help="Skip re-simulating (contact information only).")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Simulation processes.")
+@sim_workers_option
 def verify(root: Path, objects: Path | None, limit: int | None, no_sim: bool, workers: int) -> None:
     """Recompute each kept record's verdict and contact information from the files, and compare."""
-    from tqdm import tqdm
-
-    from dexgys.build.verify import verify_dataset
-
     check_dataset(root, need=("train", "test"), splits=("train", "test"))
     if not (root / "build_summary.json").is_file():
         raise InputError(f"{root}: no build_summary.json; verify checks datasets made by `dexgys data build`")
@@ -100,15 +106,17 @@ def _parse_shard(value: str) -> tuple[int, int]:
     return i, n
 
 
+# The sizes of a build (dexgys.build.builder.PRESETS).
+preset_option = click.option("--preset", type=click.Choice(list(PRESETS)), default="small", show_default=True)
+
+
 @data.command("objects")
-@click.option("--preset", type=click.Choice(["tiny", "small", "default", "large"]), default="small", show_default=True)
+@preset_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
-@click.option("--seed", type=SEED, default=0, show_default=True)
+@seed_option
 @click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
 def objects(preset: str, out: Path, seed: int, categories: str | None) -> None:
     """Write the objects of a build (the same preset, seed and categories) as an OakInk-style shape folder."""
-    from dexgys.build.builder import BuildConfig, BuildError, write_objects
-
     cats = _categories(categories)
     check_output_dir(out, "--out")
     cfg = BuildConfig(out=out, preset=preset, seed=seed, categories=cats)
@@ -120,19 +128,19 @@ def objects(preset: str, out: Path, seed: int, categories: str | None) -> None:
 
 
 @data.command("build")
-@click.option("--hand", type=click.Choice(["shadow", "allegro", "leap"]), default="shadow", show_default=True)
-@click.option("--preset", type=click.Choice(["tiny", "small", "default", "large"]), default="small", show_default=True)
+@robot_hand_option
+@preset_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
-@click.option("--seed", type=SEED, default=0, show_default=True)
+@seed_option
 @click.option("--shard", default="0/1", show_default=True, help="do the i-th of n shares of the objects")
 @click.option("--guidance", type=click.Choice(["grounded", "offline", "llm"]), default="grounded", show_default=True,
               help="grounded: sentences from facts measured on each grasp (approach, grasp type, contacts, parts "
                    "kept away from); offline: the finger/part templates of earlier builds; llm: a language model")
 @click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
-@click.option("--protocol", type=click.Choice(PROTOCOLS), default="dexgys-gravity6", show_default=True,
-              help="simulated success test of the quality filter (dgb-fc and dgn-gravity6 are the references' "
-                   "tests, dexgys-* dexgys's own: docs/evaluation.md; dgb-fc keeps too few grasps to train on)")
-@click.option("--quality", type=click.Choice(["sim", "penetration"]), default="sim", show_default=True,
+@protocol_option("simulated success test of the quality filter (dgb-fc and dgn-gravity6 are the references' tests, "
+                 "dexgys-* dexgys's own: docs/evaluation.md; dgb-fc keeps too few grasps to train on)",
+                 default="dexgys-gravity6")
+@click.option("--quality", type=click.Choice(QUALITY), default="sim", show_default=True,
               help="keep grasps that pass the simulation and the penetration bound, or the bound only")
 @click.option("--no-settle", is_flag=True, help="skip contact settling after HOIR")
 @click.option("--human-oversample", type=click.IntRange(min=1), default=2, show_default=True,
@@ -141,10 +149,6 @@ def objects(preset: str, out: Path, seed: int, categories: str | None) -> None:
 def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: str, categories: str | None,
           protocol: str, quality: str, no_settle: bool, human_oversample: int, ray_address: str | None) -> None:
     """Build a DexGYSNet-format dataset: objects, human grasps, HOIR, quality filter, guidance."""
-    from tqdm import tqdm
-
-    from dexgys.build.builder import BuildConfig, DatasetBuilder
-
     part = _parse_shard(shard)
     cats = _categories(categories)
     if ray_address is not None and part != (0, 1):
@@ -164,6 +168,7 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
         if done == total:
             bars[stage].close()
 
+    summary: dict[str, Any] | None
     if ray_address is not None:
         with ray_pool(ray_address) as pool:
             summary = DatasetBuilder(cfg, progress).run_ray(pool)
@@ -182,15 +187,11 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--scores", "scores", multiple=True, required=True, metavar="SPLIT=FILE",
               help="evaluate-grasps results of a split (e.g. train=train.eval.json); repeatable")
-@click.option("--hand", type=click.Choice(["shadow", "allegro", "leap"]), default="shadow", show_default=True)
+@robot_hand_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
 def filter_cmd(root: Path, scores: tuple[str, ...], hand: str, out: Path) -> None:
     """Keep only the records that passed a simulated test; other splits are copied, objects linked."""
-    from dexgys.build.filter import filter_dataset
-    from dexgys.data.records import RecordError
-    from dexgys.hands import load_hand
-
-    table: dict[str, str] = {}
+    table: dict[str, str | Path] = {}
     for item in scores:
         split, sep, file = item.partition("=")
         if not sep or split not in ("train", "test", "val") or not file:

@@ -9,300 +9,80 @@ any work, when no record is left to simulate).
 
 from __future__ import annotations
 
-import math
+import os
 import sys
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import click
+from tqdm import tqdm
 
-from dexgys.cli.checks import InputError, check_hand, check_json_list, check_output_file, check_shape_folder
+from dexgys.atomic import write_json_atomic
+from dexgys.cli.checks import SEED, InputError, check_hand, check_json_list, check_output_file, check_shape_folder
 from dexgys.cli.errors import SomeInputsInvalid
-from dexgys.cli.settle_options import parse_settle_set, settle_set_option
-from dexgys.sim.protocols import DEFAULT_PROTOCOL, PROTOCOLS
+from dexgys.cli.options import (
+    decomposition_option,
+    hand_option,
+    protocol_option,
+    repair_option,
+    shape_folder_option,
+    sim_config_option,
+)
+from dexgys.cli.settle_options import parse_settle_set, settle_options
+from dexgys.data.records import RecordError, validate_record
+from dexgys.hands import load_hand
+from dexgys.objects.batch import ObjectChecks, Refusal, check_objects, decompose_new
+from dexgys.sim.config import SimConfig, load_sim_config
+from dexgys.sim.plausibility import implausible, other_hands
+from dexgys.sim.protocols import protocol_aggregate, protocol_decomposition
+from dexgys.sim.runner import INVALID_RECORD, MISSING_OBJECT, OBJECT_ERROR, GraspTask, evaluate_tasks, failed_record
+from dexgys.sim.summary import format_table, summarize
 
-# Values no grasp of a hand-sized object has: a wrist this far away is a file in other units (mm), a joint
-# beyond two turns is in degrees, and anything past MAX_VALUE is numeric junk that would blow up the simulator.
-MAX_WRIST_DISTANCE = 10.0
-MAX_JOINT = 2 * math.pi
-MAX_VALUE = 1e3
 # Per-object lines are printed for a few objects; a dataset's hundreds get one summary line.
 LIST_OBJECTS = 5
 
-
-def summarize(rows: list[dict[str, Any]], invalid: int = 0) -> dict[str, Any]:
-    """Success rate, mean Q1, mean max penetration (cm) and failure counts of result rows.
-
-    The two metrics are None when they were not computed (`--no-metrics`: no row has a penetration); among
-    computed rows, one that could not be simulated (a bad record) counts as Q1 0. `invalid` of the rows are
-    invalid inputs (not simulated); `simulated_success_rate` leaves them out.
-    """
-    n = len(rows)
-    pens = [r["max_penetration"] for r in rows if r.get("max_penetration") is not None]
-    reasons = Counter(r["failure_reason"] for r in rows if not r["success"])
-    wins = sum(bool(r["success"]) for r in rows)
-    simulated = n - invalid
-    out = {
-        "grasps": n,
-        "invalid_inputs": invalid,
-        "success_rate": wins / n if n else 0.0,
-        "simulated_success_rate": wins / simulated if simulated > 0 else None,
-        "mean_q1": sum(float(r.get("q1") or 0.0) for r in rows) / n if pens else None,
-        "mean_max_penetration_cm": 100.0 * sum(pens) / len(pens) if pens else None,
-        "failures": dict(sorted(reasons.items(), key=lambda kv: (-kv[1], str(kv[0])))),
-    }
-    if simulated > 0 and any("success_any" in r for r in rows):
-        sim_rows = [r for r in rows if r.get("failure_reason") not in _INVALID_REASONS]
-        out["success_any_rate"] = sum(bool(r.get("success_any")) for r in sim_rows) / max(1, len(sim_rows))
-        out["success_all_rate"] = sum(bool(r.get("success_all")) for r in sim_rows) / max(1, len(sim_rows))
-    return out
-
-
-_INVALID_REASONS = ("invalid_record", "missing_object", "object_error")
-
-
-def format_table(summary: dict[str, Any], hand: str, protocol: str, aggregate: str | None = None) -> str:
-    """The summary as a small text table; `aggregate` ("any"/"all") says what a gravity6 success counts."""
-    counted = {"any": " (any of six directions)", "all": " (all six directions)"}.get(aggregate or "", "")
-    lines = [
-        f"{'hand':<28}{hand}",
-        f"{'protocol':<28}{protocol}",
-        f"{'grasps':<28}{summary['grasps']}",
-    ]
-    invalid = int(summary.get("invalid_inputs") or 0)
-    if invalid:
-        lines.append(f"{'  invalid inputs':<28}{invalid} (not simulated; counted as failures below)")
-    lines.append(f"{'success rate':<28}{100 * summary['success_rate']:.2f} %{counted}")
-    if invalid and summary.get("simulated_success_rate") is not None:
-        lines.append(f"{'  of the simulated':<28}{100 * summary['simulated_success_rate']:.2f} %")
-    if aggregate and "success_any_rate" in summary:
-        lines.append(f"{'  any of six directions':<28}{100 * summary['success_any_rate']:.2f} %")
-        lines.append(f"{'  all six directions':<28}{100 * summary['success_all_rate']:.2f} %")
-    q1, pen = summary["mean_q1"], summary["mean_max_penetration_cm"]
-    lines.append(f"{'mean Q1':<28}" + (f"{q1:.4f}" if q1 is not None else "not computed"))
-    lines.append(f"{'mean max penetration':<28}" + (f"{pen:.3f} cm" if pen is not None else "not computed"))
-    for reason, count in summary["failures"].items():
-        lines.append(f"{'  failed: ' + str(reason):<28}{count}")
-    width = max(len(s) for s in lines)
-    return "\n".join(["-" * width, *lines, "-" * width])
-
-
-def implausible(pose: list[float]) -> str | None:
-    """Why a dex_grasp [t, axis-angle, q] cannot be a grasp in SI units, or None when it can."""
-    big = max(abs(x) for x in pose)
-    if big > MAX_VALUE:
-        return f"field `dex_grasp` holds a value of {big:.3g}; a grasp has metres and radians, far below that"
-    wrist = math.sqrt(sum(x * x for x in pose[:3]))
-    if wrist > MAX_WRIST_DISTANCE:
-        return (f"field `dex_grasp` puts the wrist {wrist:.1f} m from the object; its translation is in metres "
-                "(a file in millimetres?)")
-    joint = max((abs(x) for x in pose[6:]), default=0.0)
-    if joint > MAX_JOINT:
-        return f"field `dex_grasp` has a joint angle of {joint:.3g}; joint angles are in radians (degrees?)"
-    return None
+Rows = list[dict[str, Any] | None]
+Causes = list[tuple[int, str]]  # (record index, why it is invalid)
 
 
 def _hand_hint(lengths: Counter, hand: str) -> str:
     """'; 28 values are shadow grasps: pass --hand shadow' when every record has another hand's length."""
-    from dexgys.hands import available_hands, load_hand
-
-    if len(lengths) != 1:
-        return ""
-    (length,) = lengths
-    others = [h for h in available_hands() if h not in (hand, "human") and 6 + load_hand(h).dof == length]
+    others = other_hands(lengths, hand)
     if not others:
         return ""
+    (length,) = lengths
     return f"; {length} values are {' or '.join(others)} grasps: pass --hand {others[0]}" + \
         (f" (or {', '.join(others[1:])})" if len(others) > 1 else "")
 
 
-def _aggregate(protocol: str, cfg: Any) -> str | None:
-    """What a success of a gravity6 protocol counts under `cfg` ("any" / "all"), else None."""
-    if protocol == "dgn-gravity6":
-        return cfg.dgn_gravity6.aggregate
-    if protocol == "dexgys-gravity6":
-        return cfg.dexgys_gravity6.aggregate
-    return None
+def _settle_step(settle: bool, settle_set: tuple[str, ...], seed: int) -> Any:
+    """The SettleStep the workers run before each test (--settle / --settle-set), or None."""
+    if not (settle or settle_set):
+        return None
+    # Local: the settling pulls dexgys.synthesis (about 0.1 s more start-up), which only --settle needs.
+    from dexgys.inference.contact import SettleStep
 
-
-def _decomposition(protocol: str, cfg: Any, override: str | None) -> str:
-    """The collision shape the protocol will build ("coacd" or "hull")."""
-    if override is not None:
-        return override
-    if protocol == "dgb-fc":
-        return cfg.dgb_fc.decomposition
-    if protocol == "dgn-gravity6":
-        return cfg.dgn_gravity6.decomposition
-    return cfg.object.decomposition
-
-
-def check_objects(objects_dir: Path, wanted: list[str], repair: str, keep: bool
-                  ) -> tuple[dict[str, Any], dict[str, tuple[str, str]], dict[str, tuple[str, list[str]]], list[str]]:
-    """Load and check every object the records name, one at a time.
-
-    Returns ({obj_id: asset} when `keep`, else {}), {obj_id: (reason, why it is refused)}, {obj_id: (size line,
-    repairs)} of the usable ones, and the usable ids whose CoACD pieces are not cached yet. Without `keep` no
-    mesh stays in memory: the simulation's workers load their own objects, the same way.
-    """
-    from tqdm import tqdm
-
-    from dexgys.objects import ObjectError, load_object
-    from dexgys.objects.decompose import is_cached
-    from dexgys.objects.loaders import read_meta, check_units
-
-    meta = read_meta(objects_dir)
-    names = {rec["name"]: k for k, (rec, _) in meta.items()}
-    assets: dict[str, Any] = {}
-    refused: dict[str, tuple[str, str]] = {}
-    info: dict[str, tuple[str, list[str]]] = {}
-    new: list[str] = []
-    bar = tqdm(wanted, desc="checking objects", unit="obj", file=sys.stderr, leave=False,
-               disable=len(wanted) <= LIST_OBJECTS)
     try:
-        for oid in bar:
-            if oid not in meta and oid not in names:
-                refused[oid] = ("missing_object", f"object {oid!r} is not in {objects_dir} (its metaV2/ lists "
-                                f"{len(meta)} objects)")
-                continue
-            try:
-                asset = load_object(oid, root=objects_dir, repair=repair)
-                check_units(asset.mesh, f"object {oid} ({asset.source})", asset.category)
-            except ObjectError as exc:
-                reason = "missing_object" if "no .obj/.ply mesh" in str(exc) else "object_error"
-                refused[oid] = (reason, str(exc))
-                continue
-            except Exception as exc:  # a mesh no reader survives: the object is refused, the batch goes on
-                refused[oid] = ("object_error", f"object {oid!r}: cannot be loaded ({type(exc).__name__}: {exc})")
-                continue
-            info[oid] = (asset.size_line(), list(asset.repairs))
-            if not is_cached(asset.mesh):
-                new.append(oid)
-            if keep:
-                assets[oid] = asset
-    finally:
-        bar.close()
-    return assets, refused, info, new
+        return SettleStep(tuple(sorted(parse_settle_set(settle_set).items())), seed=seed)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--settle-set") from exc
 
 
-def _decompose_one(objects_dir: str, oid: str, repair: str) -> None:
-    """Load one object and compute its CoACD pieces into the disk cache (a worker's job: nothing comes back)."""
-    from dexgys.objects import load_object
+def _read_records(grasps: Path, raw: list[Any], dof: int, hand: str, protocol: str
+                  ) -> tuple[Rows, Causes, list[tuple[int, Any]]]:
+    """Every record checked: (rows with the invalid ones filled in, their causes, the valid (index, Record)).
 
-    load_object(oid, root=objects_dir, repair=repair).convex_parts()
-
-
-def decompose_new(objects_dir: Path, todo: list[str], repair: str, workers: int,
-                  assets: dict[str, Any]) -> dict[str, tuple[str, str]]:
-    """Compute (and cache) the CoACD pieces of objects that have none on disk yet, with a progress line; returns
-    the objects CoACD failed on, as refusals."""
-    from tqdm import tqdm
-
-    refused: dict[str, tuple[str, str]] = {}
-    if not todo:
-        return refused
-    click.echo(f"decomposing {len(todo)} new object{'s' * (len(todo) != 1)} into convex pieces (CoACD, often "
-               "a minute each; cached for the next run) ...", err=True)
-
-    def failed(oid: str, exc: Exception) -> None:
-        refused[oid] = ("object_error", f"object {oid!r}: convex decomposition failed ({type(exc).__name__}: {exc})")
-
-    with tqdm(total=len(todo), desc="decomposing", unit="obj", file=sys.stderr) as bar:
-        if workers <= 1 or len(todo) == 1:
-            for oid in todo:
-                try:
-                    if oid in assets:
-                        assets[oid].convex_parts()
-                    else:
-                        _decompose_one(str(objects_dir), oid, repair)
-                except Exception as exc:  # CoACD failing on one object refuses that object only
-                    failed(oid, exc)
-                bar.update(1)
-        else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
-                jobs = {pool.submit(_decompose_one, str(objects_dir), oid, repair): oid for oid in todo}
-                for fut in as_completed(jobs):
-                    try:
-                        fut.result()
-                    except Exception as exc:
-                        failed(jobs[fut], exc)
-                    bar.update(1)
-    for oid in refused:
-        assets.pop(oid, None)
-    return refused
-
-
-@click.command("evaluate-grasps")
-@click.argument("grasps", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--hand", default="shadow", show_default=True, help="Hand the dex_grasp vectors belong to.")
-@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              required=True, help="OakInk-style shape folder holding the objects (metaV2/...).")
-@click.option("--protocol", type=click.Choice(PROTOCOLS), default=DEFAULT_PROTOCOL, show_default=True,
-              help="dgb-fc: DexGraspBench's evaluation; dgn-gravity6: DexGraspNet's validator; dexgys-fc / "
-                   "dexgys-gravity6: dexgys's own pregrasp/squeeze rule (docs/evaluation.md)")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Per-grasp results JSON [default: GRASPS with suffix .eval.json].")
-@click.option("--workers", type=click.IntRange(1, 512), default=None, help="Processes [default: all cores].")
-@click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=None, help="Simulation config TOML [default: the packaged one].")
-@click.option("--decomposition", type=click.Choice(["coacd", "hull"]), default=None,
-              help="Object collision shape [default: the config's].")
-@click.option("--repair", type=click.Choice(["auto", "hull", "none"]), default="auto", show_default=True,
-              help="What loading may do to an object's mesh: auto fills holes (pymeshfix) and joins pieces, hull "
-                   "uses its convex hull, none refuses a mesh that needs repair.")
-@click.option("--no-metrics", is_flag=True, help="Skip Q1 and penetration (simulation only).")
-@click.option("--settle", is_flag=True,
-              help="Settle each grasp onto its object first (the contact settling of generated grasps, "
-                   "dexgys.inference.contact) and test the settled grasp; rows keep the input as input_pose.")
-@settle_set_option
-@click.option("--settle-seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
-              help="Seed of the object samples the settling uses.")
-def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, out: Path | None,
-                    workers: int | None, config_path: Path | None, decomposition: str | None, repair: str,
-                    no_metrics: bool, settle: bool, settle_set: tuple[str, ...], settle_seed: int) -> None:
-    """Simulate every grasp of GRASPS (DexGYSNet records) and report success, Q1 and penetration.
-
-    Exit status: 0 when every record was simulated, 3 when some were invalid inputs (counted in the summary),
-    2 when none could be simulated (nothing is written then).
+    InputError when none is valid, with a hint when they all have another hand's length.
     """
-    import os
-
-    from tqdm import tqdm
-
-    from dexgys.data import RecordError
-    from dexgys.data.records import validate_record
-    from dexgys.hands import load_hand
-    from dexgys.sim.config import load_sim_config
-    from dexgys.sim.runner import INVALID_RECORD, GraspTask, evaluate_tasks, failed_record
-
-    # ---- inputs and outputs, before any work ----------------------------------------------------------------
-    cfg = load_sim_config(config_path)  # a bad config fails here
-    prepare = None
-    if settle or settle_set:
-        from dexgys.inference.contact import SettleStep
-        try:
-            prepare = SettleStep(tuple(sorted(parse_settle_set(settle_set).items())), seed=settle_seed)
-        except ValueError as exc:
-            raise click.BadParameter(str(exc), param_hint="--settle-set") from exc
-    check_hand(hand)
-    out = out or grasps.with_suffix(".eval.json")
-    check_output_file(out, "--out", [("grasps file", grasps)], suffixes=(".json",))
-    raw = check_json_list(grasps, "records")
-    check_shape_folder(objects_dir)
-    model = load_hand(hand)
-
     n = len(raw)
-    rows: list[dict[str, Any] | None] = [None] * n
-    causes: list[tuple[int, str]] = []  # (record index, why it is invalid)
+    rows: Rows = [None] * n
+    causes: Causes = []
     lengths: Counter = Counter()
     valid: list[tuple[int, Any]] = []
     for i, r in enumerate(raw):
         try:
-            rec = validate_record(r, i, dof=model.dof, source=str(grasps), require_text=False)
+            rec = validate_record(r, i, dof=dof, source=str(grasps), require_text=False)
         except RecordError as exc:
             rows[i] = failed_record(i, r.get("obj_id") if isinstance(r, dict) else None, INVALID_RECORD, str(exc),
                                     protocol)
@@ -320,50 +100,125 @@ def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, o
     if not valid:
         hint = _hand_hint(lengths, hand) if sum(lengths.values()) == n else ""
         raise InputError(f"none of the {n} records of {grasps} can be simulated (first: {causes[0][1]}){hint}")
+    return rows, causes, valid
 
-    wanted = sorted({rec.obj_id for _, rec in valid})
-    # The workers load an object the way the check did when the repair is the default; another repair travels
-    # with the objects themselves (they stay in memory then).
-    keep = repair != "auto"
-    assets, refused, info, new = check_objects(objects_dir, wanted, repair, keep)
+
+def _check_objects(objects_dir: Path, wanted: list[str], repair: str, keep: bool) -> ObjectChecks:
+    """Every object the records name, checked with a progress bar; one line each (a few) or one for all."""
+    bar = tqdm(total=len(wanted), desc="checking objects", unit="obj", file=sys.stderr, leave=False,
+               disable=len(wanted) <= LIST_OBJECTS)
+    try:
+        found = check_objects(objects_dir, wanted, repair, keep, progress=bar.update)
+    finally:
+        bar.close()
     if len(wanted) <= LIST_OBJECTS:
         for oid in wanted:
-            if oid in info:
-                size, done = info[oid]
+            if oid in found.info:
+                size, done = found.info[oid]
                 click.echo(f"object {size}; repair: {'; '.join(done) if done else 'none needed'}", err=True)
     else:
-        repaired = [oid for oid, (_, done) in info.items() if done]
-        first = f"{repaired[0]}: {'; '.join(info[repaired[0]][1])}" if repaired else "none"
-        click.echo(f"checked {len(wanted)} objects: {len(info)} usable, {len(refused)} refused, {len(repaired)} "
-                   f"repaired on loading (first: {first})", err=True)
-    ncpu = workers if workers is not None else (os.cpu_count() or 1)
-    if _decomposition(protocol, cfg, decomposition) == "coacd":
-        refused.update(decompose_new(objects_dir, new, repair, ncpu, assets))
+        repaired = [oid for oid, (_, done) in found.info.items() if done]
+        first = f"{repaired[0]}: {'; '.join(found.info[repaired[0]][1])}" if repaired else "none"
+        click.echo(f"checked {len(wanted)} objects: {len(found.info)} usable, {len(found.refused)} refused, "
+                   f"{len(repaired)} repaired on loading (first: {first})", err=True)
+    return found
+
+
+def _decompose(objects_dir: Path, todo: list[str], repair: str, workers: int, assets: dict[str, Any]
+               ) -> dict[str, Refusal]:
+    """The CoACD pieces of the objects that have none cached yet, with a progress bar; the refused ones."""
+    if not todo:
+        return {}
+    click.echo(f"decomposing {len(todo)} new object{'s' * (len(todo) != 1)} into convex pieces (CoACD, often "
+               "a minute each; cached for the next run) ...", err=True)
+    with tqdm(total=len(todo), desc="decomposing", unit="obj", file=sys.stderr) as bar:
+        return decompose_new(objects_dir, todo, repair, workers, assets, progress=bar.update)
+
+
+def _tasks(grasps: Path, valid: list[tuple[int, Any]], refused: dict[str, Refusal], rows: Rows, causes: Causes,
+           protocol: str) -> list[GraspTask]:
+    """The grasps to simulate; those of refused objects get their row and cause instead (InputError: none left)."""
     tasks = []
     for i, rec in valid:
         if rec.obj_id in refused:
-            reason, why = refused[rec.obj_id]
-            rows[i] = failed_record(i, rec.obj_id, reason, why, protocol)
+            missing, why = refused[rec.obj_id]
+            rows[i] = failed_record(i, rec.obj_id, MISSING_OBJECT if missing else OBJECT_ERROR, why, protocol)
             causes.append((i, f"{grasps}: record {i}: {why}"))
         else:
             tasks.append(GraspTask(i, rec.obj_id, rec.dex_grasp))
     if not tasks:
-        raise InputError(f"none of the {n} records of {grasps} can be simulated: every object they name is "
+        raise InputError(f"none of the {len(rows)} records of {grasps} can be simulated: every object they name is "
                          f"refused (first: {causes[-1][1] if causes else 'none'})")
+    return tasks
+
+
+def _prepare_objects(grasps: Path, objects_dir: Path, valid: list[tuple[int, Any]], rows: Rows, causes: Causes,
+                     protocol: str, cfg: SimConfig, decomposition: str | None, repair: str, workers: int | None
+                     ) -> tuple[list[GraspTask], Any]:
+    """Check the records' objects and decompose the new ones: (the grasps to simulate, where the workers find
+    the objects)."""
+    wanted = sorted({rec.obj_id for _, rec in valid})
+    # The workers load an object the way the check did when the repair is the default; another repair travels
+    # with the objects themselves (they stay in memory then).
+    keep = repair != "auto"
+    found = _check_objects(objects_dir, wanted, repair, keep)
+    refused = dict(found.refused)
+    ncpu = workers if workers is not None else (os.cpu_count() or 1)
+    if protocol_decomposition(protocol, cfg, decomposition) == "coacd":
+        refused.update(_decompose(objects_dir, found.new, repair, ncpu, found.assets))
+    return _tasks(grasps, valid, refused, rows, causes, protocol), found.assets if keep else objects_dir
+
+
+@click.command("evaluate-grasps")
+@click.argument("grasps", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@hand_option
+@shape_folder_option
+@protocol_option("dgb-fc: DexGraspBench's evaluation; dgn-gravity6: DexGraspNet's validator; dexgys-fc / "
+                 "dexgys-gravity6: dexgys's own pregrasp/squeeze rule (docs/evaluation.md)")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Per-grasp results JSON [default: GRASPS with suffix .eval.json].")
+@click.option("--workers", type=click.IntRange(1, 512), default=None, help="Processes [default: all cores].")
+@sim_config_option()
+@decomposition_option("Object collision shape [default: the config's].")
+@repair_option("What loading may do to an object's mesh: auto fills holes (pymeshfix) and joins pieces, hull uses "
+               "its convex hull, none refuses a mesh that needs repair.")
+@click.option("--no-metrics", is_flag=True, help="Skip Q1 and penetration (simulation only).")
+@settle_options("Settle each grasp onto its object first (the contact settling of generated grasps, "
+                "dexgys.inference.contact) and test the settled grasp; rows keep the input as input_pose.",
+                settle_set=True)
+@click.option("--settle-seed", type=SEED, default=0, show_default=True,
+              help="Seed of the object samples the settling uses.")
+def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, out: Path | None,
+                    workers: int | None, config_path: Path | None, decomposition: str | None, repair: str,
+                    no_metrics: bool, settle: bool, settle_set: tuple[str, ...], settle_seed: int) -> None:
+    """Simulate every grasp of GRASPS (DexGYSNet records) and report success, Q1 and penetration.
+
+    Exit status: 0 when every record was simulated, 3 when some were invalid inputs (counted in the summary),
+    2 when none could be simulated (nothing is written then).
+    """
+    # ---- inputs and outputs, before any work ----------------------------------------------------------------
+    cfg = load_sim_config(config_path)  # a bad config fails here
+    prepare = _settle_step(settle, settle_set, settle_seed)
+    check_hand(hand)
+    out = out or grasps.with_suffix(".eval.json")
+    check_output_file(out, "--out", [("grasps file", grasps)], suffixes=(".json",))
+    raw = check_json_list(grasps, "records")
+    check_shape_folder(objects_dir)
+    rows, causes, valid = _read_records(grasps, raw, load_hand(hand).dof, hand, protocol)
+    tasks, source = _prepare_objects(grasps, objects_dir, valid, rows, causes, protocol, cfg, decomposition, repair,
+                                     workers)
 
     # ---- the work -------------------------------------------------------------------------------------------
     desc = f"{protocol} {hand}" + (" settled" if prepare is not None else "")
     with tqdm(total=len(tasks), desc=desc, unit="grasp", file=sys.stderr) as bar:
-        results = evaluate_tasks(hand, tasks, assets if keep else objects_dir, protocol, workers, config_path,
-                                 decomposition, metrics=not no_metrics, progress=bar.update, prepare=prepare)
+        results = evaluate_tasks(hand, tasks, source, protocol, workers, config_path, decomposition,
+                                 metrics=not no_metrics, progress=bar.update, prepare=prepare)
     for row in results:
         rows[row["index"]] = row
     final = [r for r in rows if r is not None]
-    from dexgys.data import atomic_write_json
-
-    atomic_write_json(out, final, indent=1)
-    invalid = n - len(tasks)
-    click.echo(format_table(summarize(final, invalid), hand, protocol, _aggregate(protocol, cfg)))
+    write_json_atomic(out, final, indent=1)
+    n, invalid = len(raw), len(raw) - len(tasks)
+    click.echo(format_table(summarize(final, invalid), hand, protocol, protocol_aggregate(protocol, cfg)))
     click.echo(f"wrote {len(final)} results to {out}")
     if invalid:
         raise SomeInputsInvalid(invalid, n, "records", [c for _, c in sorted(causes)])

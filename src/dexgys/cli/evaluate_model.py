@@ -2,39 +2,45 @@
 
 from __future__ import annotations
 
+import contextlib
 import shlex
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import click
+import torch
+from tqdm import tqdm
 
+from dexgys.atomic import write_json_atomic
+from dexgys.cli.checks import FiniteRange, InputError, check_json_list, check_output_file, check_shape_folder
 from dexgys.cli.cluster_options import check_ray, ray_option, ray_pool
-from dexgys.cli.checks import SEED, FiniteRange, InputError, check_json_list, check_output_file, check_shape_folder
-from dexgys.cli.settle_options import parse_settle_set, settle_set_option
-from dexgys.sim.protocols import DEFAULT_PROTOCOL, PROTOCOLS
-
-
-def partial_path(out: Path) -> Path:
-    """Where a run that writes `out` keeps its finished queries until it is done."""
-    return out.with_name(out.name + ".partial.jsonl")
-
-
-def drop_torn_log(log: Path) -> bool:
-    """Remove a query log that a kill cut off inside its first line (no whole line: nothing to continue from)."""
-    if not log.is_file():
-        return False
-    with open(log, "rb") as f:
-        head = f.read(1 << 20)
-    if b"\n" in head:
-        return False
-    log.unlink()
-    return True
+from dexgys.cli.options import (
+    check_model_choice,
+    check_sampler,
+    dataset_objects_option,
+    generator_from,
+    grasps_per_query_option,
+    max_queries_option,
+    model_option,
+    no_sim_option,
+    protocol_option,
+    run_option,
+    sampler_options,
+    seed_option,
+    sim_workers_option,
+)
+from dexgys.cli.settle_options import check_candidates, parse_settle_set, settle_options
+from dexgys.data.dataset import split_path
+from dexgys.data.records import RecordError
+from dexgys.inference.evaluate import OBSERVATIONS, EvalConfig, format_table
+from dexgys.inference.evaluate import evaluate_model as run_eval
+from dexgys.inference.generator import Generator, check_memory
+from dexgys.inference.query_log import drop_torn_log, partial_path
 
 
 def _split_file(data_dir: Path, split: str) -> Path:
     """The record file a split reads (heldout: the training file); InputError naming what is missing."""
-    from dexgys.data import RecordError
-    from dexgys.data.dataset import split_path
-
     try:
         return split_path(data_dir, "train" if split == "heldout" else split)
     except RecordError as exc:
@@ -56,43 +62,103 @@ def _command_line(ctx: click.Context) -> str:
     return " ".join(parts)
 
 
+def _check_usage(n: int, sampler: str, steps: int | None, eta: float | None, settle: bool,
+                 settle_set: tuple[str, ...], candidates: int | None, relax: bool, relax_rounds: int | None,
+                 observation: str, no_swap: bool, swap_queries: int | None) -> None:
+    """Options that contradict each other: usage errors, before anything is loaded."""
+    check_sampler(sampler, steps, eta)
+    check_candidates(candidates, n)
+    if relax_rounds is not None and not relax:
+        raise click.UsageError("--relax-rounds counts the relaxations of --relax: give it too")
+    if observation == "partial" and (settle or settle_set or relax or candidates is not None):
+        raise click.UsageError("--observation partial: settling, selection and relaxation use the object's whole "
+                               "surface, which a single view does not give; score the network's grasps alone")
+    if swap_queries is not None and no_swap:
+        raise click.UsageError("--swap-queries sizes the swap test that --no-swap skips: give one of them")
+
+
+def _check_inputs(data_dir: Path, split: str, objects_dir: Path | None, out: Path | None) -> None:
+    """The split's record file, the object folder and --out (with its query log beside it), before any work."""
+    records_file = _split_file(data_dir, split)
+    check_json_list(records_file, "records")
+    if objects_dir is not None or (data_dir / "objects").exists():
+        check_shape_folder(objects_dir if objects_dir is not None else data_dir / "objects",
+                           "--objects" if objects_dir is not None else f"--data {data_dir} (its objects/)")
+    if out is not None:
+        check_output_file(out, "--out", [("dataset file", records_file)], suffixes=(".json",))
+        if partial_path(out).is_dir():
+            raise InputError(f"--out {out}: {partial_path(out)}, where the finished queries are kept, is a folder")
+
+
+def _check_model(gen: Generator, steps: int | None, refine_step: float | None) -> None:
+    """Options the loaded model cannot honour: --steps past its diffusion steps, --refine-step without QGC."""
+    total_steps = gen.diffusion_steps
+    if steps is not None and steps > total_steps:
+        raise click.BadParameter(f"{steps} is past the model's {total_steps} diffusion steps (1-{total_steps})",
+                                 param_hint="--steps")
+    if refine_step is not None and gen.qgc is None:
+        raise click.UsageError("--refine-step: this model has no QGC (refinement)")
+
+
+def _query_log(out: Path | None) -> Path | None:
+    """Where the finished queries are kept (with --out), so that the same command run again after a kill
+    continues where it stopped; says so when it continues, and drops a log a kill cut off in its first line."""
+    log = partial_path(out) if out is not None else None
+    if log is not None and drop_torn_log(log):
+        click.echo(f"removed {log}: a kill cut it off before its first line was whole (nothing to continue from)",
+                   err=True)
+    if log is not None and log.exists():
+        click.echo(f"continuing from {log} (the queries it holds are not generated again)", err=True)
+    return log
+
+
+@contextlib.contextmanager
+def _progress_bars(enabled: bool) -> Iterator[Callable[[str, str], Any]]:
+    """follow(name, unit): a `progress(done, total)` callback that draws bar `name` (None when not `enabled`)."""
+    bars: dict[str, tqdm] = {}
+
+    def follow(name: str, unit: str) -> Callable[[int, int], None] | None:
+        if not enabled:
+            return None
+
+        def update(done: int, total: int) -> None:
+            if name not in bars:
+                bars[name] = tqdm(total=total, desc=name, unit=unit, leave=False)
+            bars[name].update(done - bars[name].n)
+        return update
+
+    yield follow
+    for bar in bars.values():
+        bar.close()
+
+
 @click.command("evaluate-model")
 @click.option("--data", "data_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
               help="DexGYSNet-format dataset folder (train.json/test.json).")
-@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              default=None, help="OakInk-style object folder [default: DATA/objects].")
-@click.option("--model", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-              help="Model folder from `dexgys export` [default: the shipped model].")
-@click.option("--run", "run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-              help="Use a training run folder instead of an exported model.")
+@dataset_objects_option()
+@model_option
+@run_option
 @click.option("--split", type=click.Choice(["test", "train", "val", "heldout"]), default="test", show_default=True,
               help="heldout: the training objects the model held out for validation (tune settings there).")
-@click.option("-n", "n", type=click.IntRange(min=2), default=8, show_default=True, help="Grasps per query.")
-@click.option("--sampler", type=click.Choice(["ddim", "ddpm"]), default="ddim", show_default=True)
-@click.option("--steps", type=click.IntRange(min=1), default=None,
-              help="DDIM steps, 1 to the model's diffusion steps (100 for the shipped model) [default: the model's].")
-@click.option("--eta", type=FiniteRange(0.0, 1.0), default=None,
-              help="DDIM's noise (0: deterministic, 1: ancestral) [default: the model's].")
+@grasps_per_query_option
+@sampler_options
 @click.option("--refine-step", type=FiniteRange(0.0, 2.0), default=None,
               help="Scale of QGC's residual (1: the trained refinement, 0: IDGC's grasps) [default: the model's].")
-@click.option("--protocol", "protocols", type=click.Choice(PROTOCOLS), multiple=True, default=(DEFAULT_PROTOCOL,),
-              show_default=True, help="Simulated success test; repeat it for several on the same grasps.")
+@protocol_option("Simulated success test; repeat it for several on the same grasps.", multiple=True)
 @click.option("--grouping", type=click.Choice(["official", "paper"]), default="official", show_default=True)
-@click.option("--max-queries", type=click.IntRange(min=1), default=None, help="Only this many queries, evenly spaced.")
-@click.option("--no-sim", is_flag=True, help="Skip the simulated success test.")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Simulation processes.")
-@click.option("--seed", type=SEED, default=0, show_default=True)
+@max_queries_option
+@no_sim_option
+@sim_workers_option
+@seed_option
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the scores as JSON here; until then the finished queries are kept in OUT.partial.jsonl, "
                    "and the same command run again after a kill continues from them.")
-@click.option("--settle", is_flag=True, help="Also score the refined grasps after contact settling.")
-@settle_set_option
-@click.option("--candidates", type=click.IntRange(min=1), default=None,
-              help="Also score a selection: draw this many grasps per query, settle them, keep the -n with the "
-                   "lowest settling energy (the rows before score the first -n); implies --settle.")
-@click.option("--relax", is_flag=True,
-              help="Also score the settled grasps after simulated relaxation (MuJoCo closes the hand; "
-                   "dexgys.sim.relax); implies --settle.")
+@settle_options("Also score the refined grasps after contact settling.",
+                candidates="Also score a selection: draw this many grasps per query, settle them, keep the -n with "
+                           "the lowest settling energy (the rows before score the first -n); implies --settle.",
+                relax="Also score the settled grasps after simulated relaxation (MuJoCo closes the hand; "
+                      "dexgys.sim.relax); implies --settle.",
+                settle_set=True)
 @click.option("--relax-rounds", type=click.IntRange(min=0), default=None,
               help="Relaxations tried per grasp after the first closing [default: dexgys.sim.relax.DEFAULT_ROUNDS, 3].")
 @click.option("--guidance-scale", type=FiniteRange(0.0, 20.0), default=None,
@@ -100,7 +166,7 @@ def _command_line(ctx: click.Context) -> str:
 @click.option("--no-swap", is_flag=True, help="Skip the swap test (the query's sentence against another one).")
 @click.option("--swap-queries", type=click.IntRange(min=1), default=None,
               help="Swap-test pairs at most, evenly spaced [default: every query with a partner sentence].")
-@click.option("--observation", type=click.Choice(["full", "partial"]), default="full", show_default=True,
+@click.option("--observation", type=click.Choice(OBSERVATIONS), default="full", show_default=True,
               help="What the model sees: full (points of the whole surface) or partial (the single view of a camera "
                    "at a seeded random place, as a depth camera gives); success is simulated on the whole object.")
 @click.option("--no-progress", is_flag=True, help="No progress bars (for logs).")
@@ -113,84 +179,32 @@ def evaluate_model(data_dir: Path, objects_dir: Path | None, model: Path | None,
                    relax_rounds: int | None, guidance_scale: float | None, no_swap: bool, swap_queries: int | None,
                    observation: str, no_progress: bool, ray_address: str | None) -> None:
     """Generate n grasps per (object, intent, guidance) of a split and score IDGC and IDGC + QGC."""
-    from tqdm import tqdm
-
-    from dexgys.atomic import write_json_atomic
-    from dexgys.inference.evaluate import EvalConfig, evaluate_model as run_eval, format_table
-    from dexgys.inference.generator import Generator
-
-    if model is not None and run_dir is not None:
-        raise click.UsageError("give --model or --run, not both")
-    if sampler == "ddpm" and (steps is not None or eta is not None):
-        raise click.UsageError("--steps and --eta are DDIM's; --sampler ddpm runs all the model's diffusion steps")
-    if candidates is not None and candidates < n:
-        raise click.UsageError(f"--candidates {candidates} must be at least -n ({n}): the -n kept are chosen "
-                               "among them")
-    if relax_rounds is not None and not relax:
-        raise click.UsageError("--relax-rounds counts the relaxations of --relax: give it too")
-    if observation == "partial" and (settle or settle_set or relax or candidates is not None):
-        raise click.UsageError("--observation partial: settling, selection and relaxation use the object's whole "
-                               "surface, which a single view does not give; score the network's grasps alone")
-    if swap_queries is not None and no_swap:
-        raise click.UsageError("--swap-queries sizes the swap test that --no-swap skips: give one of them")
+    # ---- inputs and outputs, before any work ----------------------------------------------------------------
+    check_model_choice(model, run_dir)
+    _check_usage(n, sampler, steps, eta, settle, settle_set, candidates, relax, relax_rounds, observation, no_swap,
+                 swap_queries)
     overrides = parse_settle_set(settle_set)
     check_ray(ray_address)
-    from dexgys.inference.generator import check_memory
-
     check_memory(candidates if candidates is not None else n, "grasps per query")
-    records_file = _split_file(data_dir, split)
-    check_json_list(records_file, "records")
-    if objects_dir is not None or (data_dir / "objects").exists():
-        check_shape_folder(objects_dir if objects_dir is not None else data_dir / "objects",
-                           "--objects" if objects_dir is not None else f"--data {data_dir} (its objects/)")
-    if out is not None:
-        check_output_file(out, "--out", [("dataset file", records_file)], suffixes=(".json",))
-        if partial_path(out).is_dir():
-            raise InputError(f"--out {out}: {partial_path(out)}, where the finished queries are kept, is a folder")
-    gen = Generator.from_run(run_dir) if run_dir is not None else Generator.from_pretrained(model)
-    total_steps = gen.diffusion_steps
-    if steps is not None and steps > total_steps:
-        raise click.BadParameter(f"{steps} is past the model's {total_steps} diffusion steps (1-{total_steps})",
-                                 param_hint="--steps")
-    if refine_step is not None and gen.qgc is None:
-        raise click.UsageError("--refine-step: this model has no QGC (refinement)")
+    _check_inputs(data_dir, split, objects_dir, out)
+    gen = generator_from(model, run_dir)
+    _check_model(gen, steps, refine_step)
     cfg = EvalConfig(n=n, sampler=sampler, steps=steps, eta=eta, protocols=tuple(protocols), grouping=grouping,
                      seed=seed, max_queries=max_queries, workers=workers, simulate=not no_sim, refine_step=refine_step,
                      settle=settle or bool(overrides) or relax or candidates is not None,
                      settle_overrides=overrides or None, relax=relax, relax_rounds=relax_rounds,
                      candidates=candidates, guidance_scale=guidance_scale, swap=not no_swap,
                      swap_queries=swap_queries, observation=observation)
-    objects_dir = objects_dir if objects_dir is not None else data_dir / "objects"
-    bars: dict[str, tqdm] = {}
 
-    def follow(name: str, unit: str):
-        def update(done: int, total: int) -> None:
-            if name not in bars:
-                bars[name] = tqdm(total=total, desc=name, unit=unit, leave=False)
-            bars[name].update(done - bars[name].n)
-        return update
-
-    # With --out, finished queries are kept beside it, so that the same command run again after a kill
-    # continues where it stopped; the file goes once the scores are written.
-    log = partial_path(out) if out is not None else None
-    if log is not None and drop_torn_log(log):
-        click.echo(f"removed {log}: a kill cut it off before its first line was whole (nothing to continue from)",
-                   err=True)
-    if log is not None and log.exists():
-        click.echo(f"continuing from {log} (the queries it holds are not generated again)", err=True)
-    import contextlib
-
-    import torch
-
+    # ---- the work -------------------------------------------------------------------------------------------
+    objects = objects_dir if objects_dir is not None else data_dir / "objects"
+    log = _query_log(out)
     # Tasks run with this process's torch thread count: the poses of a local run, bit for bit.
-    with (ray_pool(ray_address, threads=torch.get_num_threads()) if ray_address is not None
-          else contextlib.nullcontext()) as pool:
-        result = run_eval(gen, data_dir, split, objects=objects_dir, cfg=cfg,
-                          progress=None if no_progress else follow("queries", "query"),
-                          sim_progress=None if no_progress else follow("simulations", "grasp"), checkpoint=log,
-                          pool=pool)
-    for bar in bars.values():
-        bar.close()
+    with _progress_bars(not no_progress) as follow, \
+            (ray_pool(ray_address, threads=torch.get_num_threads()) if ray_address is not None
+             else contextlib.nullcontext()) as pool:
+        result = run_eval(gen, data_dir, split, objects=objects, cfg=cfg, progress=follow("queries", "query"),
+                          sim_progress=follow("simulations", "grasp"), checkpoint=log, pool=pool)
     result["command"] = _command_line(click.get_current_context())
     click.echo(f"$ {result['command']}")
     click.echo(format_table(result))

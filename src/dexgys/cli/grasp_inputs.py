@@ -1,8 +1,8 @@
 """Checks-before-work shared by the commands that read one grasps file: `view`, `replay`, `export-trajectory`.
 
 A grasps file is a JSON list of DexGYSNet records (`generate` and the dataset write them); every record is
-checked as `evaluate-grasps` checks it (`validate_record`, then `implausible`). An evaluation file is the list of
-rows `evaluate-grasps` writes. Every fault is an `InputError` naming the file, the record and the field.
+checked as `evaluate-grasps` checks it (`validate_record`, then `dexgys.sim.plausibility.implausible`). An
+evaluation file is the list of rows `evaluate-grasps` writes. Every fault is an `InputError` naming the file, the record and the field.
 """
 
 from __future__ import annotations
@@ -11,6 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from dexgys.cli.checks import InputError, check_json_list
+from dexgys.data.records import RecordError, validate_record
+from dexgys.objects import ObjectError
+from dexgys.objects.batch import load_checked
+from dexgys.objects.loaders import read_meta
+from dexgys.sim.plausibility import implausible
 
 
 def read_grasps(path: Path, dof: int, hand: str, index: int | None = None
@@ -19,10 +24,6 @@ def read_grasps(path: Path, dof: int, hand: str, index: int | None = None
 
     With `index` only that record is read; it must exist and be usable. InputError when none is usable.
     """
-    from dexgys.cli.evaluate import implausible
-    from dexgys.data import RecordError
-    from dexgys.data.records import validate_record
-
     raw = check_json_list(path, "grasp records")
     if index is not None and not 0 <= index < len(raw):
         raise InputError(f"--index {index}: {path} holds {len(raw)} record(s) (indices 0-{len(raw) - 1})")
@@ -62,17 +63,13 @@ def read_evaluation(path: Path, grasps: Path) -> dict[int, dict[str, Any]]:
 
 def load_grasp_object(objects_dir: Path, obj_id: str, repair: str = "auto") -> Any:
     """The object a record names, loaded and unit-checked; InputError naming it when it is missing or broken."""
-    from dexgys.objects import ObjectError, load_object
-    from dexgys.objects.loaders import read_meta, check_units
-
     meta = read_meta(objects_dir)
     names = {rec["name"] for rec, _ in meta.values()}
     if obj_id not in meta and obj_id not in names:
         raise InputError(f"--objects {objects_dir}: object {obj_id!r} is not there (its metaV2/ lists "
                          f"{len(meta)} objects)")
     try:
-        asset = load_object(obj_id, root=objects_dir, repair=repair)
-        check_units(asset.mesh, f"object {obj_id} ({asset.source})", asset.category)
+        asset = load_checked(objects_dir, obj_id, repair)
     except ObjectError as exc:
         raise InputError(f"--objects {objects_dir}: {exc}") from None
     except Exception as exc:  # a mesh no reader survives

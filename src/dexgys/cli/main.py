@@ -15,11 +15,11 @@ from dexgys.cli.generate import generate
 from dexgys.cli.hands import hands
 from dexgys.cli.objects import objects
 from dexgys.cli.replay import replay
-from dexgys.cli.robot import export_trajectory
-from dexgys.cli.view import view
-from dexgys.cli.synth import retarget, synth
 from dexgys.cli.report import report
+from dexgys.cli.robot import export_trajectory
+from dexgys.cli.synth import retarget, synth
 from dexgys.cli.train import export, train
+from dexgys.cli.view import view
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

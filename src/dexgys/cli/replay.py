@@ -7,25 +7,34 @@ from pathlib import Path
 import click
 
 from dexgys.cli.checks import PIXELS, InputError, check_hand, check_output_file, check_shape_folder
-from dexgys.sim.protocols import DEFAULT_PROTOCOL, PROTOCOLS
+from dexgys.cli.grasp_inputs import load_grasp_object, read_grasps
+from dexgys.cli.options import (
+    HUMAN_HAND,
+    decomposition_option,
+    hand_option,
+    protocol_option,
+    repair_option,
+    shape_folder_option,
+    sim_config_option,
+)
+from dexgys.hands import load_hand
+from dexgys.sim.config import load_sim_config
+from dexgys.sim.protocols import protocol_decomposition
+from dexgys.viz.render import RenderError, check_gl
+from dexgys.viz.replay import record_test, render_frames, verdict_text, write_video
 
 
 @click.command("replay")
 @click.argument("grasps", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--index", type=click.IntRange(0), required=True, help="The record to replay (0-based).")
-@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              required=True, help="OakInk-style shape folder holding the objects (metaV2/...).")
-@click.option("--protocol", type=click.Choice(PROTOCOLS), default=DEFAULT_PROTOCOL, show_default=True,
-              help="The test to replay (as evaluate-grasps).")
+@shape_folder_option
+@protocol_option("The test to replay (as evaluate-grasps).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="The video: .gif or .mp4.")
-@click.option("--hand", default="shadow", show_default=True, help="Hand the dex_grasp vectors belong to.")
-@click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=None, help="Simulation config TOML [default: the packaged one].")
-@click.option("--decomposition", type=click.Choice(["coacd", "hull"]), default=None,
-              help="Object collision shape [default: the protocol's in the config].")
-@click.option("--repair", type=click.Choice(["auto", "hull", "none"]), default="auto", show_default=True,
-              help="What loading may do to the object's mesh (as evaluate-grasps).")
+@hand_option
+@sim_config_option()
+@decomposition_option("Object collision shape [default: the protocol's in the config].")
+@repair_option("What loading may do to the object's mesh (as evaluate-grasps).")
 @click.option("--frames", type=click.IntRange(2, 2000), default=150, show_default=True,
               help="About this many frames, spread over the whole test (each phase's ends always kept).")
 @click.option("--fps", type=click.IntRange(1, 60), default=15, show_default=True, help="Frames per second.")
@@ -36,15 +45,9 @@ def replay(grasps: Path, index: int, objects_dir: Path, protocol: str, out: Path
            height: int) -> None:
     """Render the simulated test of record INDEX of GRASPS (closing, squeeze, each push or gravity direction)
     with the phase, each direction's outcome and the verdict written over the pictures."""
-    from dexgys.cli.evaluate import _decomposition
-    from dexgys.cli.grasp_inputs import load_grasp_object, read_grasps
-    from dexgys.hands import load_hand
-    from dexgys.sim.config import load_sim_config
-    from dexgys.viz.render import RenderError, check_gl
-
     # ---- inputs and outputs, before any work ----------------------------------------------------------------
     check_hand(hand)
-    if hand == "human":
+    if hand == HUMAN_HAND:
         raise InputError("--hand human: the simulated tests are of robot hands")
     check_output_file(out, "--out", [("grasps file", grasps), ("config", config_path)], suffixes=(".gif", ".mp4"))
     cfg = load_sim_config(config_path)
@@ -52,15 +55,13 @@ def replay(grasps: Path, index: int, objects_dir: Path, protocol: str, out: Path
     (i, rec), = read_grasps(grasps, model.dof, hand, index)[0]
     check_shape_folder(objects_dir)
     asset = load_grasp_object(objects_dir, rec.obj_id, repair)
-    shape = _decomposition(protocol, cfg, decomposition)
+    shape = protocol_decomposition(protocol, cfg, decomposition)
     try:
         check_gl()
     except RenderError as exc:
         raise InputError(str(exc)) from None
 
     # ---- the work -------------------------------------------------------------------------------------------
-    from dexgys.viz.replay import record_test, render_frames, verdict_text, write_video
-
     if shape == "coacd":
         asset.convex_parts()  # cached for the next run; a minute or so for a new object
     recording = record_test(protocol, model, asset, rec.dex_grasp, cfg, shape)

@@ -6,7 +6,15 @@ from pathlib import Path
 
 import click
 
-from dexgys.sim.protocols import DEFAULT_PROTOCOL, PROTOCOLS
+from dexgys.cli.options import (
+    grasps_per_query_option,
+    max_queries_option,
+    no_sim_option,
+    protocol_option,
+    sim_workers_option,
+)
+from dexgys.inference.evaluate import EvalConfig
+from dexgys.report.paper import paper_report
 
 
 @click.group("report")
@@ -21,19 +29,15 @@ def report() -> None:
               help="One model folder (or `train all` run folder) per method, named as dexgys.report.paper.MODELS.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Report folder: scores/, tables.md, cd_vs_success.png (finished score files are reused).")
-@click.option("-n", "n", type=click.IntRange(min=2), default=8, show_default=True, help="Grasps per query.")
-@click.option("--max-queries", type=click.IntRange(min=1), default=None, help="Only this many queries, evenly spaced.")
-@click.option("--protocol", "protocols", type=click.Choice(PROTOCOLS), multiple=True, default=(DEFAULT_PROTOCOL,),
-              show_default=True, help="Simulated success test (the first is the tables' success).")
-@click.option("--no-sim", is_flag=True, help="Skip the simulated success test.")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Simulation processes.")
+@grasps_per_query_option
+@max_queries_option
+@protocol_option("Simulated success test (the first is the tables' success).", multiple=True)
+@no_sim_option
+@sim_workers_option
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 def paper(data_dir: Path, runs_dir: Path, out: Path, n: int, max_queries: int | None, protocols: tuple[str, ...],
           no_sim: bool, workers: int, seed: int) -> None:
     """Evaluate every model the paper's tables need (resumably) and write them in the paper's layout."""
-    from dexgys.inference.evaluate import EvalConfig
-    from dexgys.report.paper import paper_report
-
     cfg = EvalConfig(n=n, max_queries=max_queries, protocols=tuple(protocols), simulate=not no_sim, workers=workers,
                      seed=seed)
     res = paper_report(data_dir, runs_dir, out, cfg, log=lambda s: click.echo(s, err=True))

@@ -6,23 +6,29 @@ from pathlib import Path
 
 import click
 
+from dexgys.atomic import write_json_atomic
 from dexgys.cli.checks import FiniteRange, InputError, check_hand, check_output_file
 from dexgys.cli.errors import SomeInputsInvalid
+from dexgys.cli.grasp_inputs import read_grasps
+from dexgys.cli.options import HUMAN_HAND, hand_option, sim_config_option
+from dexgys.hands import load_hand
+from dexgys.robot.naming import TrajectoryError, robot_map
+from dexgys.robot.trajectory import TrajectoryConfig, build_trajectory, parse_object_pose, trajectory_document
+from dexgys.sim.config import load_sim_config
 
 _SECONDS = FiniteRange(min=1e-3, max=600.0)
 
 
 @click.command("export-trajectory")
 @click.argument("grasps", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--hand", default="shadow", show_default=True, help="Hand the dex_grasp vectors belong to.")
+@hand_option
 @click.option("--object-pose", "object_pose", required=True,
               help="Where the object is in the robot's world frame: x,y,z (m), x,y,z,qw,qx,qy,qz, or a JSON file "
                    "{\"position\": [...], \"quaternion_wxyz\": [...]} or {\"matrix\": 4x4}.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Trajectory JSON [default: GRASPS with suffix .traj.json].")
 @click.option("--index", type=click.IntRange(0), default=None, help="Export only this record (0-based).")
-@click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=None, help="Simulation config TOML (actuation, dgb-fc's scales) [default: the packaged one].")
+@sim_config_option("Simulation config TOML (actuation, dgb-fc's scales) [default: the packaged one].")
 @click.option("--approach-distance", type=FiniteRange(min=0.0, max=1.0), default=0.10, show_default=True,
               help="How far (m) behind the grasp's wrist, against the palm's facing, the open hand starts.")
 @click.option("--approach-time", type=_SECONDS, default=2.0, show_default=True, help="s to come in, open.")
@@ -40,16 +46,9 @@ def export_trajectory(grasps: Path, hand: str, object_pose: str, out: Path | Non
     (each clip reported). docs/robot.md maps the file onto a ROS JointTrajectory. Exit 3 when some records were
     unusable (listed under "skipped"), 2 before any work when none is.
     """
-    from dexgys.atomic import write_json_atomic
-    from dexgys.cli.grasp_inputs import read_grasps
-    from dexgys.hands import load_hand
-    from dexgys.robot.naming import TrajectoryError, robot_map
-    from dexgys.robot.trajectory import TrajectoryConfig, build_trajectory, parse_object_pose, trajectory_document
-    from dexgys.sim.config import load_sim_config
-
     # ---- inputs and outputs, before any work ----------------------------------------------------------------
     check_hand(hand)
-    if hand == "human":
+    if hand == HUMAN_HAND:
         raise InputError("--hand human: a human hand is not a robot; export a robot hand's grasps")
     out = out or grasps.with_suffix(".traj.json")
     pose_file = Path(object_pose) if Path(object_pose).suffix.lower() == ".json" else None

@@ -7,7 +7,19 @@ from pathlib import Path
 
 import click
 
-from dexgys.cli.checks import FiniteRange, InputError, check_dataset, check_output_dir, check_shape_folder, device_name
+from dexgys.cli.checks import (
+    FiniteRange,
+    InputError,
+    check_dataset,
+    check_output_dir,
+    check_shape_folder,
+    read_json_file,
+)
+from dexgys.cli.options import dataset_objects_option, device_option
+from dexgys.inference.generator import PRETRAINED_DIR
+
+# The training modules are imported by the commands that run them: dexgys.training.run and its trainer add about
+# 0.15 s to every other command's start-up (measured after the CLI's own imports).
 
 _DEVICE_HELP = "auto (CUDA when available), cpu, cuda or cuda:N [default: the config's]"
 
@@ -20,7 +32,6 @@ def _is_main() -> bool:
 def _config(config: str | None, out: Path, resume: bool, data: Path | None, objects: Path | None,
             device: str | None, max_steps: int | None, num_workers: int | None, init: str | None = None):
     """The config to train with: --config, else (on --resume) the run's saved one, else cpu_small."""
-    from dexgys.cli.checks import read_json_file
     from dexgys.training.config import from_dict, load_train_config
     from dexgys.training.run import CONFIG_FILE
 
@@ -53,8 +64,6 @@ def _init_path(init: str | None) -> str | None:
     if init is None:
         return None
     if init == "pretrained":
-        from dexgys.inference.generator import PRETRAINED_DIR
-
         return str(PRETRAINED_DIR)
     return str(Path(init).resolve())
 
@@ -68,15 +77,14 @@ def _common(f):
                      help="DataLoader workers [default: the config's].")(f)
     f = click.option("--max-steps", type=click.IntRange(min=1), default=None,
                      help="Train this many steps per stage (the cosine schedule spans them).")(f)
-    f = click.option("--device", default=None, callback=device_name, help=_DEVICE_HELP)(f)
+    f = device_option(_DEVICE_HELP)(f)
     f = click.option("--resume", is_flag=True, help="Continue the run in --out from its latest checkpoint.")(f)
     f = click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
                      help="Run folder (must be empty unless --resume).")(f)
     f = click.option("--config", "config", default=None,
                      help="Training config: a TOML file or a preset (paper, cpu_small) [default: cpu_small; "
                           "on --resume the run's own].")(f)
-    f = click.option("--objects", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-                     help="OakInk-style object folder [default: DATA/objects].")(f)
+    f = dataset_objects_option("objects")(f)
     f = click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
                      help="DexGYSNet folder with train.json [default: the config's data.root].")(f)
     return f

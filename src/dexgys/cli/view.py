@@ -2,20 +2,25 @@
 
 from __future__ import annotations
 
+import socket
+import threading
 from pathlib import Path
 
 import click
 
 from dexgys.cli.checks import InputError, check_hand, check_output_file, check_shape_folder
+from dexgys.cli.grasp_inputs import load_grasp_object, read_evaluation, read_grasps
+from dexgys.cli.options import hand_option, repair_option, shape_folder_option
+from dexgys.hands import load_hand
+from dexgys.viz.viewer import grasp_views, serve, write_html
 
 MAX_GRASPS = 200  # one page (or viewer) holds at most this many grasps: each is a hand mesh in the page
 
 
 @click.command("view")
 @click.argument("grasps", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              required=True, help="OakInk-style shape folder holding the objects (metaV2/...).")
-@click.option("--hand", default="shadow", show_default=True, help="Hand the dex_grasp vectors belong to.")
+@shape_folder_option
+@hand_option
 @click.option("--eval", "eval_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Results of `dexgys evaluate-grasps GRASPS` (verdict, failure reason, touching links).")
 @click.option("--index", type=click.IntRange(0), default=None, help="Show only this record (0-based).")
@@ -28,8 +33,7 @@ MAX_GRASPS = 200  # one page (or viewer) holds at most this many grasps: each is
 @click.option("--host", default="127.0.0.1", show_default=True, help="Address the live viewer listens on.")
 @click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True,
               help="Port of the live viewer.")
-@click.option("--repair", type=click.Choice(["auto", "hull", "none"]), default="auto", show_default=True,
-              help="What loading may do to the object's mesh (as evaluate-grasps).")
+@repair_option("What loading may do to the object's mesh (as evaluate-grasps).")
 def view(grasps: Path, objects_dir: Path, hand: str, eval_path: Path | None, index: int | None,
          object_id: str | None, max_grasps: int, html_out: Path | None, host: str, port: int, repair: str) -> None:
     """Show the grasps of GRASPS on their object: parts coloured, the hand, contacts, sentence and verdict.
@@ -37,9 +41,6 @@ def view(grasps: Path, objects_dir: Path, hand: str, eval_path: Path | None, ind
     Without --html a viewer is served at http://HOST:PORT (a slider and buttons step through the grasps; Ctrl-C
     stops it). With --html OUT one page is written that opens offline; its timeline steps through the grasps.
     """
-    from dexgys.cli.grasp_inputs import load_grasp_object, read_evaluation, read_grasps
-    from dexgys.hands import load_hand
-
     # ---- inputs and outputs, before any work ----------------------------------------------------------------
     check_hand(hand)
     if html_out is not None:
@@ -67,8 +68,6 @@ def view(grasps: Path, objects_dir: Path, hand: str, eval_path: Path | None, ind
         _check_port(host, port)
 
     # ---- the work -------------------------------------------------------------------------------------------
-    from dexgys.viz.viewer import grasp_views, serve, write_html
-
     views = grasp_views(model, asset, mine, evals)
     note = (f"; {others} grasp(s) of other objects not shown (--object-id)" if others else "") + \
         (f"; {len(bad)} unusable record(s) left out (first: {bad[0][1]})" if bad else "")
@@ -77,16 +76,12 @@ def view(grasps: Path, objects_dir: Path, hand: str, eval_path: Path | None, ind
         click.echo(f"wrote {html_out} ({size / 1e6:.1f} MB, {len(views)} grasp(s) of object {wanted}; opens "
                    f"offline){note}")
         return
-    import threading
-
     click.echo(f"viewer at http://{host}:{port} ({len(views)} grasp(s) of object {wanted}){note}; Ctrl-C stops it")
     serve(asset, views, port, host, stop=threading.Event())
 
 
 def _check_port(host: str, port: int) -> None:
     """InputError unless HOST:PORT can be listened on now."""
-    import socket
-
     try:
         with socket.socket() as s:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

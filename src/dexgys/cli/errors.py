@@ -37,11 +37,6 @@ class SomeInputsInvalid(DexgysError, click.ClickException):
         super().__init__(f"{invalid} of {total} {what} were invalid and not processed (first: {first})")
 
 
-def _known_errors() -> tuple[type[BaseException], ...]:
-    """Every error dexgys raises on purpose derives from DexgysError: one root, caught once."""
-    return (DexgysError,)
-
-
 def one_line(text: str) -> str:
     """A message on one line: line breaks inside it become '; ' (a log line must not be cut in two)."""
     parts = [p.strip() for p in str(text).splitlines() if p.strip()]
@@ -77,7 +72,7 @@ def run_guarded(group: click.Group, argv: list[str]) -> int:
         # The commands raise ClickException for bad input only (found before the work): one code for all of it.
         click.echo(f"error: {one_line(exc.format_message())}", err=True)
         return EXIT_INPUT
-    except _known_errors() as exc:
+    except DexgysError as exc:  # every error dexgys raises on purpose: one root, caught once
         click.echo(f"error: {one_line(str(exc))}", err=True)
         return EXIT_INPUT
     except MemoryError:

@@ -32,6 +32,7 @@ from dexgys.cli.options import (
 from dexgys.cli.settle_options import parse_settle_set, settle_options
 from dexgys.data.records import RecordError, validate_record
 from dexgys.hands import load_hand
+from dexgys.inference.contact import SettleStep
 from dexgys.objects.batch import ObjectChecks, Refusal, check_objects, decompose_new
 from dexgys.sim.config import SimConfig, load_sim_config
 from dexgys.sim.plausibility import implausible, other_hands
@@ -60,9 +61,6 @@ def _settle_step(settle: bool, settle_set: tuple[str, ...], seed: int) -> Any:
     """The SettleStep the workers run before each test (--settle / --settle-set), or None."""
     if not (settle or settle_set):
         return None
-    # Local: the settling pulls dexgys.synthesis (about 0.1 s more start-up), which only --settle needs.
-    from dexgys.inference.contact import SettleStep
-
     try:
         return SettleStep(tuple(sorted(parse_settle_set(settle_set).items())), seed=seed)
     except ValueError as exc:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -17,9 +18,9 @@ from dexgys.cli.checks import (
 )
 from dexgys.cli.options import dataset_objects_option, device_option
 from dexgys.inference.generator import PRETRAINED_DIR
-
-# The training modules are imported by the commands that run them: dexgys.training.run and its trainer add about
-# 0.15 s to every other command's start-up (measured after the CLI's own imports).
+from dexgys.training.config import TrainConfig, from_dict, load_train_config
+from dexgys.training.export import DEFAULT_SAMPLER, MODEL_FILE, export_model
+from dexgys.training.run import CONFIG_FILE, train_all, train_idgc, train_qgc
 
 _DEVICE_HELP = "auto (CUDA when available), cpu, cuda or cuda:N [default: the config's]"
 
@@ -30,11 +31,9 @@ def _is_main() -> bool:
 
 
 def _config(config: str | None, out: Path, resume: bool, data: Path | None, objects: Path | None,
-            device: str | None, max_steps: int | None, num_workers: int | None, init: str | None = None):
+            device: str | None, max_steps: int | None, num_workers: int | None, init: str | None = None
+            ) -> TrainConfig:
     """The config to train with: --config, else (on --resume) the run's saved one, else cpu_small."""
-    from dexgys.training.config import from_dict, load_train_config
-    from dexgys.training.run import CONFIG_FILE
-
     check_output_dir(out, "--out")
     saved = out / CONFIG_FILE
     if config is None and resume and saved.is_file():
@@ -68,7 +67,8 @@ def _init_path(init: str | None) -> str | None:
     return str(Path(init).resolve())
 
 
-def _common(f):
+def _common(f: Any) -> Any:
+    """The options every `train` stage command takes (applied last to first: --help lists --data first)."""
     f = click.option("--init", default=None, metavar="PATH",
                      help="Fine-tune: start from these weights (a model folder, `pretrained` for the shipped one, "
                           "a run or trainer folder, or a checkpoint) [default: the config's stage init].")(f)
@@ -90,7 +90,8 @@ def _common(f):
     return f
 
 
-def _report(name: str, s: dict) -> None:
+def _report(name: str, s: dict[str, Any]) -> None:
+    """One line: how a stage's training ended, its best validation loss and its checkpoint (first process)."""
     if not _is_main():
         return
     state = "finished" if s["finished"] else "stopped"
@@ -110,8 +111,6 @@ def train() -> None:
 @_common
 def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init) -> None:
     """Train IDGC into OUT."""
-    from dexgys.training.run import train_idgc
-
     cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     _report("idgc", train_idgc(cfg, out, resume=resume, progress=not no_progress))
 
@@ -123,8 +122,6 @@ def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_wo
 def train_qgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init,
                   idgc) -> None:
     """Make QGC's training pairs with a trained IDGC, then train QGC into OUT."""
-    from dexgys.training.run import train_qgc
-
     cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     _report("qgc", train_qgc(cfg, out, idgc, resume=resume, progress=not no_progress))
 
@@ -133,8 +130,6 @@ def train_qgc_cmd(data, objects, config, out, resume, device, max_steps, num_wor
 @_common
 def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init) -> None:
     """IDGC, QGC pairs, QGC: into OUT/idgc, OUT/qgc_pairs.pt, OUT/qgc."""
-    from dexgys.training.run import train_all
-
     cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     s = train_all(cfg, out, resume=resume, progress=not no_progress)
     _report("idgc", s["idgc"])
@@ -162,8 +157,6 @@ def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_wor
 def export(run_dir: Path, out: Path, dtype: str, which: str, max_mb: float, refine_step: float,
            guidance_scale: float) -> None:
     """Export RUN_DIR (from `dexgys train all`) into a compact model folder for `dexgys generate --model`."""
-    from dexgys.training.export import DEFAULT_SAMPLER, MODEL_FILE, export_model
-
     check_output_dir(out, "--out", [("run folder", run_dir)])
     if out.is_dir() and any(out.iterdir()) and not (out / MODEL_FILE).is_file():
         raise InputError(f"--out {out}: holds other files and no {MODEL_FILE}; export into an empty folder or an "

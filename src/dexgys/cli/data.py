@@ -9,6 +9,10 @@ from typing import Any
 import click
 from tqdm import tqdm
 
+from dexgys.build.builder import PRESETS, QUALITY, BuildConfig, BuildError, DatasetBuilder, write_objects
+from dexgys.build.filter import filter_dataset
+from dexgys.build.stats import dataset_stats, format_stats, plot_stats
+from dexgys.build.verify import verify_dataset
 from dexgys.cli.checks import (
     InputError,
     check_dataset,
@@ -19,10 +23,6 @@ from dexgys.cli.checks import (
 )
 from dexgys.cli.cluster_options import check_ray, ray_option, ray_pool
 from dexgys.cli.options import protocol_option, robot_hand_option, seed_option, sim_workers_option
-from dexgys.build.builder import PRESETS, QUALITY, BuildConfig, BuildError, DatasetBuilder, write_objects
-from dexgys.build.filter import filter_dataset
-from dexgys.build.stats import dataset_stats, format_stats, plot_stats
-from dexgys.build.verify import verify_dataset
 from dexgys.data.records import RecordError
 from dexgys.hands import load_hand
 from dexgys.objects import categories as known_categories

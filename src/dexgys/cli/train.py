@@ -4,10 +4,23 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import click
 
-from dexgys.cli.checks import FiniteRange, InputError, check_dataset, check_output_dir, check_shape_folder, device_name
+from dexgys.cli.checks import (
+    FiniteRange,
+    InputError,
+    check_dataset,
+    check_output_dir,
+    check_shape_folder,
+    read_json_file,
+)
+from dexgys.cli.options import dataset_objects_option, device_option
+from dexgys.inference.generator import PRETRAINED_DIR
+from dexgys.models.checkpoint import DEFAULT_SAMPLER, MODEL_FILE, export_model
+from dexgys.training.config import TrainConfig, from_dict, load_train_config
+from dexgys.training.run import CONFIG_FILE, train_all, train_idgc, train_qgc
 
 _DEVICE_HELP = "auto (CUDA when available), cpu, cuda or cuda:N [default: the config's]"
 
@@ -18,12 +31,9 @@ def _is_main() -> bool:
 
 
 def _config(config: str | None, out: Path, resume: bool, data: Path | None, objects: Path | None,
-            device: str | None, max_steps: int | None, num_workers: int | None, init: str | None = None):
+            device: str | None, max_steps: int | None, num_workers: int | None, init: str | None = None
+            ) -> TrainConfig:
     """The config to train with: --config, else (on --resume) the run's saved one, else cpu_small."""
-    from dexgys.cli.checks import read_json_file
-    from dexgys.training.config import from_dict, load_train_config
-    from dexgys.training.run import CONFIG_FILE
-
     check_output_dir(out, "--out")
     saved = out / CONFIG_FILE
     if config is None and resume and saved.is_file():
@@ -53,13 +63,12 @@ def _init_path(init: str | None) -> str | None:
     if init is None:
         return None
     if init == "pretrained":
-        from dexgys.inference.generator import PRETRAINED_DIR
-
         return str(PRETRAINED_DIR)
     return str(Path(init).resolve())
 
 
-def _common(f):
+def _common(f: Any) -> Any:
+    """The options every `train` stage command takes (applied last to first: --help lists --data first)."""
     f = click.option("--init", default=None, metavar="PATH",
                      help="Fine-tune: start from these weights (a model folder, `pretrained` for the shipped one, "
                           "a run or trainer folder, or a checkpoint) [default: the config's stage init].")(f)
@@ -68,21 +77,21 @@ def _common(f):
                      help="DataLoader workers [default: the config's].")(f)
     f = click.option("--max-steps", type=click.IntRange(min=1), default=None,
                      help="Train this many steps per stage (the cosine schedule spans them).")(f)
-    f = click.option("--device", default=None, callback=device_name, help=_DEVICE_HELP)(f)
+    f = device_option(_DEVICE_HELP)(f)
     f = click.option("--resume", is_flag=True, help="Continue the run in --out from its latest checkpoint.")(f)
     f = click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
                      help="Run folder (must be empty unless --resume).")(f)
     f = click.option("--config", "config", default=None,
                      help="Training config: a TOML file or a preset (paper, cpu_small) [default: cpu_small; "
                           "on --resume the run's own].")(f)
-    f = click.option("--objects", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-                     help="OakInk-style object folder [default: DATA/objects].")(f)
+    f = dataset_objects_option("objects")(f)
     f = click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
                      help="DexGYSNet folder with train.json [default: the config's data.root].")(f)
     return f
 
 
-def _report(name: str, s: dict) -> None:
+def _report(name: str, s: dict[str, Any]) -> None:
+    """One line: how a stage's training ended, its best validation loss and its checkpoint (first process)."""
     if not _is_main():
         return
     state = "finished" if s["finished"] else "stopped"
@@ -102,8 +111,6 @@ def train() -> None:
 @_common
 def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init) -> None:
     """Train IDGC into OUT."""
-    from dexgys.training.run import train_idgc
-
     cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     _report("idgc", train_idgc(cfg, out, resume=resume, progress=not no_progress))
 
@@ -115,8 +122,6 @@ def train_idgc_cmd(data, objects, config, out, resume, device, max_steps, num_wo
 def train_qgc_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init,
                   idgc) -> None:
     """Make QGC's training pairs with a trained IDGC, then train QGC into OUT."""
-    from dexgys.training.run import train_qgc
-
     cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     _report("qgc", train_qgc(cfg, out, idgc, resume=resume, progress=not no_progress))
 
@@ -125,8 +130,6 @@ def train_qgc_cmd(data, objects, config, out, resume, device, max_steps, num_wor
 @_common
 def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_workers, no_progress, init) -> None:
     """IDGC, QGC pairs, QGC: into OUT/idgc, OUT/qgc_pairs.pt, OUT/qgc."""
-    from dexgys.training.run import train_all
-
     cfg = _config(config, out, resume, data, objects, device, max_steps, num_workers, init)
     s = train_all(cfg, out, resume=resume, progress=not no_progress)
     _report("idgc", s["idgc"])
@@ -154,8 +157,6 @@ def train_all_cmd(data, objects, config, out, resume, device, max_steps, num_wor
 def export(run_dir: Path, out: Path, dtype: str, which: str, max_mb: float, refine_step: float,
            guidance_scale: float) -> None:
     """Export RUN_DIR (from `dexgys train all`) into a compact model folder for `dexgys generate --model`."""
-    from dexgys.models.checkpoint import DEFAULT_SAMPLER, MODEL_FILE, export_model
-
     check_output_dir(out, "--out", [("run folder", run_dir)])
     if out.is_dir() and any(out.iterdir()) and not (out / MODEL_FILE).is_file():
         raise InputError(f"--out {out}: holds other files and no {MODEL_FILE}; export into an empty folder or an "

@@ -16,9 +16,14 @@ from typing import Any
 import torch
 
 from dexgys.build.builder import MAX_PENETRATION, passes_quality
+from dexgys.data.contacts import contact_info
 from dexgys.data.dataset import EXTRAS_FILE, record_key, split_path
 from dexgys.data.records import RecordError, read_records
+from dexgys.hands import load_hand
+from dexgys.metrics import max_penetration
+from dexgys.objects import load_object
 from dexgys.sim.protocols import legacy_protocol
+from dexgys.sim.runner import GraspTask, evaluate_tasks
 
 
 @dataclass
@@ -46,12 +51,6 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
     The simulations run first, grouped by object over `workers` processes as the build ran them; `progress`
     then counts 2 steps a record (simulation, then the rest).
     """
-    from dexgys.data.contacts import contact_info
-    from dexgys.hands import load_hand
-    from dexgys.metrics import max_penetration
-    from dexgys.objects import load_object
-    from dexgys.sim.runner import GraspTask, evaluate_tasks
-
     root = Path(root)
     objects = Path(objects) if objects is not None else root / "objects"
     summary_path = root / "build_summary.json"

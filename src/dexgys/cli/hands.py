@@ -6,13 +6,13 @@ from pathlib import Path
 
 import click
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from dexgys.atomic import write_text_atomic
 from dexgys.cli.checks import PIXELS, SEED, check_hand, check_output_dir, check_output_file
-
-# The commands import the library (torch, MuJoCo: seconds) in their bodies, after their cheap checks: `--help`
-# and a bad option answer at once.
+from dexgys.hands import available_hands, load_config, load_hand
+from dexgys.viz.render import check_gl, hand_picture, save_png, tile
 
 
 @click.group()
@@ -23,8 +23,6 @@ def hands() -> None:
 @hands.command("list")
 def list_hands() -> None:
     """List the hands with their degrees of freedom and fingers."""
-    from dexgys.hands import available_hands, load_config
-
     for name in available_hands():
         cfg = load_config(name)
         fingers = ", ".join(f.name for f in cfg.fingers)
@@ -33,11 +31,6 @@ def list_hands() -> None:
 
 def _hand_picture(name: str, pose: str, seed: int, width: int, height: int) -> np.ndarray:
     """Hand NAME in the `--pose` asked for ("open", or "random" joints drawn with `seed`), pictured alone."""
-    import torch
-
-    from dexgys.hands import load_hand
-    from dexgys.viz.render import hand_picture
-
     hand = load_hand(name)
     if pose == "open":
         p = hand.open_pose(1)
@@ -55,8 +48,6 @@ def _hand_picture(name: str, pose: str, seed: int, width: int, height: int) -> n
 @click.option("--height", type=PIXELS, default=640, show_default=True)
 def show(name: str, pose: str, seed: int, out: Path, width: int, height: int) -> None:
     """Render hand NAME to a PNG picture."""
-    from dexgys.viz.render import check_gl, save_png
-
     check_hand(name, "NAME")
     check_output_file(out, "--out", suffixes=(".png",))
     check_gl()
@@ -69,11 +60,8 @@ def show(name: str, pose: str, seed: int, out: Path, width: int, height: int) ->
 @click.option("--seed", type=SEED, default=0, show_default=True)
 def gallery(out: Path, seed: int) -> None:
     """Render every hand, open and in a random pose, to OUT/<hand>_<pose>.png and one contact sheet."""
-    from dexgys.viz.render import check_gl, save_png, tile
-
     check_output_dir(out, "--out")
     check_gl()
-    from dexgys.hands import available_hands
 
     names = available_hands()
     images = []
@@ -90,8 +78,6 @@ def gallery(out: Path, seed: int) -> None:
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="MJCF file to write")
 def export(name: str, out: Path) -> None:
     """Write the MJCF that hand NAME is compiled from (meshes referenced by absolute path)."""
-    from dexgys.hands import load_hand
-
     check_hand(name, "NAME")
     check_output_file(out, "--out", suffixes=(".xml", ".mjcf"))
     write_text_atomic(out, load_hand(name).mjcf)

@@ -7,10 +7,11 @@ from pathlib import Path
 import click
 
 from dexgys.cli.checks import PIXELS, InputError, check_output_dir, check_output_file, positive_finite
+from dexgys.objects import categories, load_object, make_object
+from dexgys.objects.io import META_DIR, write_dataset
+from dexgys.objects.loaders import load_oakink, oakink_ids
 from dexgys.viz.palette import PART_COLORS, part_color
-
-# The commands import the library (trimesh, torch, MuJoCo: seconds) in their bodies, after their cheap checks:
-# `--help` and a bad option answer at once.
+from dexgys.viz.render import check_gl, object_sheet, save_png
 
 # A contact sheet of a whole shape folder: more tiles than this is no picture anyone reads (and gigabytes).
 MAX_TILES = 64
@@ -30,9 +31,6 @@ def objects() -> None:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
 def make(cats: str, per_category: int, seed: int, out: Path) -> None:
     """Write an OakInk-style shape folder (meta JSON, meshes, part labels)."""
-    from dexgys.objects import categories, make_object
-    from dexgys.objects.io import write_dataset
-
     known = categories()
     chosen = known if cats.strip() == "all" else [c.strip() for c in cats.split(",") if c.strip()]
     bad = [c for c in chosen if c not in known]
@@ -64,11 +62,6 @@ def make(cats: str, per_category: int, seed: int, out: Path) -> None:
 def show(target: str, root: Path | None, out: Path, scale: float | None, up: str | None, repair: str | None,
          category: str | None, width: int, height: int) -> None:
     """Render TARGET coloured by part: an id/name, a mesh file, or a whole shape folder (a contact sheet)."""
-    from dexgys.objects import load_object
-    from dexgys.objects.io import META_DIR
-    from dexgys.objects.loaders import load_oakink, oakink_ids
-    from dexgys.viz.render import check_gl, object_sheet, save_png
-
     p = Path(target)
     folder = root is None and p.is_dir() and (p / META_DIR).is_dir()
     check_output_file(out, "--out", [("mesh", p if p.is_file() else None)], suffixes=(".png",))

@@ -5,8 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+from tqdm import tqdm
 
 from dexgys.cli.checks import InputError, check_output_file, check_shape_folder, read_json_file
+from dexgys.objects import ObjectError
+from dexgys.objects import categories as known_categories
+from dexgys.objects.loaders import read_meta
+from dexgys.synthesis.hoir import HOIR, JointMapping, MappingError
+from dexgys.synthesis.human import SynthesisConfig
+from dexgys.synthesis.human_file import HumanFileError, HumanGraspFile, human_settings, synthesize_into
+from dexgys.synthesis.intents import IntentError, load_intents
+from dexgys.synthesis.mano import ManoError
+from dexgys.synthesis.pipeline import ObjectStore, human_batch_with_mano, mano_missing, retarget_batch, robot_records
+from dexgys.synthesis.records import RecordError, read_json_list, write_json_atomic
 
 
 @click.group("synth")
@@ -15,12 +26,8 @@ def synth() -> None:
 
 
 def _ids(objects_dir: Path, categories: str | None, limit: int | None) -> list[tuple[str, str]]:
-    from dexgys.objects.loaders import read_meta
-
     meta = read_meta(objects_dir)
     if categories:
-        from dexgys.objects import categories as known_categories
-
         present = {str(rec.get("category") or rec.get("cate_id") or "") for rec, _ in meta.values()}
         bad = [c for c in categories.split(",") if c and c not in present and c not in known_categories()]
         if bad:
@@ -55,12 +62,7 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
           intents_file: Path | None) -> None:
     """Synthesise human grasps with intent for every object of a folder (resumable: done objects are kept)."""
     # Imported here, not at the top: they load torch, and every `dexgys` command imports this module.
-    from tqdm import tqdm
 
-    from dexgys.objects import ObjectError
-    from dexgys.synthesis.human import SynthesisConfig
-    from dexgys.synthesis.human_file import HumanFileError, HumanGraspFile, human_settings, synthesize_into
-    from dexgys.synthesis.intents import IntentError, load_intents
 
     cfg = SynthesisConfig()
     if candidates:
@@ -119,18 +121,7 @@ def retarget(human_file: Path, hand: str, objects_dir: Path | None, out: Path, s
              batch_size: int | None, mapping: Path | None, mano_model: Path | None, mano_translation: str) -> None:
     """Retarget human grasps (HOIR, 3 steps) onto a robot hand; write DexGYSNet-format records."""
     # Imported here, not at the top: they load torch, and every `dexgys` command imports this module.
-    from tqdm import tqdm
 
-    from dexgys.synthesis.hoir import HOIR, JointMapping, MappingError
-    from dexgys.synthesis.mano import ManoError
-    from dexgys.synthesis.pipeline import (
-        ObjectStore,
-        human_batch_with_mano,
-        mano_missing,
-        retarget_batch,
-        robot_records,
-    )
-    from dexgys.synthesis.records import RecordError, read_json_list, write_json_atomic
 
     check_output_file(out, "--out", [("human grasps file", human_file), ("joint mapping", mapping),
                                      ("MANO model", mano_model)], suffixes=(".json",))

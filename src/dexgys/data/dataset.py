@@ -18,7 +18,11 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from dexgys.data.contacts import contact_info
 from dexgys.data.records import Record, RecordError, read_records
+from dexgys.hands import load_hand
+from dexgys.objects import load_object
+from dexgys.objects.views import random_camera, single_view_sample
 
 SPLIT_FILES = ("{split}.json", "{split}_with_guide_v2.1.json")
 EXTRAS_FILE = "{split}_extras.json"
@@ -59,8 +63,6 @@ class DexGYSDataset(Dataset):
         self.split = split
         self.path = split_path(root, split)
         if dof is None:
-            from dexgys.hands import load_hand
-
             dof = load_hand(hand).dof
         self.records: list[Record] = read_records(self.path, dof=dof)
         self.objects = Path(objects) if objects is not None else None
@@ -86,7 +88,6 @@ class DexGYSDataset(Dataset):
         if obj_id in self._cache:
             self._cache.move_to_end(obj_id)
             return self._cache[obj_id]
-        from dexgys.objects import load_object
 
         obj = load_object(obj_id, root=self.objects) if self.objects is not None else load_object(obj_id)
         self._cache[obj_id] = obj
@@ -100,8 +101,6 @@ class DexGYSDataset(Dataset):
         seed = int(np.random.SeedSequence([self.seed, self.epoch, index]).generate_state(1)[0])
         rng = np.random.default_rng(seed)
         if self.partial_share > 0 and rng.random() < self.partial_share:
-            from dexgys.objects.views import random_camera, single_view_sample
-
             pts, nrm, parts = single_view_sample(obj, random_camera(obj, rng), self.n_points, rng)
         else:
             pts, nrm, parts = obj.sample_points(self.n_points, seed)
@@ -124,9 +123,6 @@ class DexGYSDataset(Dataset):
         if extra is not None and "contacts" in extra:
             fingers = extra["contacts"]
         else:
-            from dexgys.data.contacts import contact_info
-            from dexgys.hands import load_hand
-
             hand = load_hand(self.hand)
             pose = torch.tensor([rec.dex_grasp], dtype=hand.dtype)
             fingers = contact_info(hand, pose, self.object(rec.obj_id))[0].fingers

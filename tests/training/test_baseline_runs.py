@@ -44,7 +44,7 @@ def test_config_kinds_are_checked(data) -> None:
     with pytest.raises(TrainConfigError, match="idgc.kind"):
         from_dict(d)
     d["idgc"]["kind"] = "graspcvae"  # the toy's IDGC table is not a GraspCVAE's
-    with pytest.raises(TrainConfigError, match="unknown key `idgc.model.width`.*GraspCVAEConfig"):
+    with pytest.raises(TrainConfigError, match=r"unknown key `idgc.model.width` = 32; \[idgc.model\] knows: cmap_reduction"):
         from_dict(d)
     cfg = _cfg(data, "graspcvae")
     assert from_dict(cfg.to_dict()) == cfg and cfg.to_dict()["idgc"]["kind"] == "graspcvae"

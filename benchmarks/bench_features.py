@@ -21,7 +21,6 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 import dexgys  # noqa: F401,E402  (sets the GL backend before mujoco loads)
 from _timing import machine  # noqa: E402
-
 from dexgys.hands import load_hand  # noqa: E402
 from dexgys.metrics import FID_KEY, METRIC_NAMES, PFID_KEY, Table1Features  # noqa: E402
 from dexgys.objects import load_object  # noqa: E402

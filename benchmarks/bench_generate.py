@@ -80,10 +80,10 @@ def untrained_generator(preset: str, device: str = "cpu") -> Any:
     """A Generator of freshly initialised (seeded) IDGC + QGC of a preset ("cpu" or "official")."""
     from dexgys.hands import load_hand
     from dexgys.inference.generator import Generator
+    from dexgys.models.checkpoint import DEFAULT_SAMPLER
     from dexgys.models.idgc import IDGC, idgc_preset
     from dexgys.models.qgc import QGC, qgc_preset
     from dexgys.training.config import load_train_config
-    from dexgys.models.checkpoint import DEFAULT_SAMPLER
 
     try:
         icfg, qcfg = idgc_preset(preset), qgc_preset(preset)
@@ -101,8 +101,8 @@ def untrained_generator(preset: str, device: str = "cpu") -> Any:
 def load_generator(args: argparse.Namespace) -> tuple[Any, str, bool]:
     """(generator, description of the model, trained?)."""
     from dexgys.inference.generator import PRETRAINED_DIR, Generator, InferenceError
-    from dexgys.training.errors import TrainError
     from dexgys.models.checkpoint import MODEL_FILE
+    from dexgys.training.errors import TrainError
 
     if args.model is not None and args.untrained is not None:
         fail("pass either --model or --untrained, not both")
@@ -139,7 +139,7 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
     for name, (sampler, steps) in cases.items():
         for refine in (True, False):
             key = f"{name}_{'refined' if refine else 'coarse'}"
-            med, times = median_s(lambda k: gen.generate("mug", SENTENCE, n=args.n, seed=k, sampler=sampler,
+            med, times = median_s(lambda k, sampler=sampler, steps=steps, refine=refine: gen.generate("mug", SENTENCE, n=args.n, seed=k, sampler=sampler,
                                                          steps=steps, refine=refine), args.repeats)
             out[key + "_s"], out[key + "_times"] = med, times
             print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
@@ -604,7 +604,6 @@ def main() -> None:
 
     torch.set_num_threads(args.threads)
     from _timing import machine  # benchmarks/ is on sys.path when this script runs
-
     from dexgys.atomic import write_json_atomic
 
     load_before = [round(x, 2) for x in os.getloadavg()]

@@ -16,7 +16,6 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 import dexgys  # noqa: F401,E402  (sets the GL backend before mujoco loads)
 from _timing import machine, median_ms  # noqa: E402
-
 from dexgys.geometry import axis_angle_to_matrix  # noqa: E402
 from dexgys.hands import load_hand  # noqa: E402
 
@@ -87,10 +86,10 @@ def main() -> None:
     for b in (1, 64):
         pose = pose0[:b].clone()
         pts = (torch.rand(b, 2048, 3, generator=g) - 0.5) * 0.3
-        def sd():
+        def sd(pose=pose, pts=pts):
             p = pose.clone().requires_grad_(True)
             hand.signed_distance(pts, p).sum().backward()
-        def sd_fwd():
+        def sd_fwd(pose=pose, pts=pts):
             with torch.no_grad():
                 hand.signed_distance(pts, pose)
         t_f = median_ms(sd_fwd, repeat=args.repeat)

@@ -27,9 +27,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from _timing import machine  # noqa: E402
-
 import dexgys  # noqa: E402,F401  (GL backend before mujoco)
+from _timing import machine  # noqa: E402
 from dexgys.sim.protocols import PROTOCOLS  # noqa: E402
 from dexgys.sim.reference import reference_objects  # noqa: E402
 from dexgys.sim.runner import GraspTask, evaluate_tasks  # noqa: E402

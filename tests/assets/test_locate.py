@@ -4,8 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from dexgys.assets import AssetError, asset_path
-from dexgys.assets import locate
+from dexgys.assets import AssetError, asset_path, locate
 
 
 def test_mirror_lookup(mirror):

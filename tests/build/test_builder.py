@@ -135,7 +135,7 @@ def test_grounded_sentences_say_what_the_grasp_measures(tmp_path):
     hand = load_hand("shadow")
     for split in ("train", "test"):
         ds = DexGYSDataset(tmp_path / "g", split, hand="shadow")
-        for i, rec in enumerate(ds.records):
+        for rec in ds.records:
             st = ds.extras[record_key(rec)]["stated"]
             obj = ds.object(rec.obj_id)
             pose = torch.tensor([rec.dex_grasp], dtype=hand.dtype)

@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 import pytest
+from tests.sim.conftest import load_references
 
 from dexgys.cli.main import main
-from tests.sim.conftest import load_references
 
 
 @pytest.fixture

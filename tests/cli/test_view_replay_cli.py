@@ -7,9 +7,9 @@ import re
 from pathlib import Path
 
 import pytest
+from tests.sim.conftest import load_references
 
 from dexgys.cli.main import main
-from tests.sim.conftest import load_references
 
 
 @pytest.fixture(scope="module")

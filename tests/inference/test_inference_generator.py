@@ -19,8 +19,8 @@ TEXT = "To use the mug, pinch its handle with the thumb and index finger."
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     pytest.importorskip("dexgys.models.text")
-    from dexgys.training.config import load_train_config
     from dexgys.models.checkpoint import export_model
+    from dexgys.training.config import load_train_config
     from dexgys.training.run import train_all
     from dexgys.training.toy import write_toy_dataset
 
@@ -58,8 +58,8 @@ def test_export_folder(trained):
 def test_exported_refine_step_is_the_default(trained, gen, tmp_path):
     """`export --refine-step` sets what generate() uses when not told; an explicit step still wins."""
     from dexgys.inference import Generator
-    from dexgys.training.errors import ExportError
     from dexgys.models.checkpoint import export_model
+    from dexgys.training.errors import ExportError
 
     doc = export_model(trained[0] / "run", tmp_path / "m", refine_step=0.5)
     half = Generator.from_pretrained(tmp_path / "m")

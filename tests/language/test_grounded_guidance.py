@@ -5,7 +5,7 @@ import re
 import subprocess
 import sys
 import tomllib
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import resources
 
 import numpy as np
@@ -134,7 +134,7 @@ def test_word_count_and_form():
         assert set(g.stated) <= set(STATED_KEYS)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _placeholders(category: str) -> tuple[re.Pattern[str], re.Pattern[str]]:
     """Patterns for a category's object nouns and part words (longest first, so "spray bottle" beats "bottle")."""
     nouns = sorted({n for ns in CATEGORY_NOUNS.values() for n, _ in ns}, key=len, reverse=True)

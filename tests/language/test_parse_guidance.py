@@ -5,7 +5,7 @@ import pytest
 from dexgys.language import parse_guidance
 from dexgys.language.lexicon import category_parts
 
-T, I, M, R, L, P = "thumb", "index", "middle", "ring", "little", "palm"
+T, I, M, R, L, P = "thumb", "index", "middle", "ring", "little", "palm"  # noqa: E741 (I: the index finger)
 FIVE = (T, I, M, R, L)
 
 # (category, sentence, expected contacts, expected avoid, approach, grasp type, count, tips)

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 import torch
+from tests.sim.conftest import load_references
 
 from dexgys.hands import load_hand
 from dexgys.metrics.intent import approach_of, approach_scores, named_contact_scores, palm_direction, set_distance
 from dexgys.sim.reference import reference_objects
-from tests.sim.conftest import load_references
 
 
 @pytest.fixture(scope="module")

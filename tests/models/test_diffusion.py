@@ -7,9 +7,6 @@ import torch
 
 from dexgys.models.diffusion import GaussianDiffusion
 
-
-
-
 ATOMS = torch.tensor([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]], dtype=torch.float64)
 
 

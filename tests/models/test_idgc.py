@@ -9,9 +9,6 @@ from dexgys.hands import load_hand
 from dexgys.models.idgc import IDGC, Condition, IDGCConfig, idgc_preset
 from dexgys.objects import make_object
 
-
-
-
 SMALL = dict(width=64, depth=1, heads=2, dim_head=32, dropout=0.0, object_encoder="light_qgc", hand_points=128)
 SENTENCES = ["hold the mug by its handle with the whole hand",
              "pinch the rim of the mug with thumb and index finger",

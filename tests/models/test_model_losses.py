@@ -17,8 +17,6 @@ from dexgys.models.losses import (
 )
 
 
-
-
 @pytest.fixture(scope="module")
 def hand():
     return load_hand("shadow")

@@ -12,8 +12,6 @@ from dexgys.hands import load_hand
 from dexgys.models.pose import PoseCodec
 
 
-
-
 @pytest.fixture(scope="module")
 def hand():
     return load_hand("shadow")

@@ -9,9 +9,6 @@ from dexgys.hands import load_hand
 from dexgys.models.qgc import OFFSET_SCALE, QGC, QGCConfig, hand_object_features, qgc_preset
 from dexgys.objects import make_object
 
-
-
-
 SMALL = dict(width=64, depth=1, heads=2, dim_head=32, dropout=0.0, object_encoder="light_qgc", hand_encoder="light_qgc",
              hand_points=256)
 

@@ -6,8 +6,13 @@ import torch
 import trimesh
 
 from dexgys.objects import ObjectError, categories, make_object
-from dexgys.objects.sdf import (SignedDistanceField, accuracy_queries, closest_on_faces, closest_point_on_triangle,
-                                triangle_table)
+from dexgys.objects.sdf import (
+    SignedDistanceField,
+    accuracy_queries,
+    closest_on_faces,
+    closest_point_on_triangle,
+    triangle_table,
+)
 
 
 def _check_accuracy(cat, n, seed=1):

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.sim.conftest import load_references
 
 from dexgys.cli.main import main
 from dexgys.hands import load_hand
@@ -14,7 +15,6 @@ from dexgys.robot.playback import play
 from dexgys.robot.trajectory import parse_object_pose, read_trajectory
 from dexgys.sim.coupled import map_onto_hand
 from dexgys.sim.dgb import DgbFcSimulator, single_pose_qpos
-from tests.sim.conftest import load_references
 
 POSE = "0.5,0.1,0.8,0.9238795,0,0,0.3826834"  # the object 45 deg about z, somewhere in the robot's world
 

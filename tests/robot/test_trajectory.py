@@ -7,13 +7,19 @@ import json
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from tests.sim.conftest import load_references
 
 from dexgys.hands import load_hand
 from dexgys.robot.naming import TrajectoryError
-from dexgys.robot.trajectory import (PHASES, TrajectoryConfig, build_trajectory, parse_object_pose, read_trajectory,
-                                     trajectory_document)
+from dexgys.robot.trajectory import (
+    PHASES,
+    TrajectoryConfig,
+    build_trajectory,
+    parse_object_pose,
+    read_trajectory,
+    trajectory_document,
+)
 from dexgys.sim.config import load_sim_config
-from tests.sim.conftest import load_references
 
 WORLD = parse_object_pose("0.5,0.1,0.8,0.9238795,0,0,0.3826834")  # 45 deg about z
 

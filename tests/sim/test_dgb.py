@@ -9,11 +9,11 @@ import mujoco
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from tests.sim.conftest import FIXTURES, load_references
 
 from dexgys.hands import load_hand
 from dexgys.sim.dgb import PUSH_DIRECTIONS, DgbFcSimulator, delta_qpos, object_density, single_pose_qpos
 from dexgys.sim.hand_xml import hand_xml
-from tests.sim.conftest import FIXTURES, load_references
 
 
 def _ref(kind: str, obj_id: str = "R_cylinder") -> np.ndarray:

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 from scipy.spatial.transform import Rotation
+from tests.sim.conftest import load_references
 
 from dexgys.hands import load_hand
 from dexgys.sim.dgn import GRAVITY_DIRECTIONS, DgnGravity6Simulator, contraction, penetration_energy
-from tests.sim.conftest import load_references
 
 
 def _ref(kind: str, obj_id: str = "R_cylinder") -> np.ndarray:

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.sim.conftest import load_references
 
 from dexgys.cli.main import main
-from tests.sim.conftest import load_references
 
 
 @pytest.fixture(scope="module")

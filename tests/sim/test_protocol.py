@@ -8,10 +8,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from tests.sim.conftest import load_references
 
 from dexgys.sim.config import SimConfigError, default_config_path, load_sim_config
 from dexgys.sim.runner import GraspTask, evaluate_tasks
-from tests.sim.conftest import load_references
 
 
 def _ref(hand: str, obj_id: str, kind: str) -> np.ndarray:

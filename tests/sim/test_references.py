@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from tests.sim.conftest import HANDS, load_references
 
 # Measured exceptions to a fixture's push-test expectation, with why (docs/evaluation.md).

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from tests.sim.conftest import load_references
 
 from dexgys.sim.relax import close_grasp, relax_grasp, relax_grasps
-from tests.sim.conftest import load_references
 
 
 def _ref(obj_id: str, kind: str) -> np.ndarray:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from tests.sim.conftest import load_references
 
 from dexgys.sim.runner import ERROR, GraspTask, evaluate_tasks
-from tests.sim.conftest import load_references
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ from dexgys.objects import make_object
 from dexgys.synthesis.human import HumanGraspSynthesizer, SynthesisConfig
 from dexgys.synthesis.intents import variants_for
 
-
 # These batches are small: one thread avoids the oversubscription that makes two threads far slower on a
 # shared machine (the project conftest picks two).
 torch.set_num_threads(1)

@@ -16,8 +16,15 @@ import scipy.sparse as sp
 import torch
 
 from dexgys.geometry import axis_angle_to_matrix
-from dexgys.synthesis.mano import (FINGERTIP_VERTICES, KEYPOINT_NAMES, MANO_PARENTS, ManoError, ManoModel,
-                                   load_mano_model, mano_records)
+from dexgys.synthesis.mano import (
+    FINGERTIP_VERTICES,
+    KEYPOINT_NAMES,
+    MANO_PARENTS,
+    ManoError,
+    ManoModel,
+    load_mano_model,
+    mano_records,
+)
 
 TIPS = [FINGERTIP_VERTICES[f] for f in ("thumb", "index", "middle", "ring", "little")]
 # MANO's joint order: wrist, index 1-3, middle 1-3, little 1-3, ring 1-3, thumb 1-3; base (x along the palm).

@@ -10,8 +10,15 @@ import trimesh
 from dexgys.hands import load_hand
 from dexgys.objects.asset import ObjectAsset
 from dexgys.synthesis.geometry import RoundedBoxSDF
-from dexgys.synthesis.settle import (ContactSettler, ConvexUnion, PlaneTracker, SettleConfig, collision_skeleton,
-                                     collision_surface_points, soft_normals)
+from dexgys.synthesis.settle import (
+    ContactSettler,
+    ConvexUnion,
+    PlaneTracker,
+    SettleConfig,
+    collision_skeleton,
+    collision_surface_points,
+    soft_normals,
+)
 
 
 def _box(extents=(0.04, 0.04, 0.04), centre=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:

@@ -117,8 +117,8 @@ def test_evaluate_model_scores_a_baseline_without_qgc(data, tmp_path) -> None:
 
 def test_report_paper_evaluates_what_is_there_and_reuses_scores(data, tmp_path, monkeypatch) -> None:
     from dexgys.inference.evaluate import EvalConfig
-    from dexgys.report import paper as report
     from dexgys.models.checkpoint import export_model
+    from dexgys.report import paper as report
     from dexgys.training.run import train_all
 
     train_all(_cfg(data, "graspcvae", refiner="qgc"), tmp_path / "run", progress=False)

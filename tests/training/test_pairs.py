@@ -113,6 +113,8 @@ class FakeIDGC(nn.Module):
         self.calls += 1
         b = points.shape[0]
         noise = 0.001 * torch.randn(b, n, self.poses.shape[1], generator=generator)
+        if len(self._next) < b:
+            raise RuntimeError("fake IDGC died")
         idx = self._next[:b]
         self._next = self._next[b:]
         return self.poses[idx][:, None] + noise
@@ -126,7 +128,7 @@ def test_make_pairs_resumes_and_feeds_qgc(tmp_path):
     fake = FakeIDGC(poses)
     fake._next = torch.arange(5)  # only the first batch is made ...
     path = tmp_path / "qgc_pairs.pt"
-    with pytest.raises(Exception):
+    with pytest.raises(RuntimeError, match="fake IDGC died"):
         make_pairs(fake, ds, path, cfg, "cpu", {"idgc": "a"}, progress=False)  # ... then it "dies"
     assert (tmp_path / "qgc_pairs.pt.work" / "chunk_000000.pt").is_file() and not path.exists()
     fake._next, fake.calls = torch.arange(5, len(ds)), 0

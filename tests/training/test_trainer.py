@@ -16,9 +16,9 @@ from dexgys.training.errors import TrainError
 from dexgys.training.split import IndexSubset, split_objects
 from dexgys.training.toy import write_toy_dataset
 from dexgys.training.trainer import (
+    TIME_COLUMNS,
     RunBatchSampler,
     Trainer,
-    TIME_COLUMNS,
     checkpoint_files,
     collate,
     cosine_factor,

@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from tests.sim.conftest import load_references, ref_objects  # noqa: F401
 
 

@@ -8,12 +8,11 @@ import av
 import numpy as np
 import pytest
 from PIL import Image
+from tests.sim.conftest import load_references
 
 from dexgys.hands import load_hand
 from dexgys.sim.config import load_sim_config
-from dexgys.viz.replay import (Frame, direction_name, encode_video, pick_frames, record_test, render_frames,
-                               verdict_text)
-from tests.sim.conftest import load_references
+from dexgys.viz.replay import Frame, direction_name, encode_video, pick_frames, record_test, render_frames, verdict_text
 
 
 def _pose(kind: str) -> np.ndarray:

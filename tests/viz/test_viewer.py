@@ -8,10 +8,11 @@ import time
 import urllib.request
 from pathlib import Path
 
+from tests.sim.conftest import load_references
+
 from dexgys.data.records import validate_record
 from dexgys.hands import load_hand
 from dexgys.viz.viewer import grasp_views, serve, verdict_line, write_html
-from tests.sim.conftest import load_references
 
 
 def _records() -> list:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -10,8 +12,12 @@ import torch
 from torch import Tensor
 
 from dexgys.geometry.rotations import quaternion_to_matrix
+from dexgys.hands import HandModel
 from dexgys.hands.collision import collision_geom_ids
 from dexgys.hands.points import LinkPoints
+
+if TYPE_CHECKING:
+    from dexgys.objects import ObjectAsset  # annotations only: this module does not load dexgys.objects
 
 _SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
@@ -27,7 +33,14 @@ class RoundedBoxSDF(torch.nn.Module):
     refinement uses because its hand moves only millimetres.
     """
 
-    def __init__(self, hand) -> None:  # type: ignore[no-untyped-def]
+    # Buffers (register_buffer), declared so that they read as tensors rather than `Tensor | Module`.
+    link: Tensor        # [G] link index of each geom
+    pos: Tensor         # [G, 3] geom centre in its link's frame
+    rot: Tensor         # [G, 3, 3] geom rotation in its link's frame
+    half_ext: Tensor    # [G, 3] half extents of the inner box
+    radius_: Tensor     # [G] rounding radius
+
+    def __init__(self, hand: HandModel) -> None:
         super().__init__()
         m = hand.mj_model
         ids = collision_geom_ids(m)
@@ -163,7 +176,7 @@ class RoundedBoxSDF(torch.nn.Module):
         return self.rounded_box(local, half, rad).min(-1).values
 
 
-def coarse_object_sdf(obj):  # type: ignore[no-untyped-def]
+def coarse_object_sdf(obj: ObjectAsset) -> Callable[[Tensor], Tensor]:
     """The object's signed distance as a function of points (distances only), for optimisation loops.
 
     It used to aim at a grid-only trilinear lookup but, reading a field the SDF never had, always answered
@@ -172,7 +185,7 @@ def coarse_object_sdf(obj):  # type: ignore[no-untyped-def]
     return lambda points: obj.signed_distance(points)[0]
 
 
-def link_points(hand, link: Tensor, local: Tensor) -> LinkPoints:  # type: ignore[no-untyped-def]
+def link_points(hand: HandModel, link: Tensor, local: Tensor) -> LinkPoints:
     """Points fixed in hand links as a `LinkPoints` (one GEMM per transform)."""
     return LinkPoints(link.to(hand.device), local.to(device=hand.device, dtype=hand.dtype), len(hand.link_names))
 
@@ -184,7 +197,7 @@ class FingerSurfaces:
     hands' visual fingertips do not reach their fingertip frames.
     """
 
-    def __init__(self, hand, sdf: RoundedBoxSDF | None = None) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, hand: HandModel, sdf: RoundedBoxSDF | None = None) -> None:
         self.sdf = sdf if sdf is not None else RoundedBoxSDF(hand)
         parent = hand.mj_model.body_parentid[1:] - 1
         self.names: list[str] = list(hand.finger_names)
@@ -227,7 +240,7 @@ class ObjectCloud:
     part_names: list[str]
 
     @classmethod
-    def sample(cls, obj, n: int, seed: int = 0, device: str | torch.device = "cpu",  # type: ignore[no-untyped-def]
+    def sample(cls, obj: ObjectAsset, n: int, seed: int = 0, device: str | torch.device = "cpu",
                dtype: torch.dtype = torch.float32) -> ObjectCloud:
         """n area-uniform samples of obj fixed by seed."""
         p, nr, pid = obj.sample_points(n, seed)

@@ -7,6 +7,7 @@ t fixed under object penetration, self-penetration, joint-limit and contact-map 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -18,7 +19,7 @@ from torch import Tensor
 from dexgys.config import check_keys, from_dict, parse_toml, read_toml
 from dexgys.errors import DexgysError
 from dexgys.geometry import axis_angle_to_matrix, matrix_to_axis_angle
-from dexgys.hands import load_hand
+from dexgys.hands import HandModel, load_hand
 from dexgys.synthesis.energy import contact_map_from_distance, joint_limit_energy
 from dexgys.synthesis.geometry import FingerSurfaces, RoundedBoxSDF, link_points
 from dexgys.synthesis.templates import TEMPLATES, template_q
@@ -82,7 +83,7 @@ class JointMapping:
         from_dict(HOIRConfig, over, source=src, name="hoir", error=MappingError)
         return cls(str(doc["hand"]), dict(doc["fingers"]), joints, src, bool(doc.get("calibrate", False)), over)
 
-    def validate(self, robot, human) -> None:  # type: ignore[no-untyped-def]
+    def validate(self, robot: HandModel, human: HandModel) -> None:
         """Check every name against the two hand models."""
         for rj, (hj, _, _) in self.joints.items():
             if rj not in robot.joint_names:
@@ -134,7 +135,7 @@ class HOIRResult:
         return self.step3 if self.step3 is not None else (self.step2 if self.step2 is not None else self.step1)
 
 
-def _frame(hand) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _frame(hand: HandModel) -> np.ndarray:
     """Columns: palm normal, finger direction, their cross product (the hand's canonical frame)."""
     n = np.asarray(hand.config.palm_normal, dtype=np.float64)
     f = np.asarray(hand.config.fingers_axis, dtype=np.float64)
@@ -144,7 +145,7 @@ def _frame(hand) -> np.ndarray:  # type: ignore[no-untyped-def]
     return np.stack([n, f, np.cross(n, f)], axis=1)
 
 
-def _palm_reference(hand, knuckles: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _palm_reference(hand: HandModel, knuckles: np.ndarray) -> np.ndarray:
     """Knuckle centroid moved along the palm normal onto the palm's front surface (root frame, open pose)."""
     n = np.asarray(hand.config.palm_normal, dtype=np.float64)
     n /= np.linalg.norm(n)
@@ -163,8 +164,8 @@ def _palm_reference(hand, knuckles: np.ndarray) -> np.ndarray:  # type: ignore[n
 class HOIR:
     """Retargets human grasps (poses + keypoints) onto one robot hand."""
 
-    def __init__(self, hand: str | object, config: HOIRConfig | None = None, mapping: JointMapping | None = None,
-                 human=None, device: str = "cpu") -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, hand: str | HandModel, config: HOIRConfig | None = None, mapping: JointMapping | None = None,
+                 human: HandModel | None = None, device: str = "cpu") -> None:
         self.robot = load_hand(hand, device=device) if isinstance(hand, str) else hand
         self.human = human if human is not None else load_hand("human", device=self.robot.device)
         self.mapping = mapping or JointMapping.load(self.robot.name)
@@ -384,7 +385,7 @@ class HOIR:
 
     def retarget_batched(self, human_pose: Tensor, keypoints: Tensor, object_points: Tensor | None = None,
                          steps: tuple[int, ...] = (1, 2, 3), mode: str = "three_stage",
-                         progress=None) -> Tensor:  # type: ignore[no-untyped-def]
+                         progress: Callable[[int], object] | None = None) -> Tensor:
         """`retarget` in chunks of `batch_size`; returns the final poses [B, 6 + J]."""
         out = []
         bs = self.cfg.batch_size

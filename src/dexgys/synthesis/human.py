@@ -5,17 +5,20 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from dexgys.hands import load_hand
+from dexgys.hands import HandModel, load_hand
 from dexgys.synthesis.energy import contact_map_from_distance, normal_opposition, soft_min
 from dexgys.synthesis.geometry import FingerSurfaces, ObjectCloud, RoundedBoxSDF, coarse_object_sdf, link_points
 from dexgys.synthesis.intents import INTENT_WORDS, IntentVariant, variants_for
 from dexgys.synthesis.templates import TEMPLATES, approach_mask, place_templates, template_q
+
+if TYPE_CHECKING:
+    from dexgys.objects import ObjectAsset  # annotations only: this module does not load dexgys.objects
 
 HUMAN_FINGERS = ("thumb", "index", "middle", "ring", "little")
 
@@ -97,7 +100,7 @@ def _seed(*parts: Any) -> int:
 class _ObjectData:
     """Per-object samples and fields reused across variants."""
 
-    def __init__(self, obj, cfg: SynthesisConfig, device: torch.device, dtype: torch.dtype) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, obj: ObjectAsset, cfg: SynthesisConfig, device: torch.device, dtype: torch.dtype) -> None:
         self.obj = obj
         self.opt = ObjectCloud.sample(obj, cfg.object_points, seed=1, device=device, dtype=dtype)
         self.check = ObjectCloud.sample(obj, cfg.check_object_points, seed=2, device=device, dtype=dtype)
@@ -147,7 +150,8 @@ def contact_energy(anchors: Tensor, tables: tuple[Tensor, Tensor, Tensor, Tensor
 class HumanGraspSynthesizer:
     """Optimises the `human` hand onto objects for intent variants; keeps grasps that pass acceptance."""
 
-    def __init__(self, config: SynthesisConfig | None = None, hand=None, device: str = "cpu") -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, config: SynthesisConfig | None = None, hand: HandModel | None = None,
+                 device: str = "cpu") -> None:
         self.cfg = config or SynthesisConfig()
         self.hand = hand if hand is not None else load_hand("human", device=device)
         self.device = self.hand.device
@@ -162,7 +166,7 @@ class HumanGraspSynthesizer:
         self._objects: dict[int, _ObjectData] = {}
 
     # ------------------------------------------------------------------ helpers
-    def _data(self, obj) -> _ObjectData:  # type: ignore[no-untyped-def]
+    def _data(self, obj: ObjectAsset) -> _ObjectData:
         key = id(obj)
         if key not in self._objects:
             if len(self._objects) > 8:
@@ -214,11 +218,11 @@ class HumanGraspSynthesizer:
         return aidx, amask[None], ppts, pnrm
 
     # ------------------------------------------------------------------ optimisation
-    def optimise(self, obj, variant: IntentVariant, init: Tensor) -> Tensor:  # type: ignore[no-untyped-def]
+    def optimise(self, obj: ObjectAsset, variant: IntentVariant, init: Tensor) -> Tensor:
         """Run the energy minimisation from initial poses [B, 6 + J]; returns the final poses."""
         return self.optimise_many(obj, [(variant, init)])[0]
 
-    def optimise_many(self, obj, jobs: list[tuple[IntentVariant, Tensor]]) -> list[Tensor]:  # type: ignore[no-untyped-def]
+    def optimise_many(self, obj: ObjectAsset, jobs: list[tuple[IntentVariant, Tensor]]) -> list[Tensor]:
         """`optimise` for several (variant, initial poses) at once: one batch, one result per job.
 
         Every term of the energy is per pose and Adam is per element, so each pose follows the same path as
@@ -288,7 +292,7 @@ class HumanGraspSynthesizer:
 
     # ------------------------------------------------------------------ evaluation
     @torch.no_grad()
-    def evaluate(self, obj, variant: IntentVariant, poses: Tensor) -> dict[str, Tensor]:  # type: ignore[no-untyped-def]
+    def evaluate(self, obj: ObjectAsset, variant: IntentVariant, poses: Tensor) -> dict[str, Tensor]:
         """Exact penetration (both ways) and specified-contact distances of poses [B, 6 + J]."""
         data = self._data(obj)
         hand = self.hand
@@ -299,7 +303,7 @@ class HumanGraspSynthesizer:
         pen_o = torch.relu(-self.fast_sdf.signed_distance(op, pos, rot)).amax(1)
         anchors = self._anchors.transform(pos, rot)
         dists = []
-        for f, part, idx in self.anchor_groups(variant):
+        for _, part, idx in self.anchor_groups(variant):
             m = data.dense.part_mask(part)
             dists.append(torch.cdist(anchors[:, idx], data.dense.points[m]).amin((1, 2)))
         contact = torch.stack(dists, 1)
@@ -307,7 +311,7 @@ class HumanGraspSynthesizer:
                 "self_penetration": hand.self_penetration(poses)}
 
     @torch.no_grad()
-    def finger_part_distances(self, obj, poses: Tensor) -> Tensor:  # type: ignore[no-untyped-def]
+    def finger_part_distances(self, obj: ObjectAsset, poses: Tensor) -> Tensor:
         """Distance [B, 5, n_parts] from each finger's surface to each part (human finger order)."""
         data = self._data(obj)
         pos, rot = self.hand.forward_kinematics(poses)
@@ -318,7 +322,7 @@ class HumanGraspSynthesizer:
         return d[:, order]
 
     @torch.no_grad()
-    def contact_map_summary(self, obj, poses: Tensor) -> list[dict[str, Any]]:  # type: ignore[no-untyped-def]
+    def contact_map_summary(self, obj: ObjectAsset, poses: Tensor) -> list[dict[str, Any]]:
         """Per grasp and part: the largest contact value and the fraction of the part within 5 mm of the hand."""
         data = self._data(obj)
         pos, rot = self.hand.forward_kinematics(poses)
@@ -337,7 +341,7 @@ class HumanGraspSynthesizer:
         return out
 
     # ------------------------------------------------------------------ public API
-    def _initial(self, obj, variant: IntentVariant, n: int, seed: int) -> Tensor:  # type: ignore[no-untyped-def]
+    def _initial(self, obj: ObjectAsset, variant: IntentVariant, n: int, seed: int) -> Tensor:
         """Grasp-type templates placed around the variant's part: `n` initial poses [n, 6 + J]."""
         data = self._data(obj)
         pid = data.dense.part_index(variant.place)
@@ -349,12 +353,12 @@ class HumanGraspSynthesizer:
         return place_templates(self.hand, TEMPLATES[variant.grasp], data.np_points[ok], data.np_normals[ok],
                                data.np_points[mask], n, rng)
 
-    def synthesize(self, obj, variant: IntentVariant, n: int | None = None, seed: int = 0,  # type: ignore[no-untyped-def]
+    def synthesize(self, obj: ObjectAsset, variant: IntentVariant, n: int | None = None, seed: int = 0,
                    limit: int | None = None) -> list[HumanGrasp]:
         """Optimise `n` candidates for one variant on one object; return the accepted, deduplicated grasps."""
         return self.synthesize_many(obj, [(variant, n or self.cfg.candidates, seed, limit)])[0]
 
-    def synthesize_many(self, obj, jobs: list[tuple[IntentVariant, int, int, int | None]]  # type: ignore[no-untyped-def]
+    def synthesize_many(self, obj: ObjectAsset, jobs: list[tuple[IntentVariant, int, int, int | None]]
                         ) -> list[list[HumanGrasp]]:
         """`synthesize` for several (variant, n, seed, limit) of one object, optimised as one batch."""
         inits = [self._initial(obj, v, n, seed) for v, n, seed, _ in jobs]
@@ -362,7 +366,7 @@ class HumanGraspSynthesizer:
         finals = self.optimise_many(obj, [(v, init) for (v, *_), init in zip(jobs, inits)])
         return [self._accepted(obj, v, poses, seed, limit) for (v, _, seed, limit), poses in zip(jobs, finals)]
 
-    def _accepted(self, obj, variant: IntentVariant, poses: Tensor, seed: int,  # type: ignore[no-untyped-def]
+    def _accepted(self, obj: ObjectAsset, variant: IntentVariant, poses: Tensor, seed: int,
                   limit: int | None) -> list[HumanGrasp]:
         """The optimised poses that pass acceptance, best first, deduplicated, as HumanGrasps."""
         cfg, hand = self.cfg, self.hand
@@ -400,7 +404,7 @@ class HumanGraspSynthesizer:
                                   float(ev["penetration"][b]), summaries[j], seed))
         return out
 
-    def synthesize_object(self, obj, grasps: int, seed: int = 0,  # type: ignore[no-untyped-def]
+    def synthesize_object(self, obj: ObjectAsset, grasps: int, seed: int = 0,
                           variants: list[IntentVariant] | None = None) -> list[HumanGrasp]:
         """Up to `grasps` accepted grasps for one object, spread over its category's intent variants."""
         vs = variants if variants is not None else variants_for(obj.category, parts=list(obj.part_names))
@@ -420,7 +424,8 @@ class HumanGraspSynthesizer:
             wants = [0] * len(order)
             for k in range(need):
                 wants[(start + k) % len(order)] += 1
-            jobs, wanted = [], []
+            jobs: list[tuple[IntentVariant, int, int, int | None]] = []
+            wanted: list[int] = []
             for k in range(len(order)):
                 v = (start + k) % len(order)
                 if wants[v]:

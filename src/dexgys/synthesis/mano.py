@@ -27,8 +27,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from dexgys.geometry import axis_angle_to_matrix
 from dexgys.errors import DexgysError
+from dexgys.geometry import axis_angle_to_matrix
 
 N_VERTS = 778
 N_JOINTS = 16
@@ -61,6 +61,8 @@ class _StandIn:
     """Stand-in for a pickled chumpy / scipy.sparse object: keeps the constructor args and the pickled state."""
 
     qualname = "?"
+    args: tuple[Any, ...]   # the constructor's arguments
+    state: Any              # what __setstate__ received (None until then)
 
     def __new__(cls, *args: Any, **kwargs: Any) -> _StandIn:
         obj = super().__new__(cls)
@@ -123,7 +125,7 @@ def _sparse_to_dense(obj: _StandIn, source: str, key: str) -> np.ndarray:
     kind = obj.qualname.rsplit(".", 1)[-1][:3]
     shape = st.get("_shape", st.get("shape"))
     try:
-        shape = tuple(int(s) for s in shape)  # type: ignore[union-attr]
+        shape = tuple(int(s) for s in shape)  # type: ignore[union-attr]  # None: the TypeError is reported below
         data = np.asarray(st["data"], dtype=np.float64)
         out = np.zeros(shape, dtype=np.float64)
         if kind in ("csc", "csr"):
@@ -230,6 +232,17 @@ class ManoModel(torch.nn.Module):
     """MANO (right hand) as batched torch: shape blend, pose blend on (R - I), joint regression, kinematic chain,
     linear blend skinning. `forward` returns vertices [B, 778, 3] and keypoints [B, 21, 3] (KEYPOINT_NAMES)."""
 
+    # Buffers (register_buffer), declared so that they read as tensors rather than `Tensor | Module`.
+    v_template: Tensor                  # [778, 3]
+    shapedirs: Tensor                   # [778, 3, 10]
+    posedirs: Tensor                    # [778, 3, 135]
+    J_regressor: Tensor                 # [16, 778]
+    weights: Tensor                     # [778, 16]
+    hands_components: Tensor | None     # [45, 45] (optional key)
+    hands_mean: Tensor | None           # [45] (optional key)
+    tip_ids: Tensor                     # [5] fingertip vertices
+    order: Tensor                       # [21] keypoint rows of [joints; tips]
+
     def __init__(self, arrays: dict[str, np.ndarray], flat_hand_mean: bool = True, source: str = "<arrays>",
                  dtype: torch.dtype = torch.float32, device: str | torch.device | None = None) -> None:
         super().__init__()
@@ -293,6 +306,7 @@ class ManoModel(torch.nn.Module):
         z = torch.zeros(b, 45, dtype=self.dtype, device=self.device)
         hp = z if hp is None else hp
         if not self.flat_hand_mean:
+            assert self.hands_mean is not None      # __init__ refuses flat_hand_mean=False without it
             hp = hp + self.hands_mean
         go = z[:, :3] if go is None else go
         pose = torch.cat([go, hp], 1).reshape(b, N_JOINTS, 3)
@@ -390,7 +404,8 @@ def _params(rec: dict, where: str, use_pca: bool) -> tuple[np.ndarray, np.ndarra
         raise RecordError(f"{where}: field 'hand_pose' has {pose.size} numbers, too few")
     betas = _one_of(rec, _SHAPE_KEYS, N_BETAS, where, required=False)
     tsl = _one_of(rec, _TSL_KEYS, 3, where, required=True)
-    return go, hand, np.zeros(N_BETAS) if betas is None else betas, tsl  # type: ignore[return-value]
+    assert tsl is not None      # required: _one_of raises rather than answer None
+    return go, hand, np.zeros(N_BETAS) if betas is None else betas, tsl
 
 
 def _stack(chunk: list, model: ManoModel) -> tuple[Tensor, ...]:

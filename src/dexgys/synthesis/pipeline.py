@@ -15,7 +15,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from dexgys.objects import load_object
+from dexgys.objects import ObjectAsset, load_object
 from dexgys.objects.loaders import oakink_ids
 from dexgys.synthesis.geometry import ObjectCloud
 from dexgys.synthesis.hoir import HOIR
@@ -58,7 +58,7 @@ class ObjectStore:
         self._cache[obj.obj_id] = obj
         return self
 
-    def get(self, obj_id: str, category: str | None = None):  # type: ignore[no-untyped-def]
+    def get(self, obj_id: str, category: str | None = None) -> ObjectAsset:
         """The object with this id (from the folder, or a procedural id when no folder is given)."""
         if obj_id not in self._cache:
             self._cache[obj_id] = load_object(obj_id, root=self.root, category=category)

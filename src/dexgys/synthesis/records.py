@@ -64,7 +64,7 @@ def _array(rec: dict, key: str, shape: tuple[int, ...], where: str) -> np.ndarra
     return a
 
 
-def load_human_records(path: str | Path, human=None, fit_iterations: int = 300) -> HumanBatch:  # type: ignore[no-untyped-def]
+def load_human_records(path: str | Path, human: HandModel | None = None, fit_iterations: int = 300) -> HumanBatch:
     """Read human grasps: dexgys synthesis output, or captured data (21 MANO-order keypoints, metres).
 
     Each record needs obj_id, cate_id, action_id and `keypoints` [21][3]; `pose` [27] (the `human` model) is
@@ -111,7 +111,7 @@ def _keypoint_frame(kp: Tensor) -> Tensor:
     return torch.stack([x, y, z], dim=-1)
 
 
-def fit_human_pose(human, keypoints: Tensor, iterations: int = 300, lr: float = 0.02) -> Tensor:  # type: ignore[no-untyped-def]
+def fit_human_pose(human: HandModel, keypoints: Tensor, iterations: int = 300, lr: float = 0.02) -> Tensor:
     """Fit the `human` model's pose [B, 27] to MANO-order keypoints [B, 21, 3] (least squares, Adam)."""
     kp = keypoints.to(human.device, human.dtype)
     b = kp.shape[0]

@@ -8,11 +8,15 @@ keeps the best by Q1, within each intent variant so that the intents stay as bal
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
 from dexgys.metrics.grasp import grasp_q1
+
+if TYPE_CHECKING:   # annotations only: this module loads neither package
+    from dexgys.hands import HandModel
+    from dexgys.objects import ObjectAsset
 
 
 def variant_quotas(variants: list[str], keep: int) -> dict[str, int]:
@@ -31,7 +35,7 @@ def variant_quotas(variants: list[str], keep: int) -> dict[str, int]:
     return quota
 
 
-def select_by_q1(hand, records: list[dict[str, Any]], obj, keep: int) -> list[dict[str, Any]]:  # type: ignore[no-untyped-def]
+def select_by_q1(hand: HandModel, records: list[dict[str, Any]], obj: ObjectAsset, keep: int) -> list[dict[str, Any]]:
     """The `keep` records with the highest Q1 of the `hand` grasp on `obj`, per variant; each gains "q1".
 
     Records keep their original order; equal Q1 keeps the earlier record.

@@ -15,10 +15,11 @@ from __future__ import annotations
 import math
 import weakref
 from collections import OrderedDict
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 import torch
@@ -27,9 +28,14 @@ from torch import Tensor
 
 from dexgys.config import from_dict, read_toml_extending
 from dexgys.errors import DexgysError
+from dexgys.hands import HandModel
 from dexgys.hands.collision import self_collision_pairs
+from dexgys.hands.points import LinkPoints
 from dexgys.synthesis.energy import joint_limit_energy
 from dexgys.synthesis.geometry import FingerSurfaces, RoundedBoxSDF, link_points
+
+if TYPE_CHECKING:
+    from dexgys.objects import ObjectAsset  # annotations only: this module does not load dexgys.objects
 
 
 class SettleError(DexgysError, ValueError):
@@ -119,7 +125,7 @@ def settle_preset(name: str) -> SettleConfig:
     return from_dict(SettleConfig, raw, source=f"dexgys/synthesis/settle_presets/{name}.toml", error=SettleError)
 
 
-def collision_surface_points(hand, n: int, seed: int = 0):  # type: ignore[no-untyped-def]
+def collision_surface_points(hand: HandModel, n: int, seed: int = 0) -> LinkPoints:
     """`LinkPoints` spread over the surfaces of the hand's collision geoms (capsules, spheres, boxes) by area."""
     sdf = RoundedBoxSDF(hand)
     half = sdf.half_ext.double().cpu().numpy()
@@ -158,7 +164,8 @@ def collision_surface_points(hand, n: int, seed: int = 0):  # type: ignore[no-un
     return link_points(hand, link, off)
 
 
-def collision_skeleton(hand, spacing: float = 0.5, min_step: float = 0.003):  # type: ignore[no-untyped-def]
+def collision_skeleton(hand: HandModel, spacing: float = 0.5, min_step: float = 0.003
+                       ) -> tuple[LinkPoints, Tensor, Tensor]:
     """Points on each collision geom's core (a capsule's segment, a box's medial box) and its radius there.
 
     A rounded box is its core grown by its radius, so it overlaps a piece by (radius - the core point's signed
@@ -210,7 +217,8 @@ class ConvexUnion:
     wherever the nearest feature is a face, which is what contacts and shallow penetrations need.
     """
 
-    def __init__(self, pieces, dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu") -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, pieces: Iterable[trimesh.Trimesh], dtype: torch.dtype = torch.float32,
+                 device: str | torch.device = "cpu") -> None:
         normals, offsets = [], []
         for piece in pieces:
             hull = piece.convex_hull
@@ -265,7 +273,7 @@ class ConvexUnion:
         # plane with one. Same value and gradient as autograd through max/min, at a fraction of the backward.
         return self.plane_distance(points, self.active_planes(points))
 
-    def surface_samples(self, pieces, n: int, seed: int = 0) -> np.ndarray:  # type: ignore[no-untyped-def]
+    def surface_samples(self, pieces: Iterable[trimesh.Trimesh], n: int, seed: int = 0) -> np.ndarray:
         """Points on the union's boundary: hull surface samples not inside another piece [<= n, 3]."""
         hulls = [p.convex_hull for p in pieces]
         area = np.array([h.area for h in hulls])
@@ -351,7 +359,7 @@ class ObjectGeometry:
     cloud: Tensor           # [M, 3] samples of the pieces' union boundary, checked against the hand
 
     @classmethod
-    def build(cls, obj, cfg: SettleConfig, seed: int, dtype: torch.dtype,  # type: ignore[no-untyped-def]
+    def build(cls, obj: ObjectAsset, cfg: SettleConfig, seed: int, dtype: torch.dtype,
               device: str | torch.device) -> ObjectGeometry:
         """The samples and pieces of `obj` that `ContactSettler.settle(pose, obj, seed)` uses."""
         pts, nrm, ids = obj.sample_points(cfg.part_points, seed)
@@ -388,7 +396,7 @@ def _compact_adam(opt: torch.optim.Adam, params: tuple[Tensor, ...], keep: Tenso
 class ContactSettler:
     """Settles batches of grasps of one hand on one object (see the module docstring)."""
 
-    def __init__(self, hand, config: SettleConfig | None = None) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, hand: HandModel, config: SettleConfig | None = None) -> None:
         self.hand = hand
         self.cfg = config or SettleConfig()
         if self.cfg.contact not in ("core", "anchor"):
@@ -434,7 +442,7 @@ class ContactSettler:
         state["_objects"] = OrderedDict()
         return state
 
-    def _object(self, obj, seed: int) -> ObjectGeometry:  # type: ignore[no-untyped-def]
+    def _object(self, obj: ObjectAsset, seed: int) -> ObjectGeometry:
         """The ObjectGeometry of `obj` for `seed`, built on its first use and kept while the object lives."""
         key = (id(obj), int(seed))
         hit = self._objects.get(key)
@@ -565,7 +573,20 @@ class ContactSettler:
         c = 1.0 / (jn2 + self.cfg.fc_damping ** 2) * active
         return c / (c.sum(1, keepdim=True) / active.sum(1, keepdim=True).clamp(min=1)).clamp(min=1e-12)
 
-    def settle(self, pose: Tensor, obj, seed: int = 0, return_energy: bool = False):  # type: ignore[no-untyped-def]
+    @overload
+    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: Literal[False] = False
+               ) -> Tensor: ...
+
+    @overload
+    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, *, return_energy: Literal[True]
+               ) -> tuple[Tensor, Tensor]: ...
+
+    # A flag known only at run time: the caller branches on it (typeshed's convention for such returns).
+    @overload
+    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False) -> Any: ...
+
+    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False
+               ) -> Tensor | tuple[Tensor, Tensor]:
         """Settled poses [B, 6 + J] for grasps `pose` [B, 6 + J] of `obj` (an ObjectAsset).
 
         With `return_energy`, also each settled grasp's energy [B]: the objective without the pull towards the

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from dexgys.geometry import matrix_to_axis_angle
+
+if TYPE_CHECKING:
+    from dexgys.hands import HandModel  # annotations only: this module does not load dexgys.hands
 
 LONG_FINGERS = ("index", "middle", "ring", "little")
 
@@ -68,7 +72,7 @@ TEMPLATES: dict[str, GraspTemplate] = {
 }
 
 
-def template_q(hand, template: GraspTemplate) -> Tensor:  # type: ignore[no-untyped-def]
+def template_q(hand: HandModel, template: GraspTemplate) -> Tensor:
     """The template posture as a joint vector [J] of the human hand, clipped to the limits."""
     q = torch.zeros(hand.dof, dtype=hand.dtype, device=hand.device)
     for name, v in template.posture.items():
@@ -78,7 +82,7 @@ def template_q(hand, template: GraspTemplate) -> Tensor:  # type: ignore[no-unty
     return hand.clamp_joints(q)
 
 
-def reference_point(hand, template: GraspTemplate, q: Tensor) -> Tensor:  # type: ignore[no-untyped-def]
+def reference_point(hand: HandModel, template: GraspTemplate, q: Tensor) -> Tensor:
     """The template's reference point in the root frame [B, 3] for joint vectors q [B, J]."""
     pose = torch.cat([torch.zeros(q.shape[0], 6, dtype=q.dtype, device=q.device), q], 1)
     if template.ref == ("palm",):
@@ -106,7 +110,7 @@ def approach_mask(normals: np.ndarray, approach: str) -> np.ndarray:
     return np.ones(len(normals), dtype=bool)
 
 
-def place_templates(hand, template: GraspTemplate, points: np.ndarray, normals: np.ndarray,  # type: ignore[no-untyped-def]
+def place_templates(hand: HandModel, template: GraspTemplate, points: np.ndarray, normals: np.ndarray,
                     part_points: np.ndarray, n: int, rng: np.random.Generator,
                     q_jitter: float = 0.08) -> Tensor:
     """n initial human poses [n, 6 + J]: palm facing target surface points, reference point at a standoff.

@@ -63,14 +63,15 @@ class GaussianDiffusion(nn.Module):
             self.register_buffer(name, value, persistent=False)
 
     @staticmethod
-    def _at(buf: Tensor, t: Tensor, x: Tensor) -> Tensor:
-        """buf[t] shaped [B, 1, ...] to broadcast against x, in x's dtype and device."""
+    def at_step(buf: Tensor, t: Tensor, x: Tensor) -> Tensor:
+        """A per-step schedule value (one of the registered buffers, [T]) at timesteps t [B], shaped
+        [B, 1, ...] to broadcast against x, in x's dtype and device."""
         v = buf.to(x.device)[t.to(x.device)].to(x.dtype)
         return v.reshape(v.shape + (1,) * (x.ndim - 1))
 
     def q_sample(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
         """x_t = sqrt(alpha_bar_t) x0 + sqrt(1 - alpha_bar_t) noise, for t [B] in [0, T)."""
-        a, s = self._at(self.sqrt_alphas_cumprod, t, x0), self._at(self.sqrt_one_minus_alphas_cumprod, t, x0)
+        a, s = self.at_step(self.sqrt_alphas_cumprod, t, x0), self.at_step(self.sqrt_one_minus_alphas_cumprod, t, x0)
         return a * x0 + s * noise
 
     def antithetic_timesteps(self, batch: int, generator: torch.Generator | None = None,
@@ -83,13 +84,14 @@ class GaussianDiffusion(nn.Module):
 
     def predict_noise(self, x_t: Tensor, t: Tensor, x0: Tensor) -> Tensor:
         """The noise eps implied by x_t and a predicted x0."""
-        a, s = self._at(self.sqrt_alphas_cumprod, t, x_t), self._at(self.sqrt_one_minus_alphas_cumprod, t, x_t)
+        a, s = self.at_step(self.sqrt_alphas_cumprod, t, x_t), self.at_step(self.sqrt_one_minus_alphas_cumprod, t, x_t)
         return (x_t - a * x0) / s
 
     def posterior(self, x0: Tensor, x_t: Tensor, t: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Mean, variance and (clipped) log variance of q(x_{t-1} | x_t, x0)."""
-        mean = self._at(self.posterior_mean_coef_x0, t, x_t) * x0 + self._at(self.posterior_mean_coef_xt, t, x_t) * x_t
-        return mean, self._at(self.posterior_variance, t, x_t), self._at(self.posterior_log_variance, t, x_t)
+        mean = (self.at_step(self.posterior_mean_coef_x0, t, x_t) * x0
+                + self.at_step(self.posterior_mean_coef_xt, t, x_t) * x_t)
+        return mean, self.at_step(self.posterior_variance, t, x_t), self.at_step(self.posterior_log_variance, t, x_t)
 
     @staticmethod
     def _prior(shape: tuple[int, ...], generator: torch.Generator | None, like: Tensor | None,

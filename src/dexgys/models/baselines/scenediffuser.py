@@ -15,15 +15,23 @@ paper's Eq. (IRT) terms on the x0 the predicted noise implies (weight 0 drops a 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from dexgys.models.baselines.common import (Checkpointable, ConditionEncoders, EncoderFields, GraspLossFields,
-                                            grasp_terms, no_guidance, total)
+from dexgys.models.baselines.common import (
+    Checkpointable,
+    ConditionEncoders,
+    EncoderFields,
+    GraspLossFields,
+    grasp_terms,
+    no_guidance,
+    total,
+)
 from dexgys.models.blocks import PoseDecoder
 from dexgys.models.diffusion import GaussianDiffusion, randn
 from dexgys.models.losses import object_penetration, self_penetration
@@ -78,7 +86,8 @@ class SceneDiffuser(Checkpointable, nn.Module):
     def x0_from_eps(self, x_t: Tensor, t: Tensor, eps: Tensor) -> Tensor:
         """x0 = (x_t - sqrt(1 - abar_t) eps) / sqrt(abar_t)."""
         d = self.diffusion
-        return (x_t - d._at(d.sqrt_one_minus_alphas_cumprod, t, x_t) * eps) / d._at(d.sqrt_alphas_cumprod, t, x_t)
+        s = d.at_step(d.sqrt_one_minus_alphas_cumprod, t, x_t)
+        return (x_t - s * eps) / d.at_step(d.sqrt_alphas_cumprod, t, x_t)
 
     def loss(self, batch: dict[str, Any], generator: torch.Generator | None = None) -> dict[str, Tensor]:
         """L2 on the noise + Eq. (IRT) terms on the implied x0; `generator` seeds t and the noise."""
@@ -149,7 +158,7 @@ class SceneDiffuser(Checkpointable, nn.Module):
                     x = mean + (0.5 * logvar).exp() * randn(x.shape, generator, x) if i > 0 else mean
                     continue
                 if k == len(seq) - 1:
-                    x = self.guidance_step(x0, d._at(d.posterior_variance, t, x), cloud) if guided else x0
+                    x = self.guidance_step(x0, d.at_step(d.posterior_variance, t, x), cloud) if guided else x0
                     break
                 ab = d.alphas_cumprod
                 a_t, a_prev = float(ab[i]), float(ab[seq[k + 1]])
@@ -157,7 +166,7 @@ class SceneDiffuser(Checkpointable, nn.Module):
                 sigma = eta * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev)) ** 0.5
                 mean = a_prev ** 0.5 * x0 + max(1.0 - a_prev - sigma ** 2, 0.0) ** 0.5 * eps
                 if guided:
-                    var = torch.full_like(mean, sigma ** 2) if sigma > 0 else d._at(d.posterior_variance, t, x)
+                    var = torch.full_like(mean, sigma ** 2) if sigma > 0 else d.at_step(d.posterior_variance, t, x)
                     mean = self.guidance_step(mean, var, cloud)
                 x = mean + sigma * randn(x.shape, generator, x) if sigma > 0 else mean
         finally:

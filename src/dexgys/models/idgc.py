@@ -7,8 +7,9 @@ the normalised pose x0 from x_t (the release's `pred_x0`). Loss (release): 10 MS
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, cast
 
 import torch
 import torch.nn.functional as F
@@ -19,8 +20,8 @@ from dexgys.models.blocks import PoseDecoder
 from dexgys.models.decoder_step import DecoderStep
 from dexgys.models.diffusion import GaussianDiffusion, randn
 from dexgys.models.losses import chamfer_loss, object_penetration, self_penetration
-from dexgys.models.pose import PoseCodec
 from dexgys.models.pointnet2 import PointNet2Encoder, encoder_preset
+from dexgys.models.pose import PoseCodec
 from dexgys.models.text import TextEncoder
 
 if TYPE_CHECKING:
@@ -182,7 +183,8 @@ class IDGC(nn.Module):
         if cfg.w_obj_pen:
             terms["obj_pen"] = object_penetration(self.hand, pred, points).mean()
             weights["obj_pen"] = cfg.w_obj_pen
-        terms["loss"] = sum(weights[k] * terms[k] for k in weights)
+        # sum() starts from the int 0; weights is never empty, so the result is a tensor.
+        terms["loss"] = cast(Tensor, sum(weights[k] * terms[k] for k in weights))
         return terms
 
     # ----- sampling -----------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import torch
 import torch.nn.functional as F
@@ -24,10 +24,9 @@ from torch import Tensor, nn
 
 from dexgys.models._config import strict_from_dict
 from dexgys.models.blocks import PoseDecoder
-from dexgys.models.losses import (chamfer_loss, contact_map_loss, nearest_index, object_penetration,
-                                  self_penetration)
-from dexgys.models.pose import PoseCodec
+from dexgys.models.losses import chamfer_loss, contact_map_loss, nearest_index, object_penetration, self_penetration
 from dexgys.models.pointnet2 import PointNet2Encoder, encoder_preset
+from dexgys.models.pose import PoseCodec
 
 if TYPE_CHECKING:
     from dexgys.hands import HandModel
@@ -194,7 +193,8 @@ class QGC(nn.Module):
         if cfg.w_residual:
             terms["residual"] = F.mse_loss(x, self.codec.encode(batch["coarse"].detach()))
             weights["residual"] = cfg.w_residual
-        terms["loss"] = sum(weights[k] * terms[k] for k in weights)
+        # sum() starts from the int 0; weights is never empty, so the result is a tensor.
+        terms["loss"] = cast(Tensor, sum(weights[k] * terms[k] for k in weights))
         return terms
 
     def config_dict(self) -> dict[str, Any]:

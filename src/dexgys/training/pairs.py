@@ -19,7 +19,7 @@ import sys
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 from torch import Tensor, nn
@@ -94,10 +94,10 @@ def match_nearest(coarse: Tensor, coarse_groups: Sequence[Hashable], targets: Te
             raise TrainError(f"no ground-truth grasp for group {g!r}")
         ks = torch.tensor(by_group[g])
         for lo in range(0, len(ms), chunk):
-            m = torch.tensor(ms[lo: lo + chunk])
-            c = cost_fn(coarse[m], targets[ks])
+            sel = torch.tensor(ms[lo: lo + chunk])
+            c = cost_fn(coarse[sel], targets[ks])
             best, arg = c.min(dim=1)
-            index[m], cost[m] = ks[arg], best
+            index[sel], cost[sel] = ks[arg], best
     return index, cost
 
 
@@ -142,6 +142,7 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
         dataset.set_epoch(0)
     chunks = []
     idgc = idgc.to(device).eval()
+    sample = cast(Callable[..., Tensor], idgc.sample)  # every generator-stage model has sample(); see models/
     with tqdm(total=n, desc="qgc pairs", unit="rec", file=sys.stderr, disable=not progress) as bar:
         for c, lo in enumerate(range(0, n, bs)):
             f = work / f"chunk_{c:06d}.pt"
@@ -149,8 +150,8 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
             if not f.is_file():
                 batch = collate([dataset[i] for i in range(lo, hi)])
                 g = torch.Generator().manual_seed(mix_seed(cfg.seed, c, 0x9A1))
-                out = idgc.sample(batch["points"].to(device), batch["guidance"], n=cfg.samples_per_record,
-                                  sampler=cfg.sampler, steps=cfg.steps or None, generator=g)
+                out = sample(batch["points"].to(device), batch["guidance"], n=cfg.samples_per_record,
+                             sampler=cfg.sampler, steps=cfg.steps or None, generator=g)
                 save_torch(out.reshape(hi - lo, cfg.samples_per_record, -1).detach().cpu().float(), f)
             chunks.append(torch.load(f, map_location="cpu"))
             bar.update(hi - lo)

@@ -15,10 +15,10 @@ import json
 import shutil
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 from torch import nn
@@ -125,7 +125,8 @@ def _undo_failed_start(out: Path) -> Iterator[None]:
 
 def _meta(cfg: TrainConfig, stage: str, model: nn.Module, split: ObjectSplit, **extra: Any) -> dict[str, Any]:
     kind = cfg.stage(stage).kind_of(stage)
-    return {"stage": stage, "model_config": model.config_dict(), "hand": cfg.data.hand,
+    config_dict = cast(Callable[[], dict[str, Any]], model.config_dict)  # every stage model has one
+    return {"stage": stage, "model_config": config_dict(), "hand": cfg.data.hand,
             "train_config": cfg.to_dict(), "split": split.summary(), **({"kind": kind} if kind != stage else {}),
             **extra}
 

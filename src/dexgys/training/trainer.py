@@ -24,10 +24,10 @@ import os
 import random
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence, Sized
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -108,6 +108,11 @@ class RunBatchSampler:
             epoch, b = epoch + 1, 0
 
 
+def _dataset_len(dataset: Dataset) -> int:
+    """The length of a map-style dataset (torch's Dataset type declares no __len__; every one here has it)."""
+    return len(cast(Sized, dataset))
+
+
 class EpochKeyed(Dataset):
     """Indexes a dataset by (epoch, index), setting its epoch first: one DataLoader spans all epochs."""
 
@@ -116,7 +121,7 @@ class EpochKeyed(Dataset):
         self._epoch: int | None = None
 
     def __len__(self) -> int:
-        return len(self.dataset)  # type: ignore[arg-type]
+        return _dataset_len(self.dataset)
 
     def __getitem__(self, key: tuple[int, int]) -> Any:
         epoch, index = key
@@ -212,6 +217,14 @@ def set_rng_state(state: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
+_LossFn = Callable[[dict[str, Any]], dict[str, Tensor]]
+
+
+def _loss_fn(model: nn.Module) -> _LossFn:
+    """The `loss` method every trainable model has (torch types a module's attributes as Tensor | Module)."""
+    return cast(_LossFn, model.loss)
+
+
 class _LossModule(nn.Module):
     """Routes `forward` to `loss`, so that DistributedDataParallel sees the computation it must synchronise."""
 
@@ -220,7 +233,7 @@ class _LossModule(nn.Module):
         self.model = model
 
     def forward(self, batch: dict[str, Any]) -> dict[str, Tensor]:
-        return self.model.loss(batch)
+        return _loss_fn(self.model)(batch)
 
 
 def cosine_factor(step: int, total: int, lr: float, lr_min: float, warmup: int = 0) -> float:
@@ -297,7 +310,7 @@ class Trainer:
                  on_step: StepHook | None = None) -> None:
         self.model = model
         self.train_set = train_set
-        self.val_set = val_set if val_set is not None and len(val_set) > 0 else None  # type: ignore[arg-type]
+        self.val_set = val_set if val_set is not None and _dataset_len(val_set) > 0 else None
         self.out = Path(out)
         self.optim_cfg = optim
         self.run_cfg = run
@@ -313,7 +326,7 @@ class Trainer:
         self.find_unused_parameters = find_unused_parameters
         if optim.batch_size % self.dist.world:
             raise TrainError(f"batch_size {optim.batch_size} is not divisible by the {self.dist.world} processes")
-        n = len(train_set)  # type: ignore[arg-type]
+        n = _dataset_len(train_set)
         if n < self.dist.world:
             raise TrainError(f"{n} training items cannot be shared by {self.dist.world} processes")
         self.steps_per_epoch = steps_per_epoch(n, optim.batch_size)
@@ -403,7 +416,7 @@ class Trainer:
                st: _RunState, log: MetricsLog, tb: Any, last_ckpt: Path | None) -> Path | None:
         """The steps from `st` to the end (or `stop_after`), logged, validated and checkpointed; the last
         checkpoint written (`last_ckpt` when none is)."""
-        forward = ddp if ddp is not None else model.loss
+        forward: _LossFn = ddp if ddp is not None else _loss_fn(model)
         params = [p for p in model.parameters() if p.requires_grad]
         remaining = self.total_steps - st.step
         if self.stop_after is not None:
@@ -437,7 +450,7 @@ class Trainer:
                 t_data = time.perf_counter()
         return last_ckpt
 
-    def _step(self, forward: Callable[[dict[str, Any]], dict[str, Tensor]], params: list[nn.Parameter],
+    def _step(self, forward: _LossFn, params: list[nn.Parameter],
               opt: torch.optim.Optimizer, sched: Any, batch: dict[str, Any], st: _RunState) -> None:
         """One optimiser step on `batch` (the model's noise seeded by the step), then `st` one step on."""
         batch = to_device(batch, self.device)
@@ -487,7 +500,7 @@ class Trainer:
         return row
 
     def _loader(self, epoch: int, pos: int, steps: int) -> DataLoader:
-        n = len(self.train_set)  # type: ignore[arg-type]
+        n = _dataset_len(self.train_set)
         sampler = RunBatchSampler(n, self.optim_cfg.batch_size, self.run_cfg.seed, epoch, pos, steps,
                                   self.dist.rank, self.dist.world)
         # A seeded generator: the loader's base seed then never comes from (or advances) the global RNG.
@@ -503,7 +516,7 @@ class Trainer:
         assert self.val_set is not None
         was_training = model.training
         model.eval()
-        n = len(self.val_set)  # type: ignore[arg-type]
+        n = _dataset_len(self.val_set)
         bs = max(1, self.optim_cfg.batch_size)
         batches = [list(range(i, min(n, i + bs))) for i in range(0, n, bs)]
         if self.run_cfg.val_batches:
@@ -520,7 +533,7 @@ class Trainer:
                 if not idx:
                     continue
                 batch = to_device(collate([self.val_set[i] for i in idx]), self.device)
-                out = model.loss(batch)
+                out = _loss_fn(model)(batch)
                 for k, v in out.items():
                     if isinstance(v, Tensor) and v.numel() == 1:
                         sums[k] = sums.get(k, torch.zeros((), dtype=torch.float64, device=self.device)) \

@@ -9,8 +9,9 @@ map) with per-model weights.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 import torch
 import torch.nn.functional as F
@@ -102,7 +103,8 @@ def grasp_terms(hand: HandModel, cfg: Any, x_pred: Tensor, x_target: Tensor, pre
     weights = {k: float(v) for k, v in weights.items() if v}
     n, seed = cfg.hand_points, cfg.hand_points_seed
     terms: dict[str, Tensor] = {}
-    pred_pts = target_pts = None
+    pred_pts: Tensor | None = None
+    target_pts: Tensor | None = None
     if "chamfer" in weights or "cmap" in weights:
         pred_pts = hand.surface_points(pred, n=n, seed=seed)
         with torch.no_grad():
@@ -110,12 +112,14 @@ def grasp_terms(hand: HandModel, cfg: Any, x_pred: Tensor, x_target: Tensor, pre
     if "para" in weights:
         terms["para"] = F.mse_loss(x_pred, x_target)
     if "chamfer" in weights:
+        assert pred_pts is not None and target_pts is not None  # sampled above for chamfer and cmap
         terms["chamfer"] = chamfer_loss(pred_pts, target_pts).mean()
     if "obj_pen" in weights:
         terms["obj_pen"] = object_penetration(hand, pred, points, cfg.pen_reduction).mean()
     if "self_pen" in weights:
         terms["self_pen"] = self_penetration(hand, pred).mean()
     if "cmap" in weights:
+        assert pred_pts is not None and target_pts is not None  # sampled above for chamfer and cmap
         terms["cmap"] = contact_map_loss(points, pred_pts, target_pts, cfg.cmap_reduction).mean()
     return terms, weights
 
@@ -153,7 +157,7 @@ class Checkpointable:
             from dexgys.hands import load_hand
 
             hand = load_hand(cfg.hand)
-        return cls(cfg, hand, text_model_dir)  # type: ignore[call-arg]
+        return cls(cfg, hand, text_model_dir)  # type: ignore[call-arg]  # the model class takes these, not the mixin
 
 
 def no_guidance(name: str, guidance_scale: float) -> None:

@@ -37,8 +37,16 @@ from torch import Tensor, nn
 from torch.utils.data import Dataset
 
 from dexgys.geometry import rotation_angle
-from dexgys.models.baselines.common import (Checkpointable, ConditionEncoders, EncoderFields, GraspLossFields,
-                                            grasp_terms, no_guidance, pick, total)
+from dexgys.models.baselines.common import (
+    Checkpointable,
+    ConditionEncoders,
+    EncoderFields,
+    GraspLossFields,
+    grasp_terms,
+    no_guidance,
+    pick,
+    total,
+)
 from dexgys.models.blocks import PoseDecoder
 from dexgys.models.pose import PoseCodec
 
@@ -85,6 +93,10 @@ def hungarian(cost: Tensor) -> tuple[Tensor, Tensor]:
 
 class DGTR(Checkpointable, nn.Module):
     """Q grasps per (cloud, sentence) in one pass, trained against the condition's set of target grasps."""
+
+    # Registered buffers: the stored query-to-target assignment per group [G, Q] (-1: none yet), training steps.
+    assignment: Tensor
+    steps_done: Tensor
 
     def __init__(self, cfg: DGTRConfig, hand: HandModel, text_model_dir: str | None = None) -> None:
         nn.Module.__init__(self)

@@ -32,6 +32,7 @@ from dexgys.language.lexicon import (
 from dexgys.language.tasks import tasks_for
 
 _T = TypeVar("_T")
+_Verb = TypeVar("_Verb", bound=tuple[str, ...])
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,22 @@ class _Layout:
 class _Writer:
     """One attempt at a sentence: decides what to state, then writes it left to right."""
 
+    # Set by plan() and sentence(), before anything writes.
+    mentions: list[_Mention]
+    grasp: str | None
+    grasp_mode: str | None
+    grasp_target: _Mention | None
+    tips_sentence: bool
+    count: int | None
+    count_mode: str | None
+    approach: str | None
+    approach_slot: str | None
+    avoid: tuple[str, ...]
+    avoid_slot: str | None
+    avoid_done: bool
+    task: tuple[str, str] | None  # (key, verb phrase), see tasks.py
+    task_used: bool
+
     def __init__(self, facts: GraspFacts, rng: np.random.Generator, opts: PhraseOptions, lean: bool) -> None:
         self.f, self.rng, self.o, self.lean = facts, rng, opts, lean
         known = category_parts().get(facts.category, {})
@@ -150,7 +167,7 @@ class _Writer:
         w = np.asarray(weights, dtype=float)
         return options[int(self.rng.choice(len(options), p=w / w.sum()))]
 
-    def verb(self, verbs: Sequence[tuple[str, ...]]) -> tuple[str, ...]:
+    def verb(self, verbs: Sequence[_Verb]) -> _Verb:
         """A verb not used yet in this sentence (where one is left), and not the intent's own verb."""
         fresh = [v for v in verbs if v[0].split()[0] not in self.used_verbs] or list(verbs)
         v = self.pick(fresh)
@@ -179,8 +196,8 @@ class _Writer:
             return pron_t.format(o=self.obj())
         return noun_t.format(o=self.obj(indefinite))
 
-    def task_vp(self) -> str:
-        _, template = self.task
+    def task_vp(self, task: tuple[str, str]) -> str:
+        _, template = task
         self.used_verbs.add(template.split()[0])
         return template.format(obj=self.obj())
 
@@ -188,7 +205,7 @@ class _Writer:
         """The verb phrase that says why: the task when one is stated, else the intent."""
         if self.task is not None and not self.task_used:
             self.task_used = True
-            return self.task_vp()
+            return self.task_vp(self.task)
         return self.intent_vp(indefinite)
 
     # ------------------------------------------------------------------ what to state
@@ -301,7 +318,7 @@ class _Writer:
                 last.other = True
 
         self.approach = f.approach if f.approach and self.coin(o.p_approach * scale) else None
-        self.avoid: tuple[str, ...] = ()
+        self.avoid = ()
         if f.avoid and self.coin(o.p_avoid * scale):
             k = 1 if len(f.avoid) == 1 or self.coin(0.6) else 2
             idx = sorted(int(i) for i in self.rng.choice(len(f.avoid), size=k, replace=False))
@@ -387,8 +404,9 @@ class _Writer:
         if mood == "subj":
             if self.coin(0.6):
                 # Fingers go through a handle; they do not rest or sit through it.
-                verbs = ph.SUBJECT_PREP_VERBS if prep != "through" else (("goes", "go"), ("should go", "should go"))
-                v = self.pick(verbs)
+                through = (("goes", "go"), ("should go", "should go"))
+                subj_verbs = ph.SUBJECT_PREP_VERBS if prep != "through" else through
+                v = self.pick(subj_verbs)
                 return f"{g} {v[0] if singular else v[1]} {prep} {p}"
             v = self.pick(ph.SUBJECT_DIRECT_VERBS)
             return f"{g} {v[0] if singular else v[1]} {p}"
@@ -396,7 +414,7 @@ class _Writer:
             participle = self.pick(ph.WP_PARTICIPLES) if prep != "through" else ""
             return f"with {g} {participle}{prep} {p}"
         ger = mood == "ger"
-        verbs = ph.SUPPORT_VERBS if kind == "support" else ph.WITH_VERBS
+        verbs: tuple[tuple[str, str], ...] = ph.SUPPORT_VERBS if kind == "support" else ph.WITH_VERBS
         verbs = tuple(v for v in verbs if not (v[0] == "grip" and "grip" in m.word))
         forms = ["with", "with"] + [f for f, v in (("contact", "make"), ("use", "use")) if v not in self.used_verbs]
         if len(m.digits) >= 2 and "palm" not in m.fingers and not m.other and not m.noun:
@@ -491,8 +509,8 @@ class _Writer:
     def grip_noun(self, grasp: str | None, count: int | None, part_word: str = "") -> str:
         """'a power grip', 'a three-finger tripod grip', 'a two-finger grip' (no 'grip' next to a part called so)."""
         nouns = ph.GRIP_NOUNS[grasp]
-        nouns = [n for n in nouns if "grip" not in part_word or "grip" not in n] or list(nouns)
-        noun = self.pick(nouns)
+        fitting = [n for n in nouns if "grip" not in part_word or "grip" not in n] or list(nouns)
+        noun = self.pick(fitting)
         if count is not None:
             return f"a {NUMBER_WORDS[count]}-finger {noun}"
         return f"a {noun}"
@@ -597,6 +615,8 @@ class _Writer:
                 if m.mood not in allowed:
                     m.mood = "imp"
                 continue
+            opts: tuple[str, ...]
+            w: tuple[float, ...]
             if ger:
                 opts, w = ("ger", "wp", "subj"), (0.6, 0.25, 0.15)
             elif frame == "with":
@@ -682,6 +702,7 @@ class _Writer:
         trailing = [a for a in ph.APPROACH_ADVERBS[self.approach] if not a.startswith("from ")] if self.approach else []
         clause_frames = ("lead", "tail", "gerund", "need")
         if self.approach_slot == "pre" and lay.pre_ok and not pre:
+            assert self.approach is not None  # plan() sets an approach slot only for a stated approach
             pre.append(self.pick(ph.APPROACH_ADVERBS[self.approach]))
         elif self.approach_slot in ("pre", "post") or (self.approach_slot == "clause" and frame not in clause_frames):
             post.append(self.pick(trailing))
@@ -697,6 +718,7 @@ class _Writer:
         """The contact clauses, after an approach clause and before an avoid clause where those are placed."""
         text = ""
         if lay.approach_clause:
+            assert self.approach is not None  # an approach clause is placed only for a stated approach
             imp, gerund = self.pick(ph.APPROACH_CLAUSES[self.approach])
             text = (gerund if ger else imp).format(o=self.obj()) + " and "
         text += self._body(self.mentions, ger)

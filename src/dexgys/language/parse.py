@@ -480,8 +480,10 @@ def parse_guidance(text: str, part_names: Sequence[str], category: str | None = 
     tipped = {f for g in groups for f in g.tipped}
     if any(it.kind == "TIPS" and not it.negated for it in items):
         tipped |= {f for f in fingers if f != "palm"}
-    parts = tuple(dict.fromkeys(it.value for it in items if _is_target(it)))
-    avoid = tuple(dict.fromkeys(it.value for it in items if it.kind == "PART" and it.avoided))
+    # A PART item always carries its part name; the None test only narrows the type.
+    parts = tuple(dict.fromkeys(it.value for it in items if _is_target(it) and it.value is not None))
+    avoid = tuple(dict.fromkeys(it.value for it in items
+                                if it.kind == "PART" and it.avoided and it.value is not None))
     approach = next((it.value for it in items if it.kind == "APPROACH"), None)
     return ParsedGuidance(mentions, fingers, parts, avoid, approach, _grasp(items, clauses, tokens),
                           _count(items, tokens), finger_order(tipped - {"palm"}))

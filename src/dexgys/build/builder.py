@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -58,7 +58,7 @@ class BuildError(DexgysError, RuntimeError):
     """The dataset could not be built (bad arguments, inconsistent work folder)."""
 
 
-def _jsonable(stated: dict[str, Any]) -> dict[str, Any]:
+def _jsonable(stated: Mapping[str, object]) -> dict[str, Any]:
     """A `stated` dict with tuples and sets as sorted lists (JSON, stable across runs)."""
     out: dict[str, Any] = {}
     for k, v in stated.items():

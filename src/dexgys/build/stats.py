@@ -6,12 +6,15 @@ import json
 import re
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from dexgys.data.dataset import EXTRAS_FILE, SPLIT_FILES, record_key
 from dexgys.data.records import ACTIONS, RecordError, read_records
+
+if TYPE_CHECKING:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 _WORD = re.compile(r"[a-z]+")
 
@@ -115,6 +118,7 @@ def plot_stats(stats: dict[str, Any], path: str | Path) -> Path:
     axes[2].set_title(f"most common guidance words (vocabulary {stats['guidance_words']['vocabulary']})")
     fig.tight_layout()
     fig.canvas.draw()
-    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    canvas = cast("FigureCanvasAgg", fig.canvas)  # matplotlib.use("Agg") above
+    image = np.asarray(canvas.buffer_rgba())[..., :3].copy()
     plt.close(fig)
     return save_png(image, path)

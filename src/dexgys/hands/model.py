@@ -96,8 +96,9 @@ class HandModel:
             missing = [j for j in joints if j not in self.joint_names]
             if missing:
                 raise HandConfigError(f"{self.config.source}: couplings name unknown joints {missing}")
-            lim = tuple(tuple(float(x) for x in ranges[self.joint_names.index(j)]) for j in joints)
-            out.append(Coupling(joints, coef, rng, lim))  # type: ignore[arg-type]
+            lo_a, hi_a = (float(x) for x in ranges[self.joint_names.index(joints[0])])
+            lo_b, hi_b = (float(x) for x in ranges[self.joint_names.index(joints[1])])
+            out.append(Coupling(joints, coef, rng, ((lo_a, hi_a), (lo_b, hi_b))))
         return JointCouplings(tuple(out), self.joint_names)
 
     def _build_fingertips(self) -> None:
@@ -106,6 +107,7 @@ class HandModel:
             if f.tip_site:
                 link, off = self._site(f.tip_site)
             else:
+                assert f.tip_link is not None  # the hand config requires tip_link or tip_site
                 link, off = self.link_index(f.tip_link), np.array(f.tip_offset)
             links.append(link)
             offs.append(off)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import mujoco
 import numpy as np
 import trimesh
@@ -42,14 +44,14 @@ def link_meshes(model: mujoco.MjModel, visual: bool = True) -> dict[int, trimesh
     is_vis = (model.geom_contype == 0) & (model.geom_conaffinity == 0)
     out: dict[int, trimesh.Trimesh] = {}
     for b in range(1, model.nbody):
-        gids = np.nonzero(model.geom_bodyid == b)[0]
         # Tiny placeholder geoms (e.g. 1 mm boxes some MJCFs put on massless bodies) carry no surface.
-        gids = [g for g in gids if model.geom_rbound[g] > 2e-3]
+        gids = [int(g) for g in np.nonzero(model.geom_bodyid == b)[0] if model.geom_rbound[g] > 2e-3]
         vis = [g for g in gids if is_vis[g]]
         col = [g for g in gids if not is_vis[g]]
         chosen = vis if (visual and vis) else col
         if chosen:
-            out[b - 1] = trimesh.util.concatenate([geom_mesh(model, g) for g in chosen])
+            # trimesh types concatenate as returning any Geometry; meshes in give a mesh out.
+            out[b - 1] = cast(trimesh.Trimesh, trimesh.util.concatenate([geom_mesh(model, g) for g in chosen]))
     return out
 
 

@@ -136,9 +136,10 @@ def _selection_stages(hand: Any, obj: Any, res: Any, cfg: EvalConfig) -> tuple[T
     n = cfg.n
     assert res.unsettled is not None and res.settle_energy is not None
     picked = res.poses[select_lowest(res.settle_energy, 1, n)]
-    out = (res.coarse[:n], res.unsettled[:n], res.poses[:n], picked)
+    out: tuple[Tensor, ...] = (res.coarse[:n], res.unsettled[:n], res.poses[:n], picked)
     if cfg.relax:
-        relaxed, _ = relax_grasps(hand, obj, picked.double().numpy(), rounds=cfg.relax_rounds)
+        rounds = DEFAULT_ROUNDS if cfg.relax_rounds is None else cfg.relax_rounds
+        relaxed, _ = relax_grasps(hand, obj, picked.double().numpy(), rounds=rounds)
         out += (torch.as_tensor(relaxed, dtype=picked.dtype),)
     return out
 

@@ -293,8 +293,10 @@ class Generator:
             except Exception as exc:  # a config field of the wrong type or value, or a missing one
                 raise InferenceError(f"{meta_file}: the {stage} config cannot build a model ({type(exc).__name__}: "
                                      f"{exc})") from None
+            state = states[stage]
+            assert state is not None  # read_model_folder reads the weights of every stage model.json lists
             try:
-                load_trainable_state_dict(model, states[stage], str(weights))
+                load_trainable_state_dict(model, state, str(weights))
             except RuntimeError as exc:  # load_state_dict: tensors whose shapes the config does not give
                 first = next((ln.strip() for ln in str(exc).splitlines() if "size mismatch" in ln), str(exc)[:200])
                 raise InferenceError(f"{weights}: the weights do not fit the {stage} model that {MODEL_FILE} "
@@ -382,8 +384,8 @@ class Generator:
         else:
             raise InferenceError(f"cannot make an object of {type(obj).__name__}; pass a mesh path, an "
                                  "ObjectAsset, a category name or points [N, 3]")
-        pts, _, _ = asset.sample_points(n, seed)
-        return asset, torch.as_tensor(np.asarray(pts), dtype=torch.float32), torch.zeros(3)
+        sampled, _, _ = asset.sample_points(n, seed)
+        return asset, torch.as_tensor(np.asarray(sampled), dtype=torch.float32), torch.zeros(3)
 
     # ----- generation ------------------------------------------------------------------------------------------
     @torch.no_grad()

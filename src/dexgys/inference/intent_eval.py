@@ -95,7 +95,7 @@ def swap_test(gen: Any, ds: Any, qs: Sequence[tuple[int, str, list[int]]], n: in
     between the two sets of grasps (root translation cm, rotation degrees).
     """
     hand = gen.hand
-    rows = []
+    rows: list[dict[str, Any]] = []  # JSON rows: query index, partner sentence, distances
     for k, (first, text, _) in enumerate(qs):
         j = partner(ds, qs, k, among)
         if progress:

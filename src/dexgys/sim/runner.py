@@ -142,10 +142,10 @@ def _run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTa
             continue
         if metrics and row["failure_reason"] != "invalid_pose":
             try:
-                pose = torch.tensor([t.pose], dtype=hand.dtype)
-                pen = max_penetration(hand, pose, obj)
+                batch_pose = torch.tensor([t.pose], dtype=hand.dtype)
+                pen = max_penetration(hand, batch_pose, obj)
                 row["max_penetration"] = float(pen[0])
-                row["q1"] = float(grasp_q1(hand, pose, obj, penetration=pen)[0])
+                row["q1"] = float(grasp_q1(hand, batch_pose, obj, penetration=pen)[0])
             except Exception as exc:  # the simulation result stands; say why the metrics are missing
                 row["metrics_error"] = f"{type(exc).__name__}: {exc}"
         out.append(row)
@@ -162,7 +162,7 @@ def _chunks(tasks: Sequence[GraspTask], workers: int) -> list[tuple[str, list[Gr
         by_obj.setdefault(t.obj_id, []).append(t)
     # Split big groups so that every worker has work even with few objects; each piece compiles its object once.
     target = max(1, math.ceil(len(tasks) / max(1, 2 * workers)))
-    out = []
+    out: list[tuple[str, list[GraspTask]]] = []
     for obj_id, group in by_obj.items():
         n = max(1, math.ceil(len(group) / max(target, 8))) if workers > 1 else 1
         size = math.ceil(len(group) / n)

@@ -11,7 +11,7 @@ import trimesh
 
 from dexgys.errors import DexgysError
 from dexgys.hands import HandModel
-from dexgys.sim.config import SimConfig
+from dexgys.sim.config import Actuation, SimConfig
 from dexgys.sim.hand_xml import control_matrix, hand_spec
 
 MOCAP = "dexgys_mocap"
@@ -161,7 +161,7 @@ def _add_object(spec: mujoco.MjSpec, obj: Any, cfg: SimConfig, decomposition: st
     return len(pieces)
 
 
-def _index_scene(model: mujoco.MjModel, hand: HandModel, act: Any, n_pieces: int) -> Scene:
+def _index_scene(model: mujoco.MjModel, hand: HandModel, act: Actuation, n_pieces: int) -> Scene:
     """The compiled model with the addresses and ids a protocol reads."""
     jnt = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in hand.joint_names]
     if min(jnt) < 0:
@@ -180,7 +180,7 @@ def _index_scene(model: mujoco.MjModel, hand: HandModel, act: Any, n_pieces: int
     )
 
 
-def _ctrl_matrix(model: mujoco.MjModel, hand: HandModel, act) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _ctrl_matrix(model: mujoco.MjModel, hand: HandModel, act: Actuation) -> np.ndarray:
     """[nu, J] map from joint angles (hand order) to the actuators' targets."""
     names, rows = control_matrix(hand, act)
     out = np.zeros((model.nu, hand.dof))

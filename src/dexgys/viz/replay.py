@@ -177,7 +177,7 @@ def verdict_text(result: Any, protocol: str) -> str:
     return f"{protocol}: FAILED {result.failure_reason}{detail}"
 
 
-def _font(size: int) -> ImageFont.ImageFont:
+def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
     """DejaVu Sans when installed (Debian's fonts-dejavu-core), else Pillow's own font, at `size` px."""
     for path in ("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "DejaVuSans.ttf"):
         with contextlib.suppress(OSError):
@@ -185,7 +185,8 @@ def _font(size: int) -> ImageFont.ImageFont:
     return ImageFont.load_default(size)
 
 
-def _wrap(draw: ImageDraw.ImageDraw, text: str, font: ImageFont.ImageFont, width: int) -> list[str]:
+def _wrap(draw: ImageDraw.ImageDraw, text: str, font: ImageFont.FreeTypeFont | ImageFont.ImageFont,
+          width: int) -> list[str]:
     """Words of `text` in lines no wider than `width` px."""
     lines: list[str] = []
     for word in text.split():

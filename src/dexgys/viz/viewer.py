@@ -16,7 +16,7 @@ import socket
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -93,6 +93,11 @@ def contact_points(hand_mesh: trimesh.Trimesh, asset: Any, distance: float = CON
     return verts[sd.detach().cpu().numpy() < distance]
 
 
+def _concatenate(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    # trimesh types concatenate as returning any Geometry; meshes in give a mesh out.
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))
+
+
 def grasp_views(hand: Any, asset: Any, records: list[tuple[int, Any]],
                 evals: dict[int, dict[str, Any]] | None = None) -> list[GraspView]:
     """One GraspView per (index, record): the posed hand, its contacts and, with `evals`, its verdict."""
@@ -102,12 +107,12 @@ def grasp_views(hand: Any, asset: Any, records: list[tuple[int, Any]],
         row = (evals or {}).get(i)
         touching = [str(c) for c in (row or {}).get("contacts") or []]
         inside = [m for name, m in links.items() if name in touching]
-        whole = trimesh.util.concatenate(list(links.values()))
+        whole = _concatenate(list(links.values()))
         views.append(GraspView(
             index=i, text=str(getattr(rec, "guidance", "") or ""),
-            hand=trimesh.util.concatenate([m for name, m in links.items() if name not in touching]) if inside
+            hand=_concatenate([m for name, m in links.items() if name not in touching]) if inside
             else whole,
-            contact_links=trimesh.util.concatenate(inside) if inside else None,
+            contact_links=_concatenate(inside) if inside else None,
             contact_points=contact_points(whole, asset), verdict=verdict_line(row), contacts=touching))
     return views
 

@@ -95,7 +95,9 @@ def human_mjcf(hand_length: float = REFERENCE_LENGTH) -> str:
     )
 
     for finger in ("index", "middle", "ring", "little"):
-        meta, prox, mid, dist = (c * hand_length for c in BONES[finger])
+        meta, prox, mid, dist = BONES[finger]
+        assert mid is not None  # only the thumb lacks a middle phalanx
+        meta, prox, mid, dist = meta * hand_length, prox * hand_length, mid * hand_length, dist * hand_length
         rp, rm, rd = (r * s for r in RADII[finger])
         x0, fan = FAN[finger]
         base = np.array([x0 * s, 0.0, 0.010 * s])

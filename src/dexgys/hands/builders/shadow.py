@@ -46,7 +46,10 @@ def shadow_mjcf() -> str:
 
     root = ET.Element("mujoco", model="shadow")
     ET.SubElement(root, "compiler", angle="radian", meshdir=str(assets / "stls" / "hand"))
-    root.append(copy.deepcopy(shared.find("default")))
+    default = shared.find("default")
+    if default is None:
+        raise HandBuildError(f"{hand / 'shared.xml'}: no <default> element")
+    root.append(copy.deepcopy(default))
     asset = ET.SubElement(root, "asset")
     for el in shared_asset:
         if el.tag in ("material", "mesh") and el.get("name", "").startswith("robot0:") and "texture" not in el.attrib:

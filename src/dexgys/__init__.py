@@ -11,7 +11,7 @@ __version__ = "0.1.0"
 def __getattr__(name: str):
     """Lazy top-level names (`from dexgys import Generator`): torch loads only when they are used."""
     if name in ("Generator", "GraspResult"):
-        from dexgys.inference import generator
+        from dexgys.inference import generator  # local: `import dexgys` stays light (no torch)
 
         return getattr(generator, name)
     raise AttributeError(f"module 'dexgys' has no attribute {name!r}")

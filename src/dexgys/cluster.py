@@ -12,6 +12,8 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+import torch
+
 from dexgys.errors import DexgysError
 
 # Environment variables a task needs to find what the driver finds (hand model files) and to stay on one thread.
@@ -33,8 +35,6 @@ def ray_available() -> bool:
 
 def _call(fn: Callable[..., Any], threads: int, *args: Any) -> Any:
     """A task's body: the driver's torch thread count, then the function (top-level object refs resolved)."""
-    import torch
-
     torch.set_num_threads(threads)
     return fn(*args)
 

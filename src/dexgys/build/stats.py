@@ -12,6 +12,7 @@ import numpy as np
 
 from dexgys.data.dataset import EXTRAS_FILE, SPLIT_FILES, record_key
 from dexgys.data.records import ACTIONS, RecordError, read_records
+from dexgys.viz.render import save_png
 
 if TYPE_CHECKING:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -99,12 +100,11 @@ def format_stats(stats: dict[str, Any]) -> str:
 
 def plot_stats(stats: dict[str, Any], path: str | Path) -> Path:
     """A PNG with the category, intent and guidance-length distributions (written atomically)."""
-    import matplotlib
+    import matplotlib  # local: a costly import only the plot needs; the backend must be set before pyplot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # local: after matplotlib.use
 
-    from dexgys.viz.render import save_png
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), dpi=100)
     c = stats["categories"]

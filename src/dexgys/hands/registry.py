@@ -10,15 +10,14 @@ import mujoco
 import torch
 
 from dexgys.hands.builders.common import finalize
+from dexgys.hands.builders.human import build_human
+from dexgys.hands.builders.shadow import build_shadow
+from dexgys.hands.builders.urdf import build_urdf
 from dexgys.hands.config import HandConfig, HandConfigError, config_names, load_config
 from dexgys.hands.model import HandModel
 
 
 def _builders() -> dict[str, Callable[[HandConfig], mujoco.MjSpec]]:
-    from dexgys.hands.builders.human import build_human
-    from dexgys.hands.builders.shadow import build_shadow
-    from dexgys.hands.builders.urdf import build_urdf
-
     return {"shadow": build_shadow, "urdf": build_urdf, "human": build_human}
 
 

@@ -27,6 +27,8 @@ from torch import Tensor, nn
 
 from dexgys.data.records import validate_record
 from dexgys.errors import DexgysError
+from dexgys.hands import load_hand
+from dexgys.inference.contact import GraspSettler
 from dexgys.models.checkpoint import (
     DEFAULT_SAMPLER,
     MODEL_FILE,
@@ -39,6 +41,8 @@ from dexgys.models.checkpoint import (
 from dexgys.models.idgc import DDIM_STEPS
 from dexgys.models.qgc import is_valid_step
 from dexgys.models.registry import ModelKindError, model_kind
+from dexgys.synthesis.settle import SettleConfig
+from dexgys.viz.render import grasp_scene, render_meshes, save_png, tile
 
 if TYPE_CHECKING:
     from dexgys.hands import HandModel
@@ -230,8 +234,6 @@ class GraspResult:
     def render(self, path: str | Path, columns: int = 4, size: int = 320) -> Path:
         """A PNG sheet: one picture per grasp (object grey, hand blue), `columns` a row."""
         # Local: dexgys.hands and the renderer load trimesh and pyrender (seconds); few callers render.
-        from dexgys.hands import load_hand
-        from dexgys.viz.render import grasp_scene, render_meshes, save_png, tile
 
         hand = load_hand(self.hand_name)
         images = []
@@ -585,8 +587,6 @@ class Generator:
     def _settler(self, config: Any = None) -> Any:
         """The GraspSettler for `config` (None: GENERATED_SETTLE), made once per config."""
         # Local: settling loads MuJoCo and trimesh (seconds), for the calls that settle only.
-        from dexgys.inference.contact import GraspSettler
-        from dexgys.synthesis.settle import SettleConfig
 
         if config is not None and not isinstance(config, SettleConfig):
             raise InferenceError(f"settle_config must be a SettleConfig, got {type(config).__name__}")

@@ -17,6 +17,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexgys.data.dataset import record_key
+from dexgys.language import parse_guidance
 from dexgys.metrics.intent import approach_scores, named_contact_scores, set_distance
 
 
@@ -30,8 +32,6 @@ class QueryIntent:
 
 def query_intent(ds: Any, index: int, text: str | None = None) -> QueryIntent:
     """The intent of record `index`'s sentence (or of `text`, read from the words, for another sentence)."""
-    from dexgys.data.dataset import record_key
-
     rec = ds.records[index]
     extra = ds.extras.get(record_key(rec), {}) if text is None else {}
     stated = extra.get("stated")
@@ -41,7 +41,6 @@ def query_intent(ds: Any, index: int, text: str | None = None) -> QueryIntent:
     if "contacts" in extra:
         # Sentences of builds before `stated` name exactly the record's contact information.
         return QueryIntent(named=tuple(sorted((f, p) for f, p in extra["contacts"].items() if p is not None)))
-    from dexgys.language import parse_guidance
 
     obj = ds.object(rec.obj_id)
     parsed = parse_guidance(text if text is not None else rec.guidance, obj.part_names, rec.cate_id)

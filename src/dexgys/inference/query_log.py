@@ -13,6 +13,7 @@ import json
 import os
 from pathlib import Path
 from typing import Any
+
 from dexgys.errors import DexgysError
 
 FORMAT = "dexgys-evaluate-model-queries/1"

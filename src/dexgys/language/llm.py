@@ -50,7 +50,7 @@ class LLMClient:
     cache_dir: Path = field(default_factory=lambda: Path(platformdirs.user_cache_dir("dexgys")) / "llm")
 
     @classmethod
-    def from_env(cls, **overrides) -> "LLMClient":
+    def from_env(cls, **overrides) -> LLMClient:
         """Build a client from DEXGYS_LLM_BASE_URL / DEXGYS_LLM_MODEL / DEXGYS_LLM_API_KEY."""
         base = overrides.pop("base_url", None) or os.environ.get("DEXGYS_LLM_BASE_URL")
         model = overrides.pop("model", None) or os.environ.get("DEXGYS_LLM_MODEL")

@@ -15,6 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dexgys.hands import load_hand
 from dexgys.models._config import strict_from_dict
 from dexgys.models.blocks import PoseDecoder
 from dexgys.models.decoder_step import DecoderStep
@@ -261,7 +262,5 @@ class IDGC(nn.Module):
         """Rebuild an (untrained) IDGC from `config_dict()`; load the state_dict afterwards."""
         cfg = IDGCConfig.from_dict(d)
         if hand is None:
-            from dexgys.hands import load_hand
-
             hand = load_hand(cfg.hand)
         return cls(cfg, hand, text_model_dir)

@@ -22,6 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dexgys.hands import load_hand
 from dexgys.models._config import strict_from_dict
 from dexgys.models.blocks import PoseDecoder
 from dexgys.models.losses import chamfer_loss, contact_map_loss, nearest_index, object_penetration, self_penetration
@@ -206,7 +207,5 @@ class QGC(nn.Module):
         """Rebuild an (untrained, identity) QGC from `config_dict()`; load the state_dict afterwards."""
         cfg = QGCConfig.from_dict(d)
         if hand is None:
-            from dexgys.hands import load_hand
-
             hand = load_hand(cfg.hand)
         return cls(cfg, hand)

@@ -14,6 +14,7 @@ from typing import Any
 
 from dexgys.errors import DexgysError
 from dexgys.models._config import strict_from_dict
+from dexgys.models.baselines.dgtr import GroupedTargets
 
 
 class ModelKindError(DexgysError, ValueError):
@@ -95,7 +96,6 @@ def prepare_table(kind: ModelKind, table: dict[str, Any], train_set: Any, total_
 def _grouped_targets(base: Any, indices: Sequence[int]) -> Any:
     """DGTR's view: items with their (object, intent) group's target set."""
     # Local: the registry names every kind without importing their modules (torch and the text encoder).
-    from dexgys.models.baselines.dgtr import GroupedTargets
 
     return GroupedTargets(base, indices)
 

@@ -115,7 +115,7 @@ def _holes(m: trimesh.Trimesh) -> tuple[int, int]:
 
 
 def _to_manifold(m: trimesh.Trimesh) -> Any:
-    import manifold3d
+    import manifold3d  # local: native libraries loaded only when a mesh needs repair
 
     man = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=np.asarray(m.vertices, dtype=np.float64),
                                                 tri_verts=np.asarray(m.faces, dtype=np.uint64)))
@@ -132,7 +132,7 @@ def _from_manifold(man: Any) -> trimesh.Trimesh:
 
 def _close_pieces(m: trimesh.Trimesh, source: str) -> tuple[trimesh.Trimesh, str]:
     """Close every open piece of `m` (pymeshfix) and join the pieces into one solid (manifold3d)."""
-    import pymeshfix
+    import pymeshfix  # local: native libraries loaded only when a mesh needs repair
 
     loops, edges = _holes(m)
     pieces = m.split(only_watertight=False)
@@ -171,7 +171,7 @@ def _close_pieces(m: trimesh.Trimesh, source: str) -> tuple[trimesh.Trimesh, str
         raise ObjectError(f"{source}: mesh is in {len(closed)} pieces that could not be joined into one solid "
                           "(one is not a valid closed surface after hole filling); pass --repair hull "
                           "(Python: repair='hull') to use the convex hull instead")
-    import manifold3d
+    import manifold3d  # local: as in _to_manifold
 
     union = _from_manifold(manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add))
     return union, f"{text}; joined {len(closed)} pieces into one solid (manifold3d)"

@@ -282,7 +282,7 @@ class _Evaluate(torch.autograd.Function):
     """Signed distance with a hand-written backward: d's gradient is known in the forward pass."""
 
     @staticmethod
-    def forward(ctx, points: torch.Tensor, sdf: "SignedDistanceField"
+    def forward(ctx, points: torch.Tensor, sdf: SignedDistanceField
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         d, n, g = sdf._evaluate(points.detach())
         ctx.save_for_backward(g)
@@ -639,8 +639,7 @@ class SignedDistanceField:
     def _refine(self, ps: torch.Tensor, slot: torch.Tensor, cell: torch.Tensor, T: dict[str, torch.Tensor]
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """Exact signed distance and normal from each cell's candidate faces (a list that cannot miss)."""
-        offs, cand, keys, table = T["offs"], T["cand"], T["keys"], T["table"]
-        m = len(ps)
+        offs, keys, table = T["offs"], T["keys"], T["table"]
         start = offs[slot]
         # Upper bound u: the distance to the centre's closest face. The closest face f of p has
         # |c - f| <= |p - f| + |p - c| <= u + |p - c|, so only that prefix of the sorted list is read.

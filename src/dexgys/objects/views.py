@@ -159,8 +159,6 @@ def read_points(path: Path) -> np.ndarray:
         if suffix == ".npy":
             arr = np.load(path, allow_pickle=False)
         elif suffix == ".ply":
-            import trimesh
-
             geom = trimesh.load(path, process=False)
             arr = np.asarray(getattr(geom, "vertices", np.zeros((0, 3))))
         elif suffix == ".pcd":

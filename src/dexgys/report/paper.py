@@ -240,7 +240,7 @@ def cd_success_figure(scores: dict[str, dict[str, Any] | None], path: Path) -> P
     import matplotlib  # only when a figure is drawn: a costly import the report's tables do not need
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # local: after matplotlib.use
 
     fig, ax = plt.subplots(figsize=(5, 4))
     for title, cd, success, _paper in points:

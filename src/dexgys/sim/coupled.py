@@ -14,6 +14,7 @@ from dexgys.hands import HandModel
 from dexgys.sim.config import Actuation
 from dexgys.sim.result import NO_CONTACT, SLIP, UNCOUPLED, SimResult
 
+
 def map_onto_hand(hand: HandModel, pose: np.ndarray, act: Actuation) -> tuple[np.ndarray, float]:
     """The pose with its joints in the limits and, for a coupled hand, on its couplings; and the coupling error.
 

@@ -23,8 +23,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from dexgys.hands import HandModel
 from dexgys.sim.config import Actuation, SimConfig
-from dexgys.sim.hand_xml import control_matrix, hand_xml
 from dexgys.sim.coupled import map_onto_hand, mark_uncoupled
+from dexgys.sim.hand_xml import control_matrix, hand_xml
 from dexgys.sim.result import INVALID_POSE, NO_CONTACT, PENETRATION, SLIP, UNSTABLE, SimResult
 from dexgys.sim.scene import SceneError, object_pieces
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from dexgys.config import parse_toml
 from dexgys.errors import DexgysError
+from dexgys.objects.generator import category_table
 
 INTENTS = {"use": "0001", "hold": "0002", "lift": "0003", "handover": "0004"}
 INTENT_WORDS = {"use": "use", "hold": "hold", "lift": "lift up", "handover": "hand over"}
@@ -130,7 +131,6 @@ def parse_library(text: str, source: str = "<intents>", category_parts: dict[str
 
 
 def _category_parts() -> dict[str, list[str]]:
-    from dexgys.objects.generator import category_table
     return {c: list(t["parts"]) for c, t in category_table().items()}
 
 

@@ -29,6 +29,7 @@ from torch import Tensor
 
 from dexgys.errors import DexgysError
 from dexgys.geometry import axis_angle_to_matrix
+from dexgys.synthesis.records import RecordError, read_json_list
 
 N_VERTS = 778
 N_JOINTS = 16
@@ -358,7 +359,6 @@ def has_mano_params(rec: Any) -> bool:
 
 
 def _vec(rec: dict, key: str, size: int | None, where: str) -> np.ndarray:
-    from dexgys.synthesis.records import RecordError
     try:
         a = np.asarray(rec[key], dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as exc:
@@ -371,7 +371,6 @@ def _vec(rec: dict, key: str, size: int | None, where: str) -> np.ndarray:
 
 
 def _one_of(rec: dict, keys: Sequence[str], size: int, where: str, required: bool) -> np.ndarray | None:
-    from dexgys.synthesis.records import RecordError
     present = [k for k in keys if rec.get(k) is not None]
     if len(present) > 1:
         raise RecordError(f"{where}: both {present[0]!r} and {present[1]!r} given; use one")
@@ -384,7 +383,6 @@ def _one_of(rec: dict, keys: Sequence[str], size: int, where: str, required: boo
 
 def _params(rec: dict, where: str, use_pca: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(global_orient [3], hand pose [45] or PCA coefficients [k], betas [10], tsl [3]) of one record."""
-    from dexgys.synthesis.records import RecordError
     side = str(rec.get("mano_side", rec.get("hand_side", "right"))).lower()
     if side not in ("right", "r", "rh", "rhand"):
         raise RecordError(f"{where}: only right hands are supported (side {side!r})")
@@ -432,7 +430,6 @@ def mano_records(params: str | Path | Iterable[dict[str, Any]], model: ManoModel
     hand part of `hand_pose` is PCA coefficients (k <= 45). With `only_missing`, records that already have
     keypoints or carry no MANO parameters are passed through unchanged. Other fields are kept.
     """
-    from dexgys.synthesis.records import RecordError, read_json_list
     if translation not in ("wrist", "raw"):
         raise ValueError(f"translation must be 'wrist' or 'raw', got {translation!r}")
     if isinstance(params, (str, Path)):

@@ -8,6 +8,9 @@ from pathlib import Path
 import torch
 
 from dexgys.data.records import write_records
+from dexgys.hands import load_hand
+from dexgys.objects import make_object
+from dexgys.objects.io import write_dataset
 
 _SENTENCES = ("To {act} the {cat}, wrap the whole hand around its {part}.",
               "To {act} the {cat}, pinch its {part} with the thumb and index finger.",
@@ -22,10 +25,6 @@ def write_toy_dataset(root: str | Path, categories: Sequence[str] = ("mug", "bot
 
     Poses are seeded random hand poses near the object (not real grasps): enough to exercise training code.
     """
-    from dexgys.hands import load_hand
-    from dexgys.objects import make_object
-    from dexgys.objects.io import write_dataset
-
     root = Path(root)
     model = load_hand(hand)
     g = torch.Generator().manual_seed(seed)

@@ -69,7 +69,7 @@ class _Session:
     """One DevTools WebSocket session to a page target: numbered commands, events kept as they come."""
 
     def __init__(self, url: str) -> None:
-        from websockets.sync.client import connect
+        from websockets.sync.client import connect  # local: only the browser test's DevTools client needs it
 
         self.ws = connect(url, max_size=None, open_timeout=30)
         self.next_id = 0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from dexgys.hands.config import HandConfig
 from dexgys.errors import DexgysError
+from dexgys.hands.config import HandConfig
 
 
 class HandBuildError(DexgysError, RuntimeError):

@@ -10,13 +10,14 @@ map) with per-model weights.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dexgys.hands import load_hand
 from dexgys.models._config import strict_from_dict
 from dexgys.models.idgc import Condition, encode_condition
 from dexgys.models.losses import chamfer_loss, contact_map_loss, object_penetration, self_penetration
@@ -144,8 +145,6 @@ class Checkpointable:
 
     def config_dict(self) -> dict[str, Any]:
         """Plain-data configuration that `from_config_dict` rebuilds the model from."""
-        from dataclasses import asdict
-
         return asdict(self.cfg)
 
     @classmethod
@@ -154,8 +153,6 @@ class Checkpointable:
         """Rebuild an (untrained) model from `config_dict()`; load the state_dict afterwards."""
         cfg = strict_from_dict(cls.config_cls, d)
         if hand is None:
-            from dexgys.hands import load_hand
-
             hand = load_hand(cfg.hand)
         return cls(cfg, hand, text_model_dir)  # type: ignore[call-arg]  # the model class takes these, not the mixin
 

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
 from torch import Tensor, nn
 from torch.utils.data import Dataset
 
@@ -85,8 +86,6 @@ class DGTRConfig(EncoderFields, GraspLossFields):
 
 def hungarian(cost: Tensor) -> tuple[Tensor, Tensor]:
     """Minimum-cost assignment of a [Q, K] cost: (query indices, target indices), min(Q, K) pairs each."""
-    from scipy.optimize import linear_sum_assignment
-
     rows, cols = linear_sum_assignment(cost.detach().double().cpu().numpy())
     return torch.as_tensor(rows, dtype=torch.long), torch.as_tensor(cols, dtype=torch.long)
 

@@ -11,15 +11,25 @@ terms on the reconstruction (para, chamfer, object penetration, self-penetration
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import Tensor, nn
 
 from dexgys.models._config import strict_from_dict
-from dexgys.models.baselines.common import (Checkpointable, ConditionEncoders, EncoderFields, GraspLossFields,
-                                            grasp_terms, mlp, no_guidance, pooled, total)
+from dexgys.models.baselines.common import (
+    Checkpointable,
+    ConditionEncoders,
+    EncoderFields,
+    GraspLossFields,
+    grasp_terms,
+    mlp,
+    no_guidance,
+    pooled,
+    total,
+)
 from dexgys.models.diffusion import randn
 from dexgys.models.pose import PoseCodec
 

@@ -4,8 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..parts import (Assembly, capsule_chain, cylinder, mov, revolve, ring_segment,
-                     rot, rounded_box, sphere, stroke2d, extrude_cs, xz)
+from ..parts import (
+    Assembly,
+    capsule_chain,
+    cylinder,
+    extrude_cs,
+    mov,
+    revolve,
+    ring_segment,
+    rot,
+    rounded_box,
+    sphere,
+    stroke2d,
+    xz,
+)
 from .registry import register
 
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..parts import (Assembly, capsule_chain, cylinder, ellipsoid, revolve, ring_segment, rot,
-                     rounded_box)
+from ..parts import Assembly, capsule_chain, cylinder, ellipsoid, revolve, ring_segment, rot, rounded_box
 from .registry import register
 
 

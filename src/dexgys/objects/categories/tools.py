@@ -4,8 +4,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..parts import (Assembly, Manifold, box, capsule_chain, cylinder, extrude, extrude_cs, mov, revolve,
-                     ring_segment, rot, rounded_box, stroke2d, xz)
+from ..parts import (
+    Assembly,
+    Manifold,
+    box,
+    capsule_chain,
+    cylinder,
+    extrude,
+    extrude_cs,
+    mov,
+    revolve,
+    ring_segment,
+    rot,
+    rounded_box,
+    stroke2d,
+    xz,
+)
 from .registry import register
 
 

@@ -42,8 +42,19 @@ def main() -> None:
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     if not args.warm:
         env["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="dexgys-bench-cache-")
-    cmd = [sys.executable, "-m", "dexgys.cli.main", "data", "build", "--hand", args.hand, "--preset", args.preset,
-           "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "dexgys.cli.main",
+        "data",
+        "build",
+        "--hand",
+        args.hand,
+        "--preset",
+        args.preset,
+        "--out",
+        str(out),
+    ]
     out.mkdir(parents=True, exist_ok=True)
     # Each shard's progress bars go to a log file: a pipe read only at the end would fill and stall a long build.
     logs = [out / f"bench_shard{i}of{args.shards}.log" for i in range(run)]
@@ -51,8 +62,9 @@ def main() -> None:
     procs = []
     for i, log in enumerate(logs):
         with log.open("w") as fh:
-            procs.append(subprocess.Popen(cmd + ["--shard", f"{i}/{args.shards}"], env=env,
-                                          stdout=subprocess.DEVNULL, stderr=fh))
+            procs.append(
+                subprocess.Popen(cmd + ["--shard", f"{i}/{args.shards}"], env=env, stdout=subprocess.DEVNULL, stderr=fh)
+            )
     codes = [p.wait() for p in procs]
     wall = time.perf_counter() - t0
     for code, log in zip(codes, logs):
@@ -65,17 +77,34 @@ def main() -> None:
     kept = counts["passed_quality"]
     rate = kept / wall * 3600
     print(f"machine: {machine()}")
-    print(f"dexgys data build --hand {args.hand} --preset {args.preset}: {run} of {args.shards} shards side by side, "
-          f"{'warm' if args.warm else 'cold'} CoACD cache")
-    print(f"objects {counts['objects']}/{total}, human {counts['human']}, robot {counts['robot']}, "
-          f"kept {kept} ({100 * kept / max(counts['robot'], 1):.1f} %)")
-    print(f"wall {wall / 60:.1f} min, {wall / max(counts['objects'], 1) * run:.1f} s per object per shard, "
-          f"{rate:.0f} kept grasps per hour on {run} cores")
+    print(
+        f"dexgys data build --hand {args.hand} --preset {args.preset}: {run} of {args.shards} shards side by side, "
+        f"{'warm' if args.warm else 'cold'} CoACD cache"
+    )
+    print(
+        f"objects {counts['objects']}/{total}, human {counts['human']}, robot {counts['robot']}, "
+        f"kept {kept} ({100 * kept / max(counts['robot'], 1):.1f} %)"
+    )
+    print(
+        f"wall {wall / 60:.1f} min, {wall / max(counts['objects'], 1) * run:.1f} s per object per shard, "
+        f"{rate:.0f} kept grasps per hour on {run} cores"
+    )
     if counts["objects"] < total:
         print(f"full preset, extrapolated: {wall * scale / 60:.0f} min on {run} cores, about {kept * scale:.0f} kept")
-    (out / "bench_build.json").write_text(json.dumps(
-        {"wall_s": wall, "shards": args.shards, "run": run, "counts": counts, "total_objects": total,
-         "machine": machine(), "warm": args.warm}, indent=1))
+    (out / "bench_build.json").write_text(
+        json.dumps(
+            {
+                "wall_s": wall,
+                "shards": args.shards,
+                "run": run,
+                "counts": counts,
+                "total_objects": total,
+                "machine": machine(),
+                "warm": args.warm,
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

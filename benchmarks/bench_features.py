@@ -41,18 +41,22 @@ def main() -> None:
     recs = json.loads((data / "test.json").read_text())
     recs = [recs[i % len(recs)] for i in range(args.grasps)]
     root = data / "objects"
-    objects = {o: load_object(o, root=str(root)) if root.is_dir() else load_object(o)
-               for o in sorted({r["obj_id"] for r in recs})}
+    objects = {
+        o: load_object(o, root=str(root)) if root.is_dir() else load_object(o)
+        for o in sorted({r["obj_id"] for r in recs})
+    }
     poses = torch.tensor([r["dex_grasp"] for r in recs], dtype=torch.float32)
     objs = [objects[r["obj_id"]] for r in recs]
     hand = load_hand("shadow")
     metric = Table1Features(hand)
     metric.features(poses[:64], objs[:64])  # warm-up: hand surface samples, first-call allocations
     print(f"{args.grasps} grasps on {len(objects)} objects; {machine()}")
-    runs = [(METRIC_NAMES[PFID_KEY], lambda: metric.features(poses, objs, keys=(PFID_KEY,))),
-            (METRIC_NAMES[FID_KEY], lambda: metric.features(poses, objs, keys=(FID_KEY,))),
-            ("both", lambda: metric.features(poses, objs)),
-            ("inputs only (both)", lambda: metric.inputs(poses, objs))]
+    runs = [
+        (METRIC_NAMES[PFID_KEY], lambda: metric.features(poses, objs, keys=(PFID_KEY,))),
+        (METRIC_NAMES[FID_KEY], lambda: metric.features(poses, objs, keys=(FID_KEY,))),
+        ("both", lambda: metric.features(poses, objs)),
+        ("inputs only (both)", lambda: metric.inputs(poses, objs)),
+    ]
     for label, fn in runs:
         times = []
         for _ in range(args.repeat):

@@ -46,9 +46,11 @@ from typing import Any, NoReturn
 import torch
 
 SENTENCE = "To use the mug, hold its handle with the thumb and index finger."
-TRAIN_SENTENCES = ("To use the {cat}, wrap the whole hand around its body.",
-                   "To hold the {cat}, pinch it with the thumb and index finger.",
-                   "To lift up the {cat}, press the thumb on it and curl the other fingers.")
+TRAIN_SENTENCES = (
+    "To use the {cat}, wrap the whole hand around its body.",
+    "To hold the {cat}, pinch it with the thumb and index finger.",
+    "To lift up the {cat}, press the thumb on it and curl the other fingers.",
+)
 GOAL_DDPM_S, GOAL_DDIM_S, GOAL_DDIM_MAX_STEPS, GOAL_QUALITY_REL = 1.0, 0.3, 10, 0.05
 GOAL_SETTLED_S, GOAL_SELECTED_S = 2.0, 3.0  # issue 31: 8 settled grasps, 8 kept of 16, on 2 cores
 
@@ -93,8 +95,12 @@ def untrained_generator(preset: str, device: str = "cpu") -> Any:
     hand = load_hand(icfg.hand, device=device)
     torch.manual_seed(0)
     idgc, qgc = IDGC(icfg, hand), QGC(qcfg, hand)
-    meta = {"hand": hand.name, "n_points": n_points, "sampler": dict(DEFAULT_SAMPLER),
-            "source": f"untrained {preset} preset"}
+    meta = {
+        "hand": hand.name,
+        "n_points": n_points,
+        "sampler": dict(DEFAULT_SAMPLER),
+        "source": f"untrained {preset} preset",
+    }
     return Generator(idgc, qgc, meta, device)
 
 
@@ -129,8 +135,11 @@ def load_generator(args: argparse.Namespace) -> tuple[Any, str, bool]:
 def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
     """Median seconds of object preparation, condition encoding and generate() for each sampler and mode."""
     t_steps = int(gen.idgc.cfg.steps)
-    out: dict[str, Any] = {"ddpm_steps": t_steps, "ddim_steps": args.ddim_steps,
-                           "ddim_eta": float(gen.sampler_defaults.get("eta", 0.0))}  # generate()'s default
+    out: dict[str, Any] = {
+        "ddpm_steps": t_steps,
+        "ddim_steps": args.ddim_steps,
+        "ddim_eta": float(gen.sampler_defaults.get("eta", 0.0)),
+    }  # generate()'s default
     out["object_s"], _ = median_s(lambda k: gen.object_points("mug", seed=k), args.repeats)
     _, pts, _ = gen.object_points("mug", seed=0)
     with torch.no_grad():
@@ -139,13 +148,18 @@ def generation_timings(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
     for name, (sampler, steps) in cases.items():
         for refine in (True, False):
             key = f"{name}_{'refined' if refine else 'coarse'}"
-            med, times = median_s(lambda k, sampler=sampler, steps=steps, refine=refine: gen.generate("mug", SENTENCE, n=args.n, seed=k, sampler=sampler,
-                                                         steps=steps, refine=refine), args.repeats)
+            med, times = median_s(
+                lambda k, sampler=sampler, steps=steps, refine=refine: gen.generate(
+                    "mug", SENTENCE, n=args.n, seed=k, sampler=sampler, steps=steps, refine=refine
+                ),
+                args.repeats,
+            )
             out[key + "_s"], out[key + "_times"] = med, times
             print(f"  {key:13s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})", flush=True)
     reps = max(1, min(args.repeats, 3))
-    med, times = median_s(lambda k: gen.generate("mug", SENTENCE, n=args.batch, seed=k, sampler="ddim",
-                                                 steps=args.ddim_steps), reps)
+    med, times = median_s(
+        lambda k: gen.generate("mug", SENTENCE, n=args.batch, seed=k, sampler="ddim", steps=args.ddim_steps), reps
+    )
     out["batched_s"], out["batched_times"], out["batched_n"] = med, times, args.batch
     out["batched_grasps_per_s"] = args.batch / med
     print(f"  batched n={args.batch}  {med:7.3f} s  ({args.batch / med:.1f} grasps/s)", flush=True)
@@ -159,8 +173,9 @@ BEFORE_COMMIT = "5910ad2"
 BEFORE_GENERATED = {"contact_threshold": 0.05, "thumb_threshold": 0.08, "lambda_self": 3000.0, "iterations": 300}
 
 
-def paired_median_s(fns: dict[str, Callable[[int], object]], repeats: int
-                    ) -> dict[str, tuple[float, list[float], float]]:
+def paired_median_s(
+    fns: dict[str, Callable[[int], object]], repeats: int
+) -> dict[str, tuple[float, list[float], float]]:
     """Each fn(0) once as warm-up, then fn(k) of every fn in turn for k = 0..repeats-1 (A, B, A, B ...):
     the median and all wall times of each, and the median CPU time of this process. Interleaved, a load that
     changes during the run hits all alike; with one thread the CPU time is what the wall time is on an idle
@@ -189,8 +204,13 @@ def baseline_source(spec: str) -> str:
 
     rev = spec[4:]
     try:
-        text = subprocess.run(["git", "show", f"{rev}:src/dexgys/synthesis/settle.py"], capture_output=True,
-                              text=True, check=True, cwd=Path(__file__).resolve().parent.parent).stdout
+        text = subprocess.run(
+            ["git", "show", f"{rev}:src/dexgys/synthesis/settle.py"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parent.parent,
+        ).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
         fail(f"--baseline {spec}: git show failed ({exc}); pass a settle.py file instead, or --no-baseline")
     path = Path(tempfile.mkdtemp(prefix="dexgys-bench-")) / "settle_before.py"
@@ -235,7 +255,7 @@ def pipeline_sides(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
         except ValueError as exc:
             fail(f"--settle-set: {exc} (KEY=VALUE, a SettleConfig field)")
         sides[""] = copy.copy(gen)
-        sides[""]._settlers = {None: GraspSettler(gen.hand, config)}   # what generate(settle=True) takes
+        sides[""]._settlers = {None: GraspSettler(gen.hand, config)}  # what generate(settle=True) takes
     if not args.no_baseline:
         sides["before_"] = baseline_generator(gen, baseline_source(args.baseline))
     return sides
@@ -247,8 +267,11 @@ def settle_timings(gen: Any, sides: dict[str, Any], args: argparse.Namespace) ->
 
     obj = make_object("mug", 0)
     candidates = args.candidates or 2 * args.n
-    out: dict[str, Any] = {"candidates": candidates, "baseline": None if args.no_baseline else args.baseline,
-                           "baseline_settings": None if args.no_baseline else BEFORE_GENERATED}
+    out: dict[str, Any] = {
+        "candidates": candidates,
+        "baseline": None if args.no_baseline else args.baseline,
+        "baseline_settings": None if args.no_baseline else BEFORE_GENERATED,
+    }
 
     def run(g: Any, **kw: Any) -> Callable[[int], object]:
         return lambda k: g.generate(obj, SENTENCE, n=args.n, seed=k, sampler="ddim", steps=args.ddim_steps, **kw)
@@ -261,8 +284,7 @@ def settle_timings(gen: Any, sides: dict[str, Any], args: argparse.Namespace) ->
         fns[prefix + "ddim_selected_relaxed"] = run(g, settle=True, candidates=candidates, relax=True)
     for key, (med, times, cpu) in paired_median_s(fns, args.repeats).items():
         out[key + "_s"], out[key + "_times"], out[key + "_cpu_s"] = med, times, cpu
-        print(f"  {key:28s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)}; CPU {cpu:.3f} s)",
-              flush=True)
+        print(f"  {key:28s} {med:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)}; CPU {cpu:.3f} s)", flush=True)
     for prefix in sides:
         out[prefix + "settle_s"] = out[prefix + "ddim_settled_s"] - out["ddim_refined_mug0_s"]
     return out
@@ -294,7 +316,7 @@ def settle_quality(sides: dict[str, Any], args: argparse.Namespace) -> dict[str,
     for first, text, _ in queries(ds):
         if ds.records[first].obj_id in held:
             picked.setdefault(ds.records[first].obj_id, (first, text))
-    qs = list(picked.values())[:args.settle_quality]
+    qs = list(picked.values())[: args.settle_quality]
     n, cand = args.n, args.candidates or 2 * args.n
     stages = ("settled", "selected", "relaxed")
     poses: dict[str, dict[str, list[Any]]] = {p: {s: [] for s in stages} for p in sides}
@@ -310,27 +332,45 @@ def settle_quality(sides: dict[str, Any], args: argparse.Namespace) -> dict[str,
             gen_s[prefix] += time.perf_counter() - t0
             sel = res.poses[select_lowest(res.settle_energy, 1, n)]
             relaxed, _ = relax_grasps(g.hand, obj, sel.double().numpy())
-            for stage, p in (("settled", res.poses[:n]), ("selected", sel),
-                             ("relaxed", torch.as_tensor(relaxed, dtype=sel.dtype))):
+            for stage, p in (
+                ("settled", res.poses[:n]),
+                ("selected", sel),
+                ("relaxed", torch.as_tensor(relaxed, dtype=sel.dtype)),
+            ):
                 poses[prefix][stage] += [(obj.obj_id, row) for row in p.double().tolist()]
                 named[prefix][stage] += intent_scores(g.hand, p, obj, intent)["named_share"]
         print(f"  query {k + 1}/{len(qs)} {ds.records[first].obj_id}: {text[:60]}", flush=True)
-    out: dict[str, Any] = {"queries": [[ds.records[f].obj_id, t] for f, t in qs], "n": n, "candidates": cand,
-                           "protocols": list(args.quality_protocols)}
+    out: dict[str, Any] = {
+        "queries": [[ds.records[f].obj_id, t] for f, t in qs],
+        "n": n,
+        "candidates": cand,
+        "protocols": list(args.quality_protocols),
+    }
     for prefix in sides:
         out[prefix + "generate_s"] = gen_s[prefix]
         for stage in stages:
-            row: dict[str, Any] = {"grasps": len(poses[prefix][stage]),
-                                   "named_share": float(np.mean(named[prefix][stage])) if named[prefix][stage]
-                                   else None}
+            row: dict[str, Any] = {
+                "grasps": len(poses[prefix][stage]),
+                "named_share": float(np.mean(named[prefix][stage])) if named[prefix][stage] else None,
+            }
             tasks = [GraspTask(i, o, p) for i, (o, p) in enumerate(poses[prefix][stage])]
             for protocol in args.quality_protocols:
-                sims = evaluate_tasks(gen.hand.name, tasks, objects, protocol=protocol, workers=args.sim_workers,
-                                      metrics=False, stop_early=True)
+                sims = evaluate_tasks(
+                    gen.hand.name,
+                    tasks,
+                    objects,
+                    protocol=protocol,
+                    workers=args.sim_workers,
+                    metrics=False,
+                    stop_early=True,
+                )
                 row["success_" + protocol] = float(np.mean([bool(r["success"]) for r in sims]))
             out[prefix + stage] = row
-            print(f"  {prefix or 'now_'}{stage:9s} " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()
-                                                              if isinstance(v, float)), flush=True)
+            print(
+                f"  {prefix or 'now_'}{stage:9s} "
+                + ", ".join(f"{k} {v:.3f}" for k, v in row.items() if isinstance(v, float)),
+                flush=True,
+            )
     return out
 
 
@@ -343,11 +383,14 @@ def synthetic_batches(hand: Any, batch: int, n_points: int, seed: int = 0) -> tu
 
     cats = categories()
     objs = [make_object(cats[i % len(cats)], seed + i) for i in range(min(batch, 4))]
-    clouds = [torch.as_tensor(np.asarray(o.sample_points(n_points, seed + i)[0]), dtype=torch.float32)
-              for i, o in enumerate(objs)]
+    clouds = [
+        torch.as_tensor(np.asarray(o.sample_points(n_points, seed + i)[0]), dtype=torch.float32)
+        for i, o in enumerate(objs)
+    ]
     points = torch.stack([clouds[i % len(clouds)] for i in range(batch)])
-    guidance = [TRAIN_SENTENCES[i % len(TRAIN_SENTENCES)].format(cat=objs[i % len(objs)].category)
-                for i in range(batch)]
+    guidance = [
+        TRAIN_SENTENCES[i % len(TRAIN_SENTENCES)].format(cat=objs[i % len(objs)].category) for i in range(batch)
+    ]
     g = torch.Generator().manual_seed(seed)
     pose = hand.random_pose(batch, generator=g).float()
     pose[:, :3] *= 0.5  # the palm within about 5 cm of the object's centre, as dexgys.training.toy does
@@ -358,8 +401,9 @@ def synthetic_batches(hand: Any, batch: int, n_points: int, seed: int = 0) -> tu
     return idgc_batch, {**idgc_batch, "coarse": coarse}
 
 
-def training_step_time(model: torch.nn.Module, batch: dict[str, Any], optim: Any,
-                       steps: int) -> tuple[float, list[float]]:
+def training_step_time(
+    model: torch.nn.Module, batch: dict[str, Any], optim: Any, steps: int
+) -> tuple[float, list[float]]:
     """Median seconds of one optimiser step (as the Trainer does it) after one warm-up step."""
     model.train()
     params = [p for p in model.parameters() if p.requires_grad]
@@ -400,12 +444,12 @@ def training_timings(args: argparse.Namespace) -> dict[str, Any]:
             batches = synthetic_batches(hand, bs, cfg.data.n_points)
         torch.manual_seed(0)
         model = build_model(stage, model_table(cfg, stage), hand)
-        med, times = training_step_time(model, batches[0] if stage == "idgc" else batches[1], optim,
-                                        args.train_steps)
-        out[stage] = {"batch": bs, "step_s": med, "times": times, "samples_per_s": bs / med,
-                      "params": n_params(model)}
-        print(f"  {stage} step   {med:7.3f} s  ({bs / med:.2f} samples/s; runs {', '.join(f'{t:.2f}' for t in times)})",
-              flush=True)
+        med, times = training_step_time(model, batches[0] if stage == "idgc" else batches[1], optim, args.train_steps)
+        out[stage] = {"batch": bs, "step_s": med, "times": times, "samples_per_s": bs / med, "params": n_params(model)}
+        print(
+            f"  {stage} step   {med:7.3f} s  ({bs / med:.2f} samples/s; runs {', '.join(f'{t:.2f}' for t in times)})",
+            flush=True,
+        )
         del model
     return out
 
@@ -423,10 +467,12 @@ def quality(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
     from dexgys.sim.runner import GraspTask, evaluate_tasks
 
     t_steps = int(gen.idgc.cfg.steps)
-    rows: dict[str, dict[str, list[float]]] = {"ddpm": {"success": [], "pen_cm": []},
-                                              "ddim": {"success": [], "pen_cm": []}}
+    rows: dict[str, dict[str, list[float]]] = {
+        "ddpm": {"success": [], "pen_cm": []},
+        "ddim": {"success": [], "pen_cm": []},
+    }
     per_object = []
-    for cat in categories()[:args.quality_objects]:
+    for cat in categories()[: args.quality_objects]:
         obj = make_object(cat, 0)
         text = f"To use the {cat}, hold it with the thumb and index finger."
         entry: dict[str, Any] = {"obj_id": obj.obj_id}
@@ -440,8 +486,11 @@ def quality(gen: Any, args: argparse.Namespace) -> dict[str, Any]:
             rows[sampler]["pen_cm"] += pen
             entry[sampler] = {"success": statistics.mean(succ), "pen_cm": statistics.mean(pen)}
         per_object.append(entry)
-        print(f"  {obj.obj_id:24s} success DDPM {entry['ddpm']['success']:.2f} DDIM {entry['ddim']['success']:.2f}; "
-              f"pen (cm) DDPM {entry['ddpm']['pen_cm']:.2f} DDIM {entry['ddim']['pen_cm']:.2f}", flush=True)
+        print(
+            f"  {obj.obj_id:24s} success DDPM {entry['ddpm']['success']:.2f} DDIM {entry['ddim']['success']:.2f}; "
+            f"pen (cm) DDPM {entry['ddpm']['pen_cm']:.2f} DDIM {entry['ddim']['pen_cm']:.2f}",
+            flush=True,
+        )
     out: dict[str, Any] = {"objects": per_object}
     for sampler, r in rows.items():
         out[sampler] = {k: statistics.mean(v) for k, v in r.items()}
@@ -463,8 +512,12 @@ def difference(a: float, b: float) -> str:
 def spread(summary: dict[str, Any]) -> tuple[float, str]:
     """The largest max/min ratio of any timed case's runs, and that case."""
     worst, name = 1.0, ""
-    cases = {k[:-6]: v for part in ("generation", "settling") for k, v in (summary.get(part) or {}).items()
-             if k.endswith("_times")}
+    cases = {
+        k[:-6]: v
+        for part in ("generation", "settling")
+        for k, v in (summary.get(part) or {}).items()
+        if k.endswith("_times")
+    }
     cases.update({f"{s}_train": v["times"] for s, v in (summary.get("training") or {}).items() if isinstance(v, dict)})
     for k, times in cases.items():
         if len(times) > 1 and min(times) > 0 and max(times) / min(times) > worst:
@@ -479,31 +532,40 @@ def report_sampling(g: dict[str, Any], n: int) -> None:
     print(f"DDPM-{T}, {n} refined grasps: {ddpm:.3f} s (goal <= {GOAL_DDPM_S:g} s) {verdict(ddpm <= GOAL_DDPM_S)}")
     print(f"   IDGC only {g['ddpm_coarse_s']:.3f} s, QGC {difference(ddpm, g['ddpm_coarse_s'])}")
     ddim_ok = ddim <= GOAL_DDIM_S and S <= GOAL_DDIM_MAX_STEPS
-    print(f"DDIM-{S} (eta {g.get('ddim_eta', 0.0):g}), {n} refined grasps: {ddim:.3f} s "
-          f"(goal <= {GOAL_DDIM_S:g} s at <= {GOAL_DDIM_MAX_STEPS} steps) {verdict(ddim_ok)}")
+    print(
+        f"DDIM-{S} (eta {g.get('ddim_eta', 0.0):g}), {n} refined grasps: {ddim:.3f} s "
+        f"(goal <= {GOAL_DDIM_S:g} s at <= {GOAL_DDIM_MAX_STEPS} steps) {verdict(ddim_ok)}"
+    )
     print(f"   IDGC only {g['ddim_coarse_s']:.3f} s, QGC {difference(ddim, g['ddim_coarse_s'])}")
     per_step = (g["ddpm_coarse_s"] - g["ddim_coarse_s"]) / max(T - S, 1)
     step_s = f"~{per_step * 1e3:.1f} ms" if per_step > 0 else "n/a (noisy runs)"
-    print(f"   shared: object 'mug' {g['object_s'] * 1e3:.0f} ms, condition encoding {g['condition_s'] * 1e3:.0f} ms; "
-          f"one denoising step (batch {n}) {step_s}")
-    print(f"batched DDIM-{S}, {g['batched_n']} refined grasps: {g['batched_s']:.3f} s = "
-          f"{g['batched_grasps_per_s']:.1f} grasps/s")
+    print(
+        f"   shared: object 'mug' {g['object_s'] * 1e3:.0f} ms, condition encoding {g['condition_s'] * 1e3:.0f} ms; "
+        f"one denoising step (batch {n}) {step_s}"
+    )
+    print(
+        f"batched DDIM-{S}, {g['batched_n']} refined grasps: {g['batched_s']:.3f} s = "
+        f"{g['batched_grasps_per_s']:.1f} grasps/s"
+    )
 
 
 def report_settling(st: dict[str, Any], n: int) -> None:
     """The settling lines: each case now (and before) next to the issue's goals."""
     c = st["candidates"]
-    rows = (("ddim_settled", f"DDIM + settling, {n} grasps", GOAL_SETTLED_S if n == 8 else None),
-            ("ddim_selected", f"DDIM + settling, {n} kept of {c}", GOAL_SELECTED_S if (n, c) == (8, 16) else None),
-            ("ddim_selected_relaxed", f"DDIM + settling, {n} of {c}, + relaxation", None))
+    rows = (
+        ("ddim_settled", f"DDIM + settling, {n} grasps", GOAL_SETTLED_S if n == 8 else None),
+        ("ddim_selected", f"DDIM + settling, {n} kept of {c}", GOAL_SELECTED_S if (n, c) == (8, 16) else None),
+        ("ddim_selected_relaxed", f"DDIM + settling, {n} of {c}, + relaxation", None),
+    )
     print(f"settling on one mug (DDIM, no settling: {st['ddim_refined_mug0_s']:.3f} s):")
     for key, label, goal in rows:
         now = st[key + "_s"]
         line = f"   {label:42s} {now:7.3f} s (CPU {st[key + '_cpu_s']:.3f} s)"
         if st.get("before_" + key + "_s") is not None:
             before = st["before_" + key + "_s"]
-            line += (f"   before {before:7.3f} s (CPU {st['before_' + key + '_cpu_s']:.3f} s)   "
-                     f"({before / now:.1f}x faster)")
+            line += (
+                f"   before {before:7.3f} s (CPU {st['before_' + key + '_cpu_s']:.3f} s)   ({before / now:.1f}x faster)"
+            )
         if goal is not None:
             line += f"   (goal <= {goal:g} s) {verdict(now <= goal)}"
         print(line)
@@ -511,8 +573,10 @@ def report_settling(st: dict[str, Any], n: int) -> None:
 
 def report_settle_quality(q: dict[str, Any]) -> None:
     """Success and named-contact share now and before, per stage (the issue: within 2 points)."""
-    print(f"settling quality, {len(q['queries'])} held-out training queries, {q['n']} grasps a stage "
-          f"(of {q['candidates']} candidates): now / before (difference, points)")
+    print(
+        f"settling quality, {len(q['queries'])} held-out training queries, {q['n']} grasps a stage "
+        f"(of {q['candidates']} candidates): now / before (difference, points)"
+    )
     for stage in ("settled", "selected", "relaxed"):
         now, before = q[stage], q.get("before_" + stage)
         parts = []
@@ -522,8 +586,9 @@ def report_settle_quality(q: dict[str, Any]) -> None:
             if before is None or before.get(key) is None:
                 parts.append(f"{key} {100 * now[key]:.1f} %")
             else:
-                parts.append(f"{key} {100 * now[key]:.1f} / {100 * before[key]:.1f} "
-                             f"({100 * (now[key] - before[key]):+.1f})")
+                parts.append(
+                    f"{key} {100 * now[key]:.1f} / {100 * before[key]:.1f} ({100 * (now[key] - before[key]):+.1f})"
+                )
         print(f"   {stage:9s} ({now['grasps']} grasps) " + "; ".join(parts))
 
 
@@ -542,31 +607,45 @@ def report(summary: dict[str, Any]) -> None:
     if tr:
         for stage in ("idgc", "qgc"):
             s = tr[stage]
-            print(f"training {stage.upper()} ({tr['config']}, batch {s['batch']}, {tr['n_points']} points, "
-                  f"{s['params'] / 1e6:.1f} M params): {s['step_s']:.2f} s/step = {s['samples_per_s']:.2f} samples/s")
+            print(
+                f"training {stage.upper()} ({tr['config']}, batch {s['batch']}, {tr['n_points']} points, "
+                f"{s['params'] / 1e6:.1f} M params): {s['step_s']:.2f} s/step = {s['samples_per_s']:.2f} samples/s"
+            )
     q = summary.get("quality")
     if q:
         for k, label in (("success", "fc success"), ("pen_cm", "max pen. (cm)")):
             rd = q["rel_diff"][k]
             rd_s = "n/a (DDPM is 0)" if rd is None else f"{100 * rd:.1f}%"
             ok = rd is not None and rd <= GOAL_QUALITY_REL
-            print(f"quality {label}: DDPM {q['ddpm'][k]:.3f}, DDIM {q['ddim'][k]:.3f}, rel. diff {rd_s} "
-                  f"(goal <= {100 * GOAL_QUALITY_REL:g}%) {verdict(ok)}")
+            print(
+                f"quality {label}: DDPM {q['ddpm'][k]:.3f}, DDIM {q['ddim'][k]:.3f}, rel. diff {rd_s} "
+                f"(goal <= {100 * GOAL_QUALITY_REL:g}%) {verdict(ok)}"
+            )
         if not summary["trained"]:
             print("   (untrained weights: the quality numbers say nothing about a trained model)")
     ratio, case = summary["max_spread"]
     if ratio > 1.5:
-        print(f"warning: the runs of {case} differ up to {ratio:.1f}x: the machine is contended, medians are "
-              "unreliable (rerun, or try --threads 1)")
+        print(
+            f"warning: the runs of {case} differ up to {ratio:.1f}x: the machine is contended, medians are "
+            "unreliable (rerun, or try --threads 1)"
+        )
 
 
 def main() -> None:
     """Measure, print the table, write the JSON summary."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", default=None, help="a `dexgys export` folder (or a `dexgys train all` run folder); "
-                    "default: the shipped model, else --untrained cpu")
-    ap.add_argument("--untrained", default=None, metavar="PRESET",
-                    help="time untrained IDGC + QGC of this preset (cpu, official) instead of a trained model")
+    ap.add_argument(
+        "--model",
+        default=None,
+        help="a `dexgys export` folder (or a `dexgys train all` run folder); "
+        "default: the shipped model, else --untrained cpu",
+    )
+    ap.add_argument(
+        "--untrained",
+        default=None,
+        metavar="PRESET",
+        help="time untrained IDGC + QGC of this preset (cpu, official) instead of a trained model",
+    )
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--n", type=int, default=8, help="grasps per timed generation")
@@ -574,16 +653,33 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=64, help="grasps of the batched DDIM generation")
     ap.add_argument("--no-settle", action="store_true", help="skip the contact-settling timing")
     ap.add_argument("--candidates", type=int, default=0, help="settled candidates the n are kept from (0: 2n)")
-    ap.add_argument("--baseline", default=f"git:{BEFORE_COMMIT}", metavar="SETTLE_PY|git:REV",
-                    help="the settle.py of the code before (a file, or git:REV): its settling is timed side by "
-                    "side (interleaved) with the current one, with GENERATED_SETTLE as it was before issue 31")
+    ap.add_argument(
+        "--baseline",
+        default=f"git:{BEFORE_COMMIT}",
+        metavar="SETTLE_PY|git:REV",
+        help="the settle.py of the code before (a file, or git:REV): its settling is timed side by "
+        "side (interleaved) with the current one, with GENERATED_SETTLE as it was before issue 31",
+    )
     ap.add_argument("--no-baseline", action="store_true", help="time the current settling only")
-    ap.add_argument("--settle-set", action="append", default=[], metavar="KEY=VALUE",
-                    help="change a setting of the current settling (GENERATED_SETTLE) for the comparison; repeat it")
-    ap.add_argument("--settle-quality", type=int, default=0, metavar="K",
-                    help="also score settling now and before on one query of each of K held-out training objects")
-    ap.add_argument("--quality-protocols", default="dgb-fc", help="comma-separated simulated tests of "
-                    "--settle-quality (e.g. dgb-fc,dexgys-gravity6)")
+    ap.add_argument(
+        "--settle-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change a setting of the current settling (GENERATED_SETTLE) for the comparison; repeat it",
+    )
+    ap.add_argument(
+        "--settle-quality",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also score settling now and before on one query of each of K held-out training objects",
+    )
+    ap.add_argument(
+        "--quality-protocols",
+        default="dgb-fc",
+        help="comma-separated simulated tests of --settle-quality (e.g. dgb-fc,dexgys-gravity6)",
+    )
     ap.add_argument("--sim-workers", type=int, default=1, help="simulation processes of --settle-quality")
     ap.add_argument("--data", default="datasets/shadow-default", help="the dataset of --settle-quality")
     ap.add_argument("--settle-only", action="store_true", help="time only settling (skip the samplers' timings)")
@@ -610,21 +706,35 @@ def main() -> None:
     print(f"{machine()}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; load avg {load_before}")
     cores = os.cpu_count() or 1
     if args.threads > 1 and load_before[0] + args.threads > cores + 0.5:
-        print(f"warning: load {load_before[0]} on {cores} cores with {args.threads} torch threads: the threads "
-              "wait on each other whenever one is descheduled (seen here: 10-30x slower steps than with "
-              "--threads 1); compare with --threads 1")
+        print(
+            f"warning: load {load_before[0]} on {cores} cores with {args.threads} torch threads: the threads "
+            "wait on each other whenever one is descheduled (seen here: 10-30x slower steps than with "
+            "--threads 1); compare with --threads 1"
+        )
     gen, desc, trained = load_generator(args)
-    print(f"model: {desc}; IDGC {n_params(gen.idgc) / 1e6:.1f} M + QGC "
-          f"{n_params(gen.qgc) / 1e6 if gen.qgc is not None else 0:.1f} M trainable params; "
-          f"{gen.n_points} object points; T = {gen.idgc.cfg.steps}"
-          + ("" if trained else "; WEIGHTS UNTRAINED (timing only)"))
+    print(
+        f"model: {desc}; IDGC {n_params(gen.idgc) / 1e6:.1f} M + QGC "
+        f"{n_params(gen.qgc) / 1e6 if gen.qgc is not None else 0:.1f} M trainable params; "
+        f"{gen.n_points} object points; T = {gen.idgc.cfg.steps}"
+        + ("" if trained else "; WEIGHTS UNTRAINED (timing only)")
+    )
     if gen.qgc is None:
         fail(f"{desc} has no QGC: refined grasps cannot be timed")
     print(f"generation ({args.n} grasps, median of {args.repeats} after a warm-up):", flush=True)
-    summary: dict[str, Any] = {"model": desc, "trained": trained, "threads": args.threads, "n": args.n,
-                               "machine": machine() + f", device {gen.device}", "load_before": load_before,
-                               "goals": {"ddpm_s": GOAL_DDPM_S, "ddim_s": GOAL_DDIM_S,
-                                         "ddim_max_steps": GOAL_DDIM_MAX_STEPS, "quality_rel": GOAL_QUALITY_REL}}
+    summary: dict[str, Any] = {
+        "model": desc,
+        "trained": trained,
+        "threads": args.threads,
+        "n": args.n,
+        "machine": machine() + f", device {gen.device}",
+        "load_before": load_before,
+        "goals": {
+            "ddpm_s": GOAL_DDPM_S,
+            "ddim_s": GOAL_DDIM_S,
+            "ddim_max_steps": GOAL_DDIM_MAX_STEPS,
+            "quality_rel": GOAL_QUALITY_REL,
+        },
+    }
     if not args.settle_only:
         summary["generation"] = generation_timings(gen, args)
     if not args.no_settle or args.settle_quality:

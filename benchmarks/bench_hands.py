@@ -86,16 +86,21 @@ def main() -> None:
     for b in (1, 64):
         pose = pose0[:b].clone()
         pts = (torch.rand(b, 2048, 3, generator=g) - 0.5) * 0.3
+
         def sd(pose=pose, pts=pts):
             p = pose.clone().requires_grad_(True)
             hand.signed_distance(pts, p).sum().backward()
+
         def sd_fwd(pose=pose, pts=pts):
             with torch.no_grad():
                 hand.signed_distance(pts, pose)
+
         t_f = median_ms(sd_fwd, repeat=args.repeat)
         t_fb = median_ms(sd, repeat=args.repeat)
-        print(f"  signed_distance, batch {b:4d} x 2048 points: forward {t_f:7.2f} ms, forward+backward {t_fb:7.2f} ms"
-              f" ({t_fb / b:.3f} ms per pose)")
+        print(
+            f"  signed_distance, batch {b:4d} x 2048 points: forward {t_f:7.2f} ms, forward+backward {t_fb:7.2f} ms"
+            f" ({t_fb / b:.3f} ms per pose)"
+        )
 
 
 if __name__ == "__main__":

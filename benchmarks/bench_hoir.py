@@ -30,9 +30,14 @@ from dexgys.synthesis.parallel import ObjectSpec, synthesize_objects
 from dexgys.synthesis.pipeline import ObjectStore, finger_part_distance_list, object_points
 from dexgys.synthesis.records import load_human_records, write_json_atomic
 
-ROWS = [("step 1", (1,), "three_stage"), ("step 2", (2,), "three_stage"), ("steps 1+2", (1, 2), "three_stage"),
-        ("steps 1+2+3", (1, 2, 3), "three_stage"), ("all in one stage", (1, 2, 3), "one_stage"),
-        ("w/o fixed translation", (1, 2, 3), "free_translation")]
+ROWS = [
+    ("step 1", (1,), "three_stage"),
+    ("step 2", (2,), "three_stage"),
+    ("steps 1+2", (1, 2), "three_stage"),
+    ("steps 1+2+3", (1, 2, 3), "three_stage"),
+    ("all in one stage", (1, 2, 3), "one_stage"),
+    ("w/o fixed translation", (1, 2, 3), "free_translation"),
+]
 CMAP_POINTS, CMAP_SEED = 2048, 5
 
 
@@ -41,8 +46,12 @@ def synthesise(args: argparse.Namespace, path: Path) -> tuple[list[dict], float]
 
     `--workers` processes (one thread each) share the objects; the set is the same for any number of them.
     """
-    settings = {"per_category": args.per_category, "grasps_per_object": args.grasps_per_object, "seed": args.seed,
-                "config": asdict(SynthesisConfig())}
+    settings = {
+        "per_category": args.per_category,
+        "grasps_per_object": args.grasps_per_object,
+        "seed": args.seed,
+        "config": asdict(SynthesisConfig()),
+    }
     if path.is_file():
         doc = json.loads(path.read_text())
         if doc.get("settings") == settings:
@@ -60,12 +69,14 @@ def synthesise(args: argparse.Namespace, path: Path) -> tuple[list[dict], float]
     return recs, rate
 
 
-def evaluate(hoir: HOIR, poses: torch.Tensor, ids: list[str], store: ObjectStore,
-             human_maps: torch.Tensor) -> dict[str, float]:
+def evaluate(
+    hoir: HOIR, poses: torch.Tensor, ids: list[str], store: ObjectStore, human_maps: torch.Tensor
+) -> dict[str, float]:
     """Con., Q1 and Pen. (cm) of robot poses, grasps grouped by object for the metrics."""
     op = object_points(ids, store, CMAP_POINTS, CMAP_SEED)
-    robot_pts = torch.cat([hoir.robot.surface_points(poses[s:s + 64], n=1024, seed=0)
-                           for s in range(0, len(ids), 64)])
+    robot_pts = torch.cat(
+        [hoir.robot.surface_points(poses[s : s + 64], n=1024, seed=0) for s in range(0, len(ids), 64)]
+    )
     maps = contact_map(op, robot_pts)
     con = contact_distance(maps, human_maps, reduction="mean")
     q1 = torch.zeros(len(ids))
@@ -82,8 +93,7 @@ def evaluate(hoir: HOIR, poses: torch.Tensor, ids: list[str], store: ObjectStore
     return {"con": float(con.mean()), "q1": float(q1.mean()), "pen_cm": float(pen.mean() * 100)}
 
 
-def consistency(hoir: HOIR, poses: torch.Tensor, recs: list[dict], store: ObjectStore,
-                threshold: float) -> float:
+def consistency(hoir: HOIR, poses: torch.Tensor, recs: list[dict], store: ObjectStore, threshold: float) -> float:
     """Fraction of grasps where every mapped finger touching a part in the human grasp touches it on the robot."""
     ids = [r["obj_id"] for r in recs]
     dist = finger_part_distance_list(hoir, poses, ids, store)
@@ -118,20 +128,28 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads, load {os.getloadavg()[0]:.2f}")
     recs, rate = synthesise(args, Path(args.human))
-    print(f"human grasps: {len(recs)} on {len({r['obj_id'] for r in recs})} objects; synthesis {rate:.2f} accepted/s "
-          f"({args.workers} processes)")
+    print(
+        f"human grasps: {len(recs)} on {len({r['obj_id'] for r in recs})} objects; synthesis {rate:.2f} accepted/s "
+        f"({args.workers} processes)"
+    )
     batch = load_human_records(args.human)
     store = ObjectStore(None)
     ids = [r["obj_id"] for r in recs]
     from dexgys.hands import load_hand
+
     human = load_hand("human")
     op = object_points(ids, store, CMAP_POINTS, CMAP_SEED)
-    hpts = torch.cat([human.surface_points(batch.poses[s:s + 64], n=1024, seed=0) for s in range(0, len(ids), 64)])
+    hpts = torch.cat([human.surface_points(batch.poses[s : s + 64], n=1024, seed=0) for s in range(0, len(ids), 64)])
     human_maps = contact_map(op, hpts)
     sheet_rows = sorted({r["obj_id"]: i for i, r in enumerate(recs)}.values())[:: max(1, len(recs) // 300)][:6]
     sheet_poses = []
-    summary: dict = {"grasps": len(recs), "synthesis_rate": rate, "synthesis_workers": args.workers,
-                     "threads": args.threads, "hands": {}}
+    summary: dict = {
+        "grasps": len(recs),
+        "synthesis_rate": rate,
+        "synthesis_workers": args.workers,
+        "threads": args.threads,
+        "hands": {},
+    }
     for hand in args.hands.split(","):
         hoir = HOIR(hand)
         obj_pts = object_points(ids, store, hoir.cfg.object_points, 0)
@@ -151,16 +169,25 @@ def main() -> None:
             rows[name] = m
             print(f"| {name} | {m['con']:.4f} | {m['q1']:.3f} | {m['pen_cm']:.3f} | {dt:.1f} |", flush=True)
         full = rows["steps 1+2+3"]
-        print(f"{hand}: full HOIR {full['grasps_per_s']:.1f} grasps/s; contact parts kept in "
-              f"{100 * full['consistency_1cm']:.1f}% of grasps (1 cm), {100 * full['consistency_5mm']:.1f}% (5 mm)")
+        print(
+            f"{hand}: full HOIR {full['grasps_per_s']:.1f} grasps/s; contact parts kept in "
+            f"{100 * full['consistency_1cm']:.1f}% of grasps (1 cm), {100 * full['consistency_5mm']:.1f}% (5 mm)"
+        )
         summary["hands"][hand] = rows
         if args.sheet:
             res = hoir.retarget(batch.poses[sheet_rows], batch.keypoints[sheet_rows], obj_pts[sheet_rows])
             sheet_poses.append((hoir.robot, res.final))
     if args.sheet and sheet_poses:
         from dexgys.viz.render import retarget_sheet, save_png
-        img = retarget_sheet([store.get(ids[i]) for i in sheet_rows], human, batch.poses[sheet_rows],
-                             [h for h, _ in sheet_poses], [p for _, p in sheet_poses], size=256)
+
+        img = retarget_sheet(
+            [store.get(ids[i]) for i in sheet_rows],
+            human,
+            batch.poses[sheet_rows],
+            [h for h, _ in sheet_poses],
+            [p for _, p in sheet_poses],
+            size=256,
+        )
         save_png(img, args.sheet)
         print(f"wrote {args.sheet}")
     write_json_atomic(args.out, summary)

@@ -22,7 +22,7 @@ import trimesh
 from dexgys.objects import categories, make_object
 from dexgys.objects.sdf import SignedDistanceField, accuracy_queries
 
-GOAL_RATE, GOAL_BUILD = 1e6, 3.0   # points/s forward+backward, seconds per build
+GOAL_RATE, GOAL_BUILD = 1e6, 3.0  # points/s forward+backward, seconds per build
 
 
 def _load_baseline(path: str):  # type: ignore[no-untyped-def]
@@ -75,12 +75,17 @@ def main() -> None:
     except (OSError, StopIteration):
         pass
     print(f"machine: {cpu}, {os.cpu_count()} cores visible, load {os.getloadavg()[0]:.2f}")
-    print(f"torch {torch.__version__}, queries with {threads} threads, builds with {build_threads}, "
-          f"{args.points} points (forward+backward)")
+    print(
+        f"torch {torch.__version__}, queries with {threads} threads, builds with {build_threads}, "
+        f"{args.points} points (forward+backward)"
+    )
     cols = [f"{name} build s" for name, _ in impls]
     cols += [f"{name} {t}T pts/s" for t in threads for name, _ in impls]
-    print(f"{'category':16s} {'faces':>6s} {'gen s':>6s} " + " ".join(f"{c:>14s}" for c in cols)
-          + f" {'trimesh pts/s':>13s} {'ratio':>6s} {'load':>5s}")
+    print(
+        f"{'category':16s} {'faces':>6s} {'gen s':>6s} "
+        + " ".join(f"{c:>14s}" for c in cols)
+        + f" {'trimesh pts/s':>13s} {'ratio':>6s} {'load':>5s}"
+    )
     rows = []
     for c in cats:
         t = time.perf_counter()
@@ -97,10 +102,10 @@ def main() -> None:
         for nt in threads:
             torch.set_num_threads(nt)
             for sdf in sdfs:
-                _time_query(sdf, pts[:1000])   # warm-up (device tensors cached)
+                _time_query(sdf, pts[:1000])  # warm-up (device tensors cached)
             runs: list[list[float]] = [[] for _ in sdfs]
             for _ in range(2 * args.repeats - 1):
-                for k, sdf in enumerate(sdfs):   # interleaved: the same load for every implementation
+                for k, sdf in enumerate(sdfs):  # interleaved: the same load for every implementation
                     runs[k].append(_time_query(sdf, pts))
             rates += [args.points / float(np.median(r)) for r in runs]
         torch.set_num_threads(build_threads)
@@ -110,22 +115,35 @@ def main() -> None:
         ref = args.trimesh_points / (time.perf_counter() - t)
         rows.append([t_gen, *builds, *rates, ref])
         ours_last = rates[-len(impls)]
-        print(f"{c:16s} {len(o.mesh.faces):6d} {t_gen:6.3f} " + " ".join(f"{v:14.2f}" for v in builds) + " "
-              + " ".join(f"{v:14.3g}" for v in rates) + f" {ref:13.3g} {ours_last / ref:5.0f}x"
-              f" {os.getloadavg()[0]:5.2f}", flush=True)
+        print(
+            f"{c:16s} {len(o.mesh.faces):6d} {t_gen:6.3f} "
+            + " ".join(f"{v:14.2f}" for v in builds)
+            + " "
+            + " ".join(f"{v:14.3g}" for v in rates)
+            + f" {ref:13.3g} {ours_last / ref:5.0f}x"
+            f" {os.getloadavg()[0]:5.2f}",
+            flush=True,
+        )
     r = np.array(rows)
     med = np.median(r, axis=0)
     nb, nr = len(impls), len(impls) * len(threads)
-    print(f"{'median':16s} {'':6s} {med[0]:6.3f} " + " ".join(f"{v:14.2f}" for v in med[1:1 + nb]) + " "
-          + " ".join(f"{v:14.3g}" for v in med[1 + nb:1 + nb + nr]) + f" {med[-1]:13.3g}")
+    print(
+        f"{'median':16s} {'':6s} {med[0]:6.3f} "
+        + " ".join(f"{v:14.2f}" for v in med[1 : 1 + nb])
+        + " "
+        + " ".join(f"{v:14.3g}" for v in med[1 + nb : 1 + nb + nr])
+        + f" {med[-1]:13.3g}"
+    )
     for k, (name, _) in enumerate(impls):
         rate_cols = [1 + nb + i * nb + k for i in range(len(threads))]
         best = r[:, rate_cols].max(axis=1)
         slow = [f"{c} ({best[i]:.3g} pts/s)" for i, c in enumerate(cats) if best[i] < GOAL_RATE]
         long = [f"{c} ({r[i, 1 + k]:.2f} s)" for i, c in enumerate(cats) if r[i, 1 + k] > GOAL_BUILD]
-        print(f"{name}: max build {r[:, 1 + k].max():.2f} s; min throughput (best thread count) {best.min():.3g} "
-              f"pts/s; under {GOAL_RATE:.0e} pts/s: {', '.join(slow) or 'none'}; over {GOAL_BUILD:.0f} s build: "
-              f"{', '.join(long) or 'none'}")
+        print(
+            f"{name}: max build {r[:, 1 + k].max():.2f} s; min throughput (best thread count) {best.min():.3g} "
+            f"pts/s; under {GOAL_RATE:.0e} pts/s: {', '.join(slow) or 'none'}; over {GOAL_BUILD:.0f} s build: "
+            f"{', '.join(long) or 'none'}"
+        )
     print(f"load at the end {os.getloadavg()[0]:.2f}")
 
 

@@ -49,8 +49,9 @@ def make_tasks(hand: str, n: int, seed: int, objects: dict) -> list[GraspTask]:
     return tasks
 
 
-def run_one(hand: str, protocol: str, n: int, workers: int, seed: int, config: str | None,
-            objects: dict) -> tuple[float, int, int]:
+def run_one(
+    hand: str, protocol: str, n: int, workers: int, seed: int, config: str | None, objects: dict
+) -> tuple[float, int, int]:
     """(seconds, grasps, held) of one protocol on n jittered reference wraps."""
     tasks = make_tasks(hand, n, seed, objects)
     t0 = time.perf_counter()
@@ -101,8 +102,9 @@ def main() -> None:
     objects = reference_objects()
     for o in objects.values():
         o.convex_parts()  # decomposition cached on disk before timing
-    runs = [(h, p) for h in ("shadow", "allegro", "leap") for p in PROTOCOLS] if args.all else \
-        [(args.hand, args.protocol)]
+    runs = (
+        [(h, p) for h in ("shadow", "allegro", "leap") for p in PROTOCOLS] if args.all else [(args.hand, args.protocol)]
+    )
     print("| hand | protocol | grasps | workers | seconds | grasps/s | held |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for hand, protocol in runs:

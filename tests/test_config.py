@@ -51,28 +51,44 @@ class MyError(DexgysError, ValueError):
 
 
 def test_a_nested_table_becomes_nested_dataclasses() -> None:
-    cfg = from_dict(Outer, {"name": "a", "steps": 3, "friction": [1, 0.5], "links": ["x", "y"],
-                            "inner": {"kp": 2}, "hands": {"shadow": {"kp": 5.0, "limit": 3.0}}, "extra": {"k": [1]}})
+    cfg = from_dict(
+        Outer,
+        {
+            "name": "a",
+            "steps": 3,
+            "friction": [1, 0.5],
+            "links": ["x", "y"],
+            "inner": {"kp": 2},
+            "hands": {"shadow": {"kp": 5.0, "limit": 3.0}},
+            "extra": {"k": [1]},
+        },
+    )
     assert cfg == Outer("a", 3, True, (1.0, 0.5), ("x", "y"), Inner(2.0), {"shadow": Inner(5.0, 0.0, 3.0)}, {"k": [1]})
     assert type(cfg.friction[0]) is float and type(cfg.inner.kp) is float  # ints are read as floats for floats
-    assert from_dict(Outer, {"name": "b"}) == Outer("b")                   # defaults fill what is left out
+    assert from_dict(Outer, {"name": "b"}) == Outer("b")  # defaults fill what is left out
 
 
-@pytest.mark.parametrize("raw, message", [
-    ({"name": "a", "stepz": 3}, "f.toml: unknown key `stepz` = 3; the file knows: name, steps, on, friction"),
-    ({"name": "a", "inner": {"kp": 1, "kd": 2}}, "f.toml: unknown key `inner.kd` = 2; [inner] knows: kp, kv, limit"),
-    ({"name": "a", "steps": 1.5}, "f.toml: key `steps` = 1.5: expected an integer"),
-    ({"name": "a", "steps": True}, "f.toml: key `steps` = True: expected an integer"),
-    ({"name": "a", "on": 1}, "f.toml: key `on` = 1: expected true or false"),
-    ({"name": 3}, "f.toml: key `name` = 3: expected a string"),
-    ({"name": "a", "friction": [1, 2, 3]}, "f.toml: key `friction` = [1, 2, 3]: expected an array of 2"),
-    ({"name": "a", "friction": ["x", 2]}, "f.toml: key `friction[0]` = 'x': expected a number"),
-    ({"name": "a", "inner": {"kp": float("nan")}}, "f.toml: key `inner.kp` = nan: expected a finite number"),
-    ({"name": "a", "inner": 3}, "f.toml: key `inner` = 3: expected a table [inner]"),
-    ({"name": "a", "hands": {"leap": {"kv": 1}}}, "f.toml: missing key `hands.leap.kp`"),
-    ({"steps": 2}, "f.toml: missing key `name`"),
-    ({"name": "a", "steps": 0}, "f.toml: key `steps` = 0: must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "raw, message",
+    [
+        ({"name": "a", "stepz": 3}, "f.toml: unknown key `stepz` = 3; the file knows: name, steps, on, friction"),
+        (
+            {"name": "a", "inner": {"kp": 1, "kd": 2}},
+            "f.toml: unknown key `inner.kd` = 2; [inner] knows: kp, kv, limit",
+        ),
+        ({"name": "a", "steps": 1.5}, "f.toml: key `steps` = 1.5: expected an integer"),
+        ({"name": "a", "steps": True}, "f.toml: key `steps` = True: expected an integer"),
+        ({"name": "a", "on": 1}, "f.toml: key `on` = 1: expected true or false"),
+        ({"name": 3}, "f.toml: key `name` = 3: expected a string"),
+        ({"name": "a", "friction": [1, 2, 3]}, "f.toml: key `friction` = [1, 2, 3]: expected an array of 2"),
+        ({"name": "a", "friction": ["x", 2]}, "f.toml: key `friction[0]` = 'x': expected a number"),
+        ({"name": "a", "inner": {"kp": float("nan")}}, "f.toml: key `inner.kp` = nan: expected a finite number"),
+        ({"name": "a", "inner": 3}, "f.toml: key `inner` = 3: expected a table [inner]"),
+        ({"name": "a", "hands": {"leap": {"kv": 1}}}, "f.toml: missing key `hands.leap.kp`"),
+        ({"steps": 2}, "f.toml: missing key `name`"),
+        ({"name": "a", "steps": 0}, "f.toml: key `steps` = 0: must be >= 1"),
+    ],
+)
 def test_bad_tables_name_the_file_the_key_and_the_value(raw: dict, message: str) -> None:
     with pytest.raises(MyError, match=re.escape(message)):
         from_dict(Outer, raw, source="f.toml", error=MyError)

@@ -32,8 +32,12 @@ def test_stage_keys_are_pinned(hand: str, settle: bool) -> None:
 
 
 def test_build_presets_are_the_sizes_they_were() -> None:
-    assert PRESETS == {"tiny": Preset(2, 2, 2), "small": Preset(12, 8, 6), "default": Preset(18, 33, 20),
-                       "large": Preset(18, 120, 16)}
+    assert PRESETS == {
+        "tiny": Preset(2, 2, 2),
+        "small": Preset(12, 8, 6),
+        "default": Preset(18, 33, 20),
+        "large": Preset(18, 120, 16),
+    }
     assert list(PRESETS) == ["tiny", "small", "default", "large"]
 
 

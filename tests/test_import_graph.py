@@ -110,21 +110,39 @@ def test_graph_sees_the_imports(name: str) -> None:
 
 # The layers of docs/architecture.md: a package may import packages of lower layers only (and its own).
 LAYERS: dict[str, int] = {
-    "errors": 0, "atomic": 0, "config": 0, "geometry": 0, "assets": 0, "cluster": 0, "_gl": 0,
-    "hands": 1, "objects": 1,
+    "errors": 0,
+    "atomic": 0,
+    "config": 0,
+    "geometry": 0,
+    "assets": 0,
+    "cluster": 0,
+    "_gl": 0,
+    "hands": 1,
+    "objects": 1,
     "metrics": 2,
-    "sim": 3, "synthesis": 3,
+    "sim": 3,
+    "synthesis": 3,
     "viz": 4,
     "data": 5,
     "language": 6,
     "models": 7,
-    "training": 8, "inference": 8,
-    "build": 9, "report": 9, "robot": 9,
-    "cli": 10, "dexgys": 10,
+    "training": 8,
+    "inference": 8,
+    "build": 9,
+    "report": 9,
+    "robot": 9,
+    "cli": 10,
+    "dexgys": 10,
 }
 # Packages of one layer that may import each other (none of them imports the other back).
-SAME_LAYER = {("atomic", "errors"), ("config", "errors"), ("assets", "errors"), ("cluster", "errors"),
-              ("assets", "atomic"), ("config", "atomic")}
+SAME_LAYER = {
+    ("atomic", "errors"),
+    ("config", "errors"),
+    ("assets", "errors"),
+    ("cluster", "errors"),
+    ("assets", "atomic"),
+    ("config", "atomic"),
+}
 
 
 def package_of(module: str) -> str:

@@ -38,8 +38,9 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return write_bytes_atomic(path, text.encode())
 
 
-def write_json_atomic(path: str | Path, data: Any, indent: int | None = None, compact: bool = False,
-                      newline: bool = True) -> Path:
+def write_json_atomic(
+    path: str | Path, data: Any, indent: int | None = None, compact: bool = False, newline: bool = True
+) -> Path:
     """Atomic write of JSON (NaN and infinities refused; `compact` drops the spaces after separators)."""
     text = json.dumps(data, indent=indent, allow_nan=False, separators=(",", ":") if compact else None)
     return write_text_atomic(path, text + ("\n" if newline else ""))

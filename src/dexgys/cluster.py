@@ -53,8 +53,12 @@ class RayPool:
         env["OMP_NUM_THREADS"] = str(threads)
         self._started = not ray.is_initialized()
         if self._started:
-            kw: dict[str, Any] = {"runtime_env": {"env_vars": env}, "include_dashboard": False,
-                                  "log_to_driver": False, "configure_logging": False}
+            kw: dict[str, Any] = {
+                "runtime_env": {"env_vars": env},
+                "include_dashboard": False,
+                "log_to_driver": False,
+                "configure_logging": False,
+            }
             if address is None:
                 kw["num_cpus"] = num_cpus
             try:

@@ -73,9 +73,14 @@ def read_toml(path: str | Path, error: ErrorType = ConfigError, what: str = "con
     return parse_toml(text, str(p), error)
 
 
-def read_toml_extending(path: str | Path, locate: Callable[[str, Path], Path], error: ErrorType = ConfigError,
-                        what: str = "config", lay: Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]] = merge,
-                        chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+def read_toml_extending(
+    path: str | Path,
+    locate: Callable[[str, Path], Path],
+    error: ErrorType = ConfigError,
+    what: str = "config",
+    lay: Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]] = merge,
+    chain: tuple[Path, ...] = (),
+) -> dict[str, Any]:
     """The plain data of TOML file `path` laid over the file its top-level `extends = "NAME"` names.
 
     `locate(NAME, path)` finds that file (a preset name, or a path relative to `path`'s folder); the base may
@@ -112,6 +117,7 @@ def _is_optional(kind: Any) -> tuple[bool, Any]:
 
 def _typed(value: Any, kind: Any, key: str, source: str, error: ErrorType) -> Any:
     """`value` checked against (and read as) field type `kind`; ints are accepted (and made floats) for floats."""
+
     def bad(expected: str) -> Exception:
         return error(f"{source}: key `{key}` = {value!r}: expected {expected}")
 
@@ -160,8 +166,9 @@ def _typed(value: Any, kind: Any, key: str, source: str, error: ErrorType) -> An
     return value  # Any and types the loader does not know: as given
 
 
-def check_keys(raw: Mapping[str, Any], known: Iterable[str], name: str, source: str,
-               error: ErrorType = ConfigError) -> None:
+def check_keys(
+    raw: Mapping[str, Any], known: Iterable[str], name: str, source: str, error: ErrorType = ConfigError
+) -> None:
     """Refuse the first key of table `name` that is not in `known` (listed in their order in the message)."""
     known = list(known)
     for k, v in raw.items():
@@ -170,8 +177,7 @@ def check_keys(raw: Mapping[str, Any], known: Iterable[str], name: str, source: 
             raise error(f"{source}: unknown key `{key}` = {v!r}; {where} knows: {', '.join(known)}")
 
 
-def from_dict(cls: type[T], raw: Any, source: str = "<dict>", name: str = "",
-              error: ErrorType = ConfigError) -> T:
+def from_dict(cls: type[T], raw: Any, source: str = "<dict>", name: str = "", error: ErrorType = ConfigError) -> T:
     """Build dataclass `cls` from table `raw` (named `name` in messages): unknown keys, missing keys without a
     default, wrong types and values breaking the class's `RULES` are one `error` line each."""
     if not isinstance(raw, dict):
@@ -232,8 +238,9 @@ def _field_kind(obj: Any, name: str, hints: dict[str, Any]) -> type:
     return inner if inner in (bool, int, float, str) else type(getattr(obj, name))
 
 
-def with_overrides(base: T, overrides: Mapping[str, Any] | None, what: str = "setting",
-                   error: ErrorType = ConfigError) -> T:
+def with_overrides(
+    base: T, overrides: Mapping[str, Any] | None, what: str = "setting", error: ErrorType = ConfigError
+) -> T:
     """A copy of dataclass instance `base` with `overrides` (field name, dotted for a nested dataclass -> value;
     strings are read as the field's type); an unknown field or a value of the wrong type is one `error` line."""
     return _overridden(base, dict(overrides or {}), what, error, "")

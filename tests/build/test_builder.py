@@ -26,8 +26,7 @@ def _build(out: Path, **kw) -> dict:
 
 
 def test_plan_and_bad_arguments(tmp_path):
-    assert plan_objects(BuildConfig(out=tmp_path, preset="tiny")) == [
-        ("mug", 0), ("mug", 1), ("cup", 0), ("cup", 1)]
+    assert plan_objects(BuildConfig(out=tmp_path, preset="tiny")) == [("mug", 0), ("mug", 1), ("cup", 0), ("cup", 1)]
     with pytest.raises(BuildError, match="unknown preset"):
         plan_objects(BuildConfig(out=tmp_path, preset="huge"))
     with pytest.raises(BuildError, match="unknown categories"):
@@ -68,13 +67,14 @@ def test_build_resume_and_shards(tmp_path, monkeypatch):
     # Two shards, in either order, give the same files.
     assert _build(tmp_path / "b", shard=(1, 2)) is None
     half = DatasetBuilder(BuildConfig(out=tmp_path / "b", **KW)).stage_counts()
-    assert half["objects"] == 1                            # the one object shard 1/2 has done
+    assert half["objects"] == 1  # the one object shard 1/2 has done
     _build(tmp_path / "b", shard=(0, 2))
     b = _files(tmp_path / "b")
     done = DatasetBuilder(BuildConfig(out=tmp_path / "b", **KW)).stage_counts()
     assert done == {k: a["counts"][k] for k in ("objects", "human", "robot", "passed_quality")}
     assert {k: v for k, v in b.items() if k != "build_summary.json"} == {
-        k: v for k, v in files.items() if k != "build_summary.json"}
+        k: v for k, v in files.items() if k != "build_summary.json"
+    }
 
 
 @pytest.mark.slow
@@ -83,13 +83,25 @@ def test_sigkill_and_resume_gives_identical_files(tmp_path):
     _build(ref)
     expected = {k: v for k, v in _files(ref).items() if k != "build_summary.json"}
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "dexgys.cli.main", "data", "build", "--preset", "tiny", "--categories", "mug",
-           "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "dexgys.cli.main",
+        "data",
+        "build",
+        "--preset",
+        "tiny",
+        "--categories",
+        "mug",
+        "--out",
+        str(out),
+    ]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     kills = int(os.environ.get("DEXGYS_KILLS", "3"))
     for k in range(kills):
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+        )
         time.sleep(3.0 + 4.0 * k)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -141,7 +153,7 @@ def test_grounded_sentences_say_what_the_grasp_measures(tmp_path):
             pose = torch.tensor([rec.dex_grasp], dtype=hand.dtype)
             named = [(f, p) for p, fs in st["mentions"] for f in fs]
             share, _ = named_contact_scores(hand, pose, obj, named)
-            assert share[0] == 1.0                                     # every named contact holds at 1 cm
+            assert share[0] == 1.0  # every named contact holds at 1 cm
             if "approach" in st:
                 assert approach_of(hand, pose)[0] == st["approach"]
             parsed = parse_guidance(rec.guidance, obj.part_names, rec.cate_id)
@@ -156,11 +168,11 @@ def test_stage_keys_follow_the_settings_each_stage_depends_on(tmp_path):
     two = BuildConfig(out=tmp_path, human_oversample=3)
     raw = BuildConfig(out=tmp_path, settle=False)
     other = BuildConfig(out=tmp_path, protocol="dexgys-fc")
-    assert stage_key(a, "human") != stage_key(two, "human")          # a human setting redoes every stage
+    assert stage_key(a, "human") != stage_key(two, "human")  # a human setting redoes every stage
     assert stage_key(a, "robot") != stage_key(two, "robot")
-    assert stage_key(a, "human") == stage_key(raw, "human")          # settling: the robot stage on
+    assert stage_key(a, "human") == stage_key(raw, "human")  # settling: the robot stage on
     assert stage_key(a, "robot") != stage_key(raw, "robot")
-    assert stage_key(a, "robot") == stage_key(other, "robot")        # the protocol: only the verdicts
+    assert stage_key(a, "robot") == stage_key(other, "robot")  # the protocol: only the verdicts
     assert stage_key(a, "sim") != stage_key(other, "sim")
     with pytest.raises(BuildError, match="human_oversample"):
         BuildConfig(out=tmp_path, human_oversample=0).sizes()

@@ -23,9 +23,16 @@ def _dataset(root, n_train=5, n_test=2):
     (root / "objects").mkdir()
     out = {}
     for split, n in (("train", n_train), ("test", n_test)):
-        recs = [{"cate_id": "mug", "obj_id": f"{split}{i % 2}", "action_id": "0001",
-                 "guidance": f"To use a mug, hold it ({i}).", "dex_grasp": hand.random_pose(1, generator=g)[0].tolist()}
-                for i in range(n)]
+        recs = [
+            {
+                "cate_id": "mug",
+                "obj_id": f"{split}{i % 2}",
+                "action_id": "0001",
+                "guidance": f"To use a mug, hold it ({i}).",
+                "dex_grasp": hand.random_pose(1, generator=g)[0].tolist(),
+            }
+            for i in range(n)
+        ]
         (root / f"{split}.json").write_text(json.dumps(recs))
         extras = {record_key(validate_record(r)): {"hand": "shadow", "i": i} for i, r in enumerate(recs)}
         (root / f"{split}_extras.json").write_text(json.dumps(extras))
@@ -34,7 +41,9 @@ def _dataset(root, n_train=5, n_test=2):
 
 
 def _scores(path, recs, passed):
-    rows = [{"index": i, "obj_id": r["obj_id"], "success": i in passed, "protocol": "dexgys-fc"} for i, r in enumerate(recs)]
+    rows = [
+        {"index": i, "obj_id": r["obj_id"], "success": i in passed, "protocol": "dexgys-fc"} for i, r in enumerate(recs)
+    ]
     path.write_text(json.dumps(rows[::-1]))  # rows in any order: `index` says which record
     return path
 

@@ -15,11 +15,18 @@ def test_data_stats(tmp_path, capsys):
     g = torch.Generator().manual_seed(0)
     recs, extras = [], {}
     for i, (cat, act) in enumerate([("mug", "0001"), ("mug", "0002"), ("knife", "0004")]):
-        r = {"cate_id": cat, "obj_id": f"{cat}_{i:04d}", "action_id": act,
-             "guidance": f"To use a {cat}, hold the handle with your thumb and index finger.",
-             "dex_grasp": hand.random_pose(1, generator=g)[0].tolist()}
+        r = {
+            "cate_id": cat,
+            "obj_id": f"{cat}_{i:04d}",
+            "action_id": act,
+            "guidance": f"To use a {cat}, hold the handle with your thumb and index finger.",
+            "dex_grasp": hand.random_pose(1, generator=g)[0].tolist(),
+        }
         recs.append(r)
-        extras[record_key(validate_record(r))] = {"hand": "shadow", "metrics": {"success": i != 1, "max_penetration": 0.002, "q1": 0.05}}
+        extras[record_key(validate_record(r))] = {
+            "hand": "shadow",
+            "metrics": {"success": i != 1, "max_penetration": 0.002, "q1": 0.05},
+        }
     (tmp_path / "train.json").write_text(json.dumps(recs[:2]))
     (tmp_path / "test.json").write_text(json.dumps(recs[2:]))
     (tmp_path / "train_extras.json").write_text(json.dumps({k: v for k, v in list(extras.items())[:2]}))

@@ -39,6 +39,7 @@ def test_message_on_one_line(capsys):
     @click.command("two")
     def two() -> None:
         from dexgys.errors import DexgysError
+
         raise DexgysError("first line\nsecond line")
 
     assert errors.run_guarded(click.Group(commands={"two": two}), ["two"]) == errors.EXIT_INPUT
@@ -53,8 +54,9 @@ def test_mujoco_log_is_reported_and_removed(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
 
     def warn() -> None:  # a real MuJoCo warning: it appends to MUJOCO_LOG.TXT in the working folder
-        model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='.1'/></body>"
-                                               "</worldbody></mujoco>")
+        model = mujoco.MjModel.from_xml_string(
+            "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>"
+        )
         data = mujoco.MjData(model)
         data.qvel[:] = 1e30
         mujoco.mj_step(model, data)

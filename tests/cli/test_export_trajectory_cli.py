@@ -42,16 +42,19 @@ def test_some_records_unusable_exit_3(grasps: Path, tmp_path: Path) -> None:
     assert len(doc["grasps"]) == 1 and doc["skipped"][0]["index"] == 1 and "dex_grasp" in doc["skipped"][0]["reason"]
 
 
-@pytest.mark.parametrize("args, match", [
-    (["--object-pose", "1,2"], "--object-pose '1,2': 2 numbers"),
-    (["--object-pose", "0,0,0,1,1,0,0"], "norm 1.414"),
-    (["--object-pose", "0,0,0", "--hand", "human"], "--hand human: a human hand is not a robot"),
-    (["--object-pose", "0,0,0", "--hand", "nohand"], "unknown hand 'nohand'"),
-    (["--object-pose", "0,0,0", "--index", "7"], "--index 7: .* holds 2 record"),
-    (["--object-pose", "0,0,0", "--hand", "leap"], "none of the 2 records .* for hand 'leap'"),
-    (["--object-pose", "0,0,0", "--close-time", "0"], "--close-time"),
-    (["--object-pose", "0,0,0", "--out", "x.txt"], "expected a .json file"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--object-pose", "1,2"], "--object-pose '1,2': 2 numbers"),
+        (["--object-pose", "0,0,0,1,1,0,0"], "norm 1.414"),
+        (["--object-pose", "0,0,0", "--hand", "human"], "--hand human: a human hand is not a robot"),
+        (["--object-pose", "0,0,0", "--hand", "nohand"], "unknown hand 'nohand'"),
+        (["--object-pose", "0,0,0", "--index", "7"], "--index 7: .* holds 2 record"),
+        (["--object-pose", "0,0,0", "--hand", "leap"], "none of the 2 records .* for hand 'leap'"),
+        (["--object-pose", "0,0,0", "--close-time", "0"], "--close-time"),
+        (["--object-pose", "0,0,0", "--out", "x.txt"], "expected a .json file"),
+    ],
+)
 def test_bad_inputs_exit_2_before_work(grasps: Path, tmp_path: Path, capsys, args, match) -> None:
     args = [a if a != "x.txt" else str(tmp_path / "x.txt") for a in args]
     out = tmp_path / "t.json"
@@ -60,6 +63,7 @@ def test_bad_inputs_exit_2_before_work(grasps: Path, tmp_path: Path, capsys, arg
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and len(err.splitlines()) == 1
     import re
+
     assert re.search(match, err), err
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["g.json"]
 

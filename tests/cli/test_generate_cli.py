@@ -34,9 +34,28 @@ def generated(tmp_path_factory):
     can = _open_can(root / "can.stl")
     o, e = io.StringIO(), io.StringIO()
     with redirect_stdout(o), redirect_stderr(e):
-        code = main(["generate", "--object", str(can), "--text", TEXT, "-n", "1", "--out", str(root / "grasps.json"),
-                     "--category", "mug", "--settle", "--render", str(root / "grasps.png"),
-                     "--render-views", "top,bottom", "--render-size", "64"])
+        code = main(
+            [
+                "generate",
+                "--object",
+                str(can),
+                "--text",
+                TEXT,
+                "-n",
+                "1",
+                "--out",
+                str(root / "grasps.json"),
+                "--category",
+                "mug",
+                "--settle",
+                "--render",
+                str(root / "grasps.png"),
+                "--render-views",
+                "top,bottom",
+                "--render-size",
+                "64",
+            ]
+        )
     return root, code, o.getvalue(), e.getvalue()
 
 
@@ -64,16 +83,48 @@ def test_evaluate_generated_says_what_it_runs(generated, monkeypatch, capsys):
     monkeypatch.setenv("XDG_CACHE_HOME", str(root / "cache"))  # a new mesh: CoACD must run (and say so)
     grasps = root / "grasps.json"
     res = root / "eval.json"
-    assert main(["evaluate-grasps", str(grasps), "--objects", str(root / "grasps_objects"), "--workers", "1",
-                 "--protocol", "dexgys-gravity6", "--no-metrics", "--out", str(res)]) == 0
+    assert (
+        main(
+            [
+                "evaluate-grasps",
+                str(grasps),
+                "--objects",
+                str(root / "grasps_objects"),
+                "--workers",
+                "1",
+                "--protocol",
+                "dexgys-gravity6",
+                "--no-metrics",
+                "--out",
+                str(res),
+            ]
+        )
+        == 0
+    )
     cap = capsys.readouterr()
     assert "decomposing 1 new object into convex pieces (CoACD" in cap.err
     assert "object can (mug)" in cap.err and "repair: none needed" in cap.err
     assert "(any of six directions)" in cap.out and "all six directions" in cap.out
     assert "invalid inputs" not in cap.out
     # The same run again finds the pieces cached: no decomposition line.
-    assert main(["evaluate-grasps", str(grasps), "--objects", str(root / "grasps_objects"), "--workers", "1",
-                 "--protocol", "dexgys-gravity6", "--no-metrics", "--out", str(res)]) == 0
+    assert (
+        main(
+            [
+                "evaluate-grasps",
+                str(grasps),
+                "--objects",
+                str(root / "grasps_objects"),
+                "--workers",
+                "1",
+                "--protocol",
+                "dexgys-gravity6",
+                "--no-metrics",
+                "--out",
+                str(res),
+            ]
+        )
+        == 0
+    )
     assert "decomposing" not in capsys.readouterr().err
 
 
@@ -84,8 +135,24 @@ def test_a_batch_with_invalid_inputs_exits_3(generated, capsys):
     mixed = root / "mixed.json"
     mixed.write_text(json.dumps([good, dict(good, dex_grasp=good["dex_grasp"][:27]), dict(good, obj_id="gone")]))
     res = root / "mixed.eval.json"
-    assert main(["evaluate-grasps", str(mixed), "--objects", str(root / "grasps_objects"), "--workers", "1",
-                 "--decomposition", "hull", "--no-metrics", "--out", str(res)]) == 3
+    assert (
+        main(
+            [
+                "evaluate-grasps",
+                str(mixed),
+                "--objects",
+                str(root / "grasps_objects"),
+                "--workers",
+                "1",
+                "--decomposition",
+                "hull",
+                "--no-metrics",
+                "--out",
+                str(res),
+            ]
+        )
+        == 3
+    )
     cap = capsys.readouterr()
     assert re.search(r"invalid inputs +2 \(not simulated", cap.out), cap.out
     last = cap.err.strip().splitlines()[-1]
@@ -108,8 +175,25 @@ def test_evaluate_with_another_repair_hands_the_objects_over(generated, capsys):
     root, code, _, _ = generated
     assert code == 0
     res = root / "hull.eval.json"
-    assert main(["evaluate-grasps", str(root / "grasps.json"), "--objects", str(root / "grasps_objects"),
-                 "--workers", "1", "--repair", "hull", "--decomposition", "hull", "--no-metrics",
-                 "--out", str(res)]) == 0
+    assert (
+        main(
+            [
+                "evaluate-grasps",
+                str(root / "grasps.json"),
+                "--objects",
+                str(root / "grasps_objects"),
+                "--workers",
+                "1",
+                "--repair",
+                "hull",
+                "--decomposition",
+                "hull",
+                "--no-metrics",
+                "--out",
+                str(res),
+            ]
+        )
+        == 0
+    )
     assert "repair: replaced by its convex hull" in capsys.readouterr().err
     assert [r["failure_reason"] for r in json.loads(res.read_text())] != ["object_error"]

@@ -26,8 +26,10 @@ def cloud(tmp_path_factory) -> Path:
 
 def test_generate_from_a_single_view(cloud: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "g.json"
-    assert main(["generate", "--points", str(cloud), "--text", TEXT, "-n", "2", "--out", str(out),
-                 "--category", "mug"]) == 0
+    assert (
+        main(["generate", "--points", str(cloud), "--text", TEXT, "-n", "2", "--out", str(out), "--category", "mug"])
+        == 0
+    )
     recs = json.loads(out.read_text())
     assert len(recs) == 2 and recs[0]["obj_id"] == "mug_view" and recs[0]["cate_id"] == "mug"
     assert len(recs[0]["dex_grasp"]) == 28
@@ -35,12 +37,15 @@ def test_generate_from_a_single_view(cloud: Path, tmp_path: Path, capsys) -> Non
     assert "1024 points" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("extra, match", [
-    (["--settle"], "--settle need the object's surface"),
-    (["--relax"], "--relax need the object's surface"),
-    (["--object", "mug"], "give --object .* or --points .*, one of them"),
-    (["--scale", "0.001"], "applies to a mesh file"),
-])
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--settle"], "--settle need the object's surface"),
+        (["--relax"], "--relax need the object's surface"),
+        (["--object", "mug"], "give --object .* or --points .*, one of them"),
+        (["--scale", "0.001"], "applies to a mesh file"),
+    ],
+)
 def test_mesh_options_are_refused(cloud: Path, tmp_path: Path, capsys, extra, match) -> None:
     import re
 

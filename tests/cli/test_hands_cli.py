@@ -13,7 +13,10 @@ def test_hands_list(capsys):
 
 def test_hands_show_renders_a_hand(tmp_path, capsys):
     out = tmp_path / "shadow.png"
-    assert main(["hands", "show", "shadow", "--pose", "random", "--out", str(out), "--width", "160", "--height", "160"]) == 0
+    assert (
+        main(["hands", "show", "shadow", "--pose", "random", "--out", str(out), "--width", "160", "--height", "160"])
+        == 0
+    )
     img = np.asarray(Image.open(out).convert("RGB")).astype(float)
     assert img.shape == (160, 160, 3)
     # The hand is there: a real share of pixels differs from the background corners.

@@ -14,7 +14,9 @@ def test_fingertip_on_a_part_touches_it():
     i = int(np.nonzero(parts == handle)[0][0])
     pose = hand.open_pose()
     anchors = hand.contact_anchors(pose)[0].numpy()
-    tip = [k for k, (f, s) in enumerate(zip(hand.anchor_fingers, hand.anchor_segments)) if f == "index" and s == "distal"][0]
+    tip = [
+        k for k, (f, s) in enumerate(zip(hand.anchor_fingers, hand.anchor_segments)) if f == "index" and s == "distal"
+    ][0]
     # Move the whole hand so that one index-fingertip anchor sits 2 mm off the handle surface.
     pose[0, :3] = torch.tensor(pts[i] + 0.002 * nrm[i] - anchors[tip])
     info = contact_info(hand, pose, mug)[0]

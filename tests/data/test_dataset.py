@@ -27,8 +27,15 @@ def _records(objs, spelling="guidance", n=3):
     for i in range(n):
         obj = objs[i % len(objs)]
         pose = hand.random_pose(1, generator=g)[0]
-        out.append({"cate_id": obj.category, "obj_id": obj.obj_id, "action_id": "0001" if i < 2 else "0002",
-                    spelling: f"To use a {obj.category}, grip it.", "dex_grasp": pose.tolist()})
+        out.append(
+            {
+                "cate_id": obj.category,
+                "obj_id": obj.obj_id,
+                "action_id": "0001" if i < 2 else "0002",
+                spelling: f"To use a {obj.category}, grip it.",
+                "dex_grasp": pose.tolist(),
+            }
+        )
     return out
 
 
@@ -54,8 +61,10 @@ def test_paper_grouping_uses_contacts(tmp_path, shapes):
     recs[3]["obj_id"], recs[3]["cate_id"], recs[3]["action_id"] = recs[0]["obj_id"], recs[0]["cate_id"], "0001"
     (tmp_path / "test.json").write_text(json.dumps(recs))
     ds = DexGYSDataset(tmp_path, "test", objects=root, n_points=64)
-    extras = {record_key(ds.records[0]): {"contacts": {"thumb": "body", "index": "handle"}},
-              record_key(ds.records[3]): {"contacts": {"thumb": "handle"}}}
+    extras = {
+        record_key(ds.records[0]): {"contacts": {"thumb": "body", "index": "handle"}},
+        record_key(ds.records[3]): {"contacts": {"thumb": "handle"}},
+    }
     (tmp_path / "test_extras.json").write_text(json.dumps(extras))
     ds = DexGYSDataset(tmp_path, "test", objects=root, n_points=64)
     official = ds.target_groups("official")

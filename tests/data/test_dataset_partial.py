@@ -22,8 +22,16 @@ def folder(tmp_path_factory):
     mug = make_object("mug", 0)
     write_dataset([mug], root / "objects")
     pose = load_hand("shadow").random_pose(1, generator=torch.Generator().manual_seed(0))[0]
-    recs = [{"cate_id": "mug", "obj_id": mug.obj_id, "action_id": "0001", "guidance": "Grip the mug.",
-             "dex_grasp": pose.tolist()} for _ in range(4)]
+    recs = [
+        {
+            "cate_id": "mug",
+            "obj_id": mug.obj_id,
+            "action_id": "0001",
+            "guidance": "Grip the mug.",
+            "dex_grasp": pose.tolist(),
+        }
+        for _ in range(4)
+    ]
     (root / "train.json").write_text(json.dumps(recs))
     return root, mug
 

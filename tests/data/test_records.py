@@ -18,8 +18,13 @@ from dexgys.data.records import (
 
 
 def _raw(**over):
-    r = {"cate_id": "mug", "obj_id": "P000000", "action_id": "0002", "guidance": "hold the mug by its body",
-         "dex_grasp": [0.0] * 28}
+    r = {
+        "cate_id": "mug",
+        "obj_id": "P000000",
+        "action_id": "0002",
+        "guidance": "hold the mug by its body",
+        "dex_grasp": [0.0] * 28,
+    }
     r.update(over)
     return r
 
@@ -40,14 +45,17 @@ def test_old_spelling_of_guidance() -> None:
     assert validate_record(raw, 0).guidance == "hold the mug by its body"
 
 
-@pytest.mark.parametrize("over, field", [
-    ({"obj_id": ""}, "obj_id"),
-    ({"action_id": "0009"}, "action_id"),
-    ({"dex_grasp": [0.0] * 27}, "dex_grasp"),
-    ({"dex_grasp": [0.0] * 27 + ["a"]}, "dex_grasp"),
-    ({"dex_grasp": [0.0] * 27 + [float("nan")]}, "dex_grasp"),
-    ({"cate_id": 3}, "cate_id"),
-])
+@pytest.mark.parametrize(
+    "over, field",
+    [
+        ({"obj_id": ""}, "obj_id"),
+        ({"action_id": "0009"}, "action_id"),
+        ({"dex_grasp": [0.0] * 27}, "dex_grasp"),
+        ({"dex_grasp": [0.0] * 27 + ["a"]}, "dex_grasp"),
+        ({"dex_grasp": [0.0] * 27 + [float("nan")]}, "dex_grasp"),
+        ({"cate_id": 3}, "cate_id"),
+    ],
+)
 def test_errors_name_index_and_field(over, field: str) -> None:
     with pytest.raises(RecordError, match=rf"record 5: .*`{field}`"):
         validate_record(_raw(**over), 5, dof=22, source="f.json")

@@ -41,7 +41,9 @@ def test_quaternion_matches_scipy(rotvecs):
     # q and -q are the same rotation; at w = 0 either sign is valid.
     err = np.minimum(np.abs(q - ref).max(1), np.abs(q + ref).max(1))
     assert err.max() < 1e-6
-    assert np.allclose(quaternion_to_matrix(torch.tensor(q)).numpy(), Rotation.from_quat(ref, scalar_first=True).as_matrix(), atol=1e-6)
+    assert np.allclose(
+        quaternion_to_matrix(torch.tensor(q)).numpy(), Rotation.from_quat(ref, scalar_first=True).as_matrix(), atol=1e-6
+    )
 
 
 def test_round_trips(rotvecs):

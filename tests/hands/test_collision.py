@@ -139,13 +139,15 @@ def test_self_collision_pairs_are_those_mujoco_collides(name):
         ph = sim.phases(pose[b].double().numpy())
         sim._set(ph["t"], ph["quat"], ph["q"])
         theirs: dict[frozenset, float] = {}
-        for c in d.contact[:d.ncon]:
+        for c in d.contact[: d.ncon]:
             b1, b2 = sim._geom_body[c.geom[0]], sim._geom_body[c.geom[1]]
             if sim._hand_body[b1] and sim._hand_body[b2]:
                 key = frozenset(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, x) for x in (b1, b2))
                 theirs[key] = min(theirs.get(key, 0.0), float(c.dist))
-        ours = {frozenset((links[int(core.link[i[k]])], links[int(core.link[j[k]])])): float(gap[b, k])
-                for k in torch.nonzero(gap[b] < -0.002).flatten().tolist()}
+        ours = {
+            frozenset((links[int(core.link[i[k]])], links[int(core.link[j[k]])])): float(gap[b, k])
+            for k in torch.nonzero(gap[b] < -0.002).flatten().tolist()
+        }
         assert set(ours) <= set(theirs), f"pose {b}: {set(ours) - set(theirs)} overlap here, not in MuJoCo"
         # The rules admit every pair MuJoCo collides deeply (what the cores miss is their sampling's).
         deep = {k for k, v in theirs.items() if v < -0.004}

@@ -18,7 +18,8 @@ REPO = Path(__file__).resolve().parents[2]
 def test_shadow_has_the_mjcf_s_four_distal_couplings() -> None:
     hand = load_hand("shadow")
     assert [c.joints for c in hand.couplings.couplings] == [
-        (f"robot0:{f}J1", f"robot0:{f}J0") for f in ("FF", "MF", "RF", "LF")]
+        (f"robot0:{f}J1", f"robot0:{f}J0") for f in ("FF", "MF", "RF", "LF")
+    ]
     for c in hand.couplings.couplings:
         assert c.coef == (-0.00805, 0.00705) and c.range == (-0.001, 0.001)
     assert len(load_hand("allegro").couplings) == 0 and len(load_hand("leap").couplings) == 0
@@ -38,7 +39,7 @@ def test_projection_keeps_the_sum_and_lands_in_the_band() -> None:
     np.testing.assert_allclose(sums_p.numpy(), sums_q.clamp(max=smax).numpy(), atol=1e-12)
     others = [j for j in range(hand.dof) if all(j not in ab for ab in hand.couplings.index)]
     assert torch.equal(p[:, others], q[:, others])
-    assert torch.equal(hand.couplings.project(p), p)                        # idempotent
+    assert torch.equal(hand.couplings.project(p), p)  # idempotent
     np.testing.assert_allclose(hand.couplings.project(q.numpy()), p.numpy())  # numpy and torch agree
 
 
@@ -46,9 +47,9 @@ def test_a_pose_on_the_coupling_has_no_error() -> None:
     hand = load_hand("shadow")
     pose = hand.open_pose(1, dtype=torch.float64)
     a, b = hand.couplings.index[0]
-    pose[0, 6 + a], pose[0, 6 + b] = 0.8, 0.9                    # 0.00705 * 0.9 - 0.00805 * 0.8 = -0.0001
+    pose[0, 6 + a], pose[0, 6 + b] = 0.8, 0.9  # 0.00705 * 0.9 - 0.00805 * 0.8 = -0.0001
     assert float(hand.coupling_error(pose)[0]) == 0.0
-    pose[0, 6 + b] = 0.2                                         # the distal joint 0.7 rad behind J1
+    pose[0, 6 + b] = 0.2  # the distal joint 0.7 rad behind J1
     err = float(hand.coupling_error(pose)[0])
     fixed = hand.couple(pose)
     assert err == pytest.approx(abs(float(fixed[0, 6 + b]) - 0.2)) and err > 0.25
@@ -65,8 +66,16 @@ def test_dexgysnet_style_poses_mostly_break_the_coupling() -> None:
 
 
 def test_bad_coupling_tables_name_the_field() -> None:
-    base = {"name": "x", "description": "", "builder": "shadow", "root": "r", "palm_normal": [0, 0, 1],
-            "fingers_axis": [0, 1, 0], "fingers": [], "palm_links": []}
+    base = {
+        "name": "x",
+        "description": "",
+        "builder": "shadow",
+        "root": "r",
+        "palm_normal": [0, 0, 1],
+        "fingers_axis": [0, 1, 0],
+        "fingers": [],
+        "palm_links": [],
+    }
     with pytest.raises(HandConfigError, match=r"couplings\[0\]: needs exactly"):
         parse_config({**base, "couplings": [{"joints": ["a", "b"]}]})
     with pytest.raises(HandConfigError, match=r"couplings\[0\].range: low"):
@@ -83,10 +92,10 @@ def test_all_couplings_at_once_give_the_pair_by_pair_bits() -> None:
     lo, hi = hand.joint_limits
     g = torch.Generator().manual_seed(0)
     for dtype in (torch.float32, torch.float64):
-        for spread in (0.0, 0.3, 1.0):   # inside the limits, and well outside them
+        for spread in (0.0, 0.3, 1.0):  # inside the limits, and well outside them
             q = (lo + (hi - lo) * torch.rand(2000, hand.dof, generator=g)).to(dtype)
             q = q + spread * torch.randn(q.shape, generator=g, dtype=dtype)
-            q[:50] = couplings.project(q[:50])   # some pairs already on their coupling
+            q[:50] = couplings.project(q[:50])  # some pairs already on their coupling
             ref = q.clone()
             for c, (a, b) in zip(couplings.couplings, couplings.index):
                 ref[..., a], ref[..., b] = c.project(q[..., a], q[..., b])

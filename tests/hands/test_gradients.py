@@ -20,7 +20,7 @@ def test_gradcheck(name):
     assert torch.autograd.gradcheck(lambda p: hand.surface_points(p, n=64), (pose,), eps=1e-6, atol=1e-6)
     assert torch.autograd.gradcheck(lambda p: hand.fingertips(p), (pose,), eps=1e-6, atol=1e-6)
     # Query points near the hand, avoiding the measure-zero kinks of a union of primitives.
-    pts = (hand.surface_points(pose.detach(), n=24) + 0.004 * torch.randn(2, 24, 3, generator=g, dtype=torch.float64))
+    pts = hand.surface_points(pose.detach(), n=24) + 0.004 * torch.randn(2, 24, 3, generator=g, dtype=torch.float64)
     pts.requires_grad_(True)
     assert torch.autograd.gradcheck(lambda p, x: hand.signed_distance(x, p), (pose, pts), eps=1e-7, atol=1e-5)
 
@@ -39,8 +39,11 @@ def test_point_layouts_are_the_rows_of_their_point_sets(name):
     hand = load_hand(name)
     pose = hand.random_pose(3, generator=torch.Generator().manual_seed(1))
     pos, rot = hand.forward_kinematics(pose)
-    for layout, points in ((hand.anchor_layout, hand.contact_anchors), (hand.fingertip_layout, hand.fingertips),
-                           (hand.penetration_layout, hand.penetration_keypoints)):
+    for layout, points in (
+        (hand.anchor_layout, hand.contact_anchors),
+        (hand.fingertip_layout, hand.fingertips),
+        (hand.penetration_layout, hand.penetration_keypoints),
+    ):
         assert layout.links.dtype == torch.long and layout.offsets.shape == (len(layout.links), 3)
         assert torch.equal(hand.transform_points(*layout, pos, rot), points(pose))
     k = len(hand.penetration_layout.links)

@@ -41,7 +41,9 @@ def test_forward_kinematics_matches_mujoco(name):
     # Rotation error as the angle of R_ref^T R.
     rel = np.einsum("blji,bljk->blik", ref_rot, rot.double().numpy())
     # sin(angle) from the skew part: well conditioned for the tiny angles measured here (arccos is not).
-    skew = np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], -1)
+    skew = np.stack(
+        [rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], -1
+    )
     assert np.arcsin(np.linalg.norm(skew, axis=-1).clip(max=1) / 2).max() < 1e-5
     assert np.abs(rot.double().numpy() - ref_rot).max() < 1e-5
 

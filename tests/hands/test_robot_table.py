@@ -41,17 +41,20 @@ def test_shadow_drives_each_fingers_distal_pair_with_one_actuator() -> None:
     assert by_ours["robot0:THJ0"].name == "rh_THJ1" and by_ours["robot0:THJ0"].sign == -1
 
 
-@pytest.mark.parametrize("edit, match", [
-    (lambda r: r["joints"][0].update(sign=2), r"joints\[0\]\.sign: must be 1 or -1"),
-    (lambda r: r["joints"][0].update(offset="x"), r"joints\[0\]\.offset: expected a finite number"),
-    (lambda r: r["joints"][0].update(range=[1.0, 0.0]), r"joints\[0\]\.range: low 1.0 is above high 0.0"),
-    (lambda r: r["joints"][1].update(name=r["joints"][0]["name"]), r"name \['rh_FFJ4'\] named twice"),
-    (lambda r: r["actuators"][0].update(joints=["rh_nope"]), r"'rh_nope' is not a robot joint"),
-    (lambda r: r["actuators"][1].update(joints=r["actuators"][0]["joints"]), r"is driven by 'rh_A_THJ5' already"),
-    (lambda r: r["actuators"].pop(0), r"no actuator drives robot joint\(s\) \['rh_THJ5'\]"),
-    (lambda r: r.pop("root_frame"), r"missing field 'root_frame'"),
-    (lambda r: r.update(colour="red"), r"unknown field\(s\) \['colour'\]"),
-])
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda r: r["joints"][0].update(sign=2), r"joints\[0\]\.sign: must be 1 or -1"),
+        (lambda r: r["joints"][0].update(offset="x"), r"joints\[0\]\.offset: expected a finite number"),
+        (lambda r: r["joints"][0].update(range=[1.0, 0.0]), r"joints\[0\]\.range: low 1.0 is above high 0.0"),
+        (lambda r: r["joints"][1].update(name=r["joints"][0]["name"]), r"name \['rh_FFJ4'\] named twice"),
+        (lambda r: r["actuators"][0].update(joints=["rh_nope"]), r"'rh_nope' is not a robot joint"),
+        (lambda r: r["actuators"][1].update(joints=r["actuators"][0]["joints"]), r"is driven by 'rh_A_THJ5' already"),
+        (lambda r: r["actuators"].pop(0), r"no actuator drives robot joint\(s\) \['rh_THJ5'\]"),
+        (lambda r: r.pop("root_frame"), r"missing field 'root_frame'"),
+        (lambda r: r.update(colour="red"), r"unknown field\(s\) \['colour'\]"),
+    ],
+)
 def test_bad_robot_tables_are_named(edit, match: str) -> None:
     data = copy.deepcopy(_data("shadow"))
     edit(data["robot"])

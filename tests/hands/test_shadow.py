@@ -10,9 +10,12 @@ import torch
 from dexgys.hands import load_hand
 from dexgys.hands.reference import dexgys_shadow_reference
 
-DEXGYS_JOINTS = [f"robot0:{j}" for j in (
-    "FFJ3 FFJ2 FFJ1 FFJ0 MFJ3 MFJ2 MFJ1 MFJ0 RFJ3 RFJ2 RFJ1 RFJ0 LFJ4 LFJ3 LFJ2 LFJ1 LFJ0 THJ4 THJ3 THJ2 THJ1 THJ0"
-).split()]
+DEXGYS_JOINTS = [
+    f"robot0:{j}"
+    for j in (
+        "FFJ3 FFJ2 FFJ1 FFJ0 MFJ3 MFJ2 MFJ1 MFJ0 RFJ3 RFJ2 RFJ1 RFJ0 LFJ4 LFJ3 LFJ2 LFJ1 LFJ0 THJ4 THJ3 THJ2 THJ1 THJ0"
+    ).split()
+]
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +63,11 @@ def test_collision_geometry_matches_dexgys(shadow, mirror):
 
 def test_keypoints_match_dexgys_json(shadow, mirror):
     folder = mirror / "hands/shadow_dexgys"
-    pen = {k.removesuffix("_child"): v for k, v in json.loads((folder / "penetration_points.json").read_text()).items() if v}
+    pen = {
+        k.removesuffix("_child"): v
+        for k, v in json.loads((folder / "penetration_points.json").read_text()).items()
+        if v
+    }
     tips = {k.removesuffix("_child"): v for k, v in json.loads((folder / "fingertip.json").read_text()).items() if v}
     anchors = json.loads((folder / "contact_points.json").read_text())
     pen_links, pen_offs = shadow.penetration_layout

@@ -27,8 +27,14 @@ def _touching_fingers(hand, poses, obj, tol: float = 0.004) -> float:
     anchors = hand.contact_anchors(poses)
     d, _ = obj.signed_distance(anchors)
     groups = list(dict.fromkeys(hand.anchor_fingers))
-    per = torch.stack([d.abs()[:, [i for i, f in enumerate(hand.anchor_fingers) if f == g]].min(1).values < tol
-                       for g in groups if g != "palm"], 1)
+    per = torch.stack(
+        [
+            d.abs()[:, [i for i, f in enumerate(hand.anchor_fingers) if f == g]].min(1).values < tol
+            for g in groups
+            if g != "palm"
+        ],
+        1,
+    )
     return float(per.sum(1).float().mean())
 
 
@@ -50,7 +56,7 @@ def test_settling_removes_penetration_and_adds_contacts(generated):
     assert bool(((after[:, 6:] >= lo - 1e-5) & (after[:, 6:] <= hi + 1e-5)).all())
     # The pose stays near the generated one: the palm moves millimetres to a few centimetres, not across.
     assert float((after[:, :3] - before[:, :3]).norm(dim=1).max()) < 0.05
-    assert torch.equal(after, settler(before, obj, seed=0))          # deterministic
+    assert torch.equal(after, settler(before, obj, seed=0))  # deterministic
     again, energy = settler(before, obj, seed=0, return_energy=True)
     assert torch.equal(again, after) and energy.shape == (4,) and bool(torch.isfinite(energy).all())
     _, start = GraspSettler(gen.hand, settle_config({"iterations": "0"}))(before, obj, return_energy=True)
@@ -119,17 +125,32 @@ def test_generated_settling_is_the_old_objective_with_faster_steps():
 
     from dexgys.inference.contact import BEFORE_ISSUE_31, GENERATED_SETTLE, settle_config
 
-    speed = {"iterations", "lr_t", "lr_r", "lr_q", "lr_final", "near_points", "object_points", "part_points",
-             "refresh_every", "plane_every", "stop_tol", "stop_window"}
-    changed = {f.name for f in fields(GENERATED_SETTLE)
-               if getattr(GENERATED_SETTLE, f.name) != getattr(BEFORE_ISSUE_31, f.name)}
+    speed = {
+        "iterations",
+        "lr_t",
+        "lr_r",
+        "lr_q",
+        "lr_final",
+        "near_points",
+        "object_points",
+        "part_points",
+        "refresh_every",
+        "plane_every",
+        "stop_tol",
+        "stop_window",
+    }
+    changed = {
+        f.name
+        for f in fields(GENERATED_SETTLE)
+        if getattr(GENERATED_SETTLE, f.name) != getattr(BEFORE_ISSUE_31, f.name)
+    }
     assert changed and changed <= speed
     assert GENERATED_SETTLE.lr_final < 1.0
     from dexgys.inference.contact import FAST_SETTLE_OVERRIDES
 
-    fast = settle_config({k: str(v) for k, v in FAST_SETTLE_OVERRIDES.items()})   # as --settle-set passes them
+    fast = settle_config({k: str(v) for k, v in FAST_SETTLE_OVERRIDES.items()})  # as --settle-set passes them
     assert set(FAST_SETTLE_OVERRIDES) <= speed and fast.near_points == FAST_SETTLE_OVERRIDES["near_points"]
-    c = settle_config({"lr_final": "1", "stop_tol": "0.001", "stop_window": "5"})   # the CLI's --settle-set
+    c = settle_config({"lr_final": "1", "stop_tol": "0.001", "stop_window": "5"})  # the CLI's --settle-set
     assert (c.lr_final, c.stop_tol, c.stop_window) == (1.0, 0.001, 5)
 
 

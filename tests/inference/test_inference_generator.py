@@ -67,8 +67,11 @@ def test_exported_refine_step_is_the_default(trained, gen, tmp_path):
     res = half.generate("mug", TEXT, n=2, seed=1)
     assert res.extra["refine_step"] == 0.5
     assert torch.allclose(res.poses, gen.generate("mug", TEXT, n=2, seed=1, refine_step=0.5).poses, atol=1e-6)
-    assert torch.allclose(half.generate("mug", TEXT, n=2, seed=1, refine_step=1.0).poses,
-                          gen.generate("mug", TEXT, n=2, seed=1).poses, atol=1e-6)
+    assert torch.allclose(
+        half.generate("mug", TEXT, n=2, seed=1, refine_step=1.0).poses,
+        gen.generate("mug", TEXT, n=2, seed=1).poses,
+        atol=1e-6,
+    )
     again = export_model(trained[0] / "run", tmp_path / "m2", refine_step=0.5)
     for f in ("model.json", "idgc.safetensors", "qgc.safetensors"):  # the same export, byte for byte
         assert (tmp_path / "m" / f).read_bytes() == (tmp_path / "m2" / f).read_bytes(), f
@@ -206,8 +209,9 @@ def test_evaluate_model_rows(trained, gen):
     # One query per distinct sentence of a target group, every record in exactly one group.
     assert len({(ds.records[i].obj_id, ds.records[i].action_id, t) for i, t, _ in qs}) == len(qs)
     assert sorted(i for g in ds.target_groups().values() for i in g) == list(range(len(ds)))
-    res = evaluate_model(gen, data, "test", objects=data / "objects",
-                         cfg=EvalConfig(n=3, max_queries=2, simulate=False))
+    res = evaluate_model(
+        gen, data, "test", objects=data / "objects", cfg=EvalConfig(n=3, max_queries=2, simulate=False)
+    )
     assert res["queries"] == 2 and res["grasps"] == 6
     for stage in ("idgc", "idgc+qgc"):
         row = res["stages"][stage]
@@ -245,15 +249,22 @@ def test_evaluate_model_settled_row(trained, gen):
     table = format_table(res)
     assert "| IDGC + QGC + settling |" in table and "settling vs QGC: penetration" in table
     # No iterations: the settled grasps are the refined ones.
-    still = evaluate_model(gen, data, "test", objects=data / "objects",
-                           cfg=EvalConfig(settle=True, settle_overrides={"iterations": "0"}, **kw))
+    still = evaluate_model(
+        gen,
+        data,
+        "test",
+        objects=data / "objects",
+        cfg=EvalConfig(settle=True, settle_overrides={"iterations": "0"}, **kw),
+    )
     assert still["stages"]["idgc+qgc+settle"] == still["stages"]["idgc+qgc"]
     with pytest.raises(InferenceError, match="settle_overrides are given but settle is off"):
-        evaluate_model(gen, data, "test", objects=data / "objects",
-                       cfg=EvalConfig(settle_overrides={"iterations": "0"}, **kw))
+        evaluate_model(
+            gen, data, "test", objects=data / "objects", cfg=EvalConfig(settle_overrides={"iterations": "0"}, **kw)
+        )
     with pytest.raises(InferenceError, match="unknown settling setting 'x'"):
-        evaluate_model(gen, data, "test", objects=data / "objects",
-                       cfg=EvalConfig(settle=True, settle_overrides={"x": "1"}, **kw))
+        evaluate_model(
+            gen, data, "test", objects=data / "objects", cfg=EvalConfig(settle=True, settle_overrides={"x": "1"}, **kw)
+        )
 
 
 def test_relaxed_grasps_and_row(trained, gen):
@@ -282,13 +293,18 @@ def test_relaxed_grasps_and_row(trained, gen):
 
     data = trained[0] / "data"
     kw = dict(n=2, max_queries=1, simulate=False)
-    out = evaluate_model(gen, data, "test", objects=data / "objects",
-                         cfg=EvalConfig(settle=True, relax=True, relax_rounds=1, **kw))
+    out = evaluate_model(
+        gen, data, "test", objects=data / "objects", cfg=EvalConfig(settle=True, relax=True, relax_rounds=1, **kw)
+    )
     assert list(out["stages"]) == ["idgc", "idgc+qgc", "idgc+qgc+settle", "idgc+qgc+settle+relax"]
     assert out["config"]["relax_rounds"] == 1
     # No rounds given: the scores record the default that was run.
-    assert evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(
-        settle=True, relax=True, **dict(kw, n=1)))["config"]["relax_rounds"] == DEFAULT_ROUNDS
+    assert (
+        evaluate_model(
+            gen, data, "test", objects=data / "objects", cfg=EvalConfig(settle=True, relax=True, **dict(kw, n=1))
+        )["config"]["relax_rounds"]
+        == DEFAULT_ROUNDS
+    )
     assert "| IDGC + QGC + settling + sim relaxation |" in format_table(out)
     with pytest.raises(InferenceError, match="relax scores the settled grasps"):
         evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(relax=True, **kw))
@@ -305,12 +321,12 @@ def test_candidates_keep_the_lowest_settling_energy(trained, gen):
     picked = gen.generate("mug", texts, n=2, seed=2, settle=True, candidates=3)
     assert len(picked) == 4 and picked.extra["candidates"] == 3 and every.extra["candidates"] is None
     for s in range(2):  # per sentence, the two lowest of its three, lowest first
-        e = every.settle_energy[3 * s:3 * s + 3]
+        e = every.settle_energy[3 * s : 3 * s + 3]
         order = torch.argsort(e, stable=True)[:2] + 3 * s
-        assert torch.equal(picked.poses[2 * s:2 * s + 2], every.poses[order])
-        assert torch.equal(picked.coarse[2 * s:2 * s + 2], every.coarse[order])
-        assert torch.equal(picked.unsettled[2 * s:2 * s + 2], every.unsettled[order])
-        assert torch.equal(picked.settle_energy[2 * s:2 * s + 2], e.sort(stable=True).values[:2])
+        assert torch.equal(picked.poses[2 * s : 2 * s + 2], every.poses[order])
+        assert torch.equal(picked.coarse[2 * s : 2 * s + 2], every.coarse[order])
+        assert torch.equal(picked.unsettled[2 * s : 2 * s + 2], every.unsettled[order])
+        assert torch.equal(picked.settle_energy[2 * s : 2 * s + 2], e.sort(stable=True).values[:2])
     assert picked.guidance == [TEXT, TEXT, texts[1], texts[1]]
     for bad in (1, 2.5, True):
         with pytest.raises(InferenceError, match=r"candidates must be an integer >= n \(2\)"):
@@ -325,8 +341,13 @@ def test_candidates_keep_the_lowest_settling_energy(trained, gen):
     assert res["grasps"] == 2 and res["config"]["candidates"] == 3
     table = format_table(res)
     assert "| IDGC + QGC + settling + selection |" in table and "selection (3 candidates) vs settling" in table
-    relaxed = evaluate_model(gen, data, "test", objects=data / "objects",
-                             cfg=EvalConfig(settle=True, candidates=3, relax=True, relax_rounds=0, **kw))
+    relaxed = evaluate_model(
+        gen,
+        data,
+        "test",
+        objects=data / "objects",
+        cfg=EvalConfig(settle=True, candidates=3, relax=True, relax_rounds=0, **kw),
+    )
     assert list(relaxed["stages"])[-1] == "idgc+qgc+settle+select+relax"
     # No rounds: relaxation keeps the selected grasps (a closing is never kept over its input), so its row is
     # the selection's.
@@ -343,8 +364,9 @@ def test_evaluate_model_counts_why_grasps_fail(trained, gen):
     from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
 
     data = trained[0] / "data"
-    res = evaluate_model(gen, data, "test", objects=data / "objects",
-                         cfg=EvalConfig(n=2, max_queries=1, protocols=("dexgys-gravity6",)))
+    res = evaluate_model(
+        gen, data, "test", objects=data / "objects", cfg=EvalConfig(n=2, max_queries=1, protocols=("dexgys-gravity6",))
+    )
     known = {"penetration", "no_contact", "slip", "unstable", "invalid_pose", "uncoupled"}
     for stage in ("idgc", "idgc+qgc"):
         reasons = res["failures"][stage]["dexgys-gravity6"]
@@ -420,8 +442,7 @@ def test_evaluate_model_continues_from_its_checkpoint(trained, gen, tmp_path, mo
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        evaluate_model(gen, data, "test", objects=data / "objects", cfg=cfg, progress=stop_after_first,
-                       checkpoint=log)
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=cfg, progress=stop_after_first, checkpoint=log)
     assert len(log.read_text().splitlines()) == 2  # the header and the first query
     calls = []
     real = type(gen).generate
@@ -431,12 +452,17 @@ def test_evaluate_model_continues_from_its_checkpoint(trained, gen, tmp_path, mo
     assert resumed == whole
     assert len(log.read_text().splitlines()) == 3
     # The simulations are not in the log: another worker count or protocol may continue it.
-    fc = evaluate_model(gen, data, "test", objects=data / "objects", checkpoint=log,
-                        cfg=EvalConfig(n=2, max_queries=2, protocols=("dexgys-fc",), workers=2, swap=False))
+    fc = evaluate_model(
+        gen,
+        data,
+        "test",
+        objects=data / "objects",
+        checkpoint=log,
+        cfg=EvalConfig(n=2, max_queries=2, protocols=("dexgys-fc",), workers=2, swap=False),
+    )
     assert calls == [1] and fc["stages"]["idgc"]["cd_cm2"] == whole["stages"]["idgc"]["cd_cm2"]
     with pytest.raises(InferenceError, match=r"written by another run \(it differs in 'config.n'\)"):
-        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(n=3, max_queries=2),
-                       checkpoint=log)
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(n=3, max_queries=2), checkpoint=log)
 
 
 @pytest.mark.slow
@@ -450,7 +476,8 @@ def test_evaluate_model_on_ray_scores_what_a_local_run_does(trained, gen, tmp_pa
     cfg = EvalConfig(n=2, max_queries=3, settle=True, swap=False, features=False)
     local = evaluate_model(gen, data, "test", objects=data / "objects", cfg=cfg, checkpoint=tmp_path / "a.jsonl")
     with RayPool(num_cpus=2, threads=torch.get_num_threads()) as pool:
-        far = evaluate_model(gen, data, "test", objects=data / "objects", cfg=cfg, checkpoint=tmp_path / "b.jsonl",
-                             pool=pool)
+        far = evaluate_model(
+            gen, data, "test", objects=data / "objects", cfg=cfg, checkpoint=tmp_path / "b.jsonl", pool=pool
+        )
     assert far == local
     assert (tmp_path / "a.jsonl").read_bytes() == (tmp_path / "b.jsonl").read_bytes()

@@ -30,10 +30,13 @@ def _rec(text: str, x: float = 0.0) -> Record:
 
 def test_query_intent_reads_stated_then_contacts_then_the_words() -> None:
     a, b, c = _rec("A"), _rec("B"), _rec("Grab the mug from above by its handle with your thumb and index finger.")
-    ds = FakeDataset([a, b, c], {
-        record_key(a): {"stated": {"mentions": [["handle", ["thumb", "index"]]], "approach": "side"}},
-        record_key(b): {"contacts": {"thumb": "body", "index": None, "middle": "body"}},
-    })
+    ds = FakeDataset(
+        [a, b, c],
+        {
+            record_key(a): {"stated": {"mentions": [["handle", ["thumb", "index"]]], "approach": "side"}},
+            record_key(b): {"contacts": {"thumb": "body", "index": None, "middle": "body"}},
+        },
+    )
     assert query_intent(ds, 0) == QueryIntent((("index", "handle"), ("thumb", "handle")), "side")
     assert query_intent(ds, 1) == QueryIntent((("middle", "body"), ("thumb", "body")), None)
     assert query_intent(ds, 2) == QueryIntent((("index", "handle"), ("thumb", "handle")), "above")
@@ -41,11 +44,14 @@ def test_query_intent_reads_stated_then_contacts_then_the_words() -> None:
 
 def test_partner_is_the_most_different_sentence_of_the_same_object() -> None:
     recs = [_rec("A"), _rec("B"), _rec("C")]
-    ds = FakeDataset(recs, {
-        record_key(recs[0]): {"stated": {"mentions": [["handle", ["thumb", "index"]]]}},
-        record_key(recs[1]): {"stated": {"mentions": [["handle", ["thumb"]], ["body", ["index"]]]}},
-        record_key(recs[2]): {"stated": {"mentions": [["body", ["middle", "ring"]]]}},
-    })
+    ds = FakeDataset(
+        recs,
+        {
+            record_key(recs[0]): {"stated": {"mentions": [["handle", ["thumb", "index"]]]}},
+            record_key(recs[1]): {"stated": {"mentions": [["handle", ["thumb"]], ["body", ["index"]]]}},
+            record_key(recs[2]): {"stated": {"mentions": [["body", ["middle", "ring"]]]}},
+        },
+    )
     qs = [(0, "A", [0]), (1, "B", [1]), (2, "C", [2])]
     assert partner(ds, qs, 0) == 2 and partner(ds, qs, 2) == 0
     assert partner(ds, qs[:1], 0) is None
@@ -74,22 +80,48 @@ def test_swap_test_counts_the_own_sentence_nearer() -> None:
 
     hand = load_hand("shadow")
     recs = [_rec("A", 0.0), _rec("B", 0.05)]
-    ds = FakeDataset(recs, {record_key(recs[0]): {"stated": {"mentions": [["handle", ["thumb"]]]}},
-                            record_key(recs[1]): {"stated": {"mentions": [["body", ["index"]]]}}})
+    ds = FakeDataset(
+        recs,
+        {
+            record_key(recs[0]): {"stated": {"mentions": [["handle", ["thumb"]]]}},
+            record_key(recs[1]): {"stated": {"mentions": [["body", ["index"]]]}},
+        },
+    )
     qs = [(0, "A", [0]), (1, "B", [1])]
 
     def dist(p, t):
         return (p[:, None, :3] - t[None, :, :3]).norm(dim=-1).min(1).values
 
-    out = swap_test(FakeGenerator(hand), ds, qs, n=2, seed=0, generate_kw={}, chamfer=dist,
-                    contact_gap=lambda p, t, o: dist(p, t))
+    out = swap_test(
+        FakeGenerator(hand), ds, qs, n=2, seed=0, generate_kw={}, chamfer=dist, contact_gap=lambda p, t, o: dist(p, t)
+    )
     assert out["pairs"] == 2 and out["own_nearer_cd"] == 1.0 and out["own_nearer_con"] == 1.0
     assert abs(out["set_translation_cm"] - 5.0) < 1e-5 and out["set_rotation_deg"] == 0.0
-    one = swap_test(FakeGenerator(hand), ds, qs[:1], n=2, seed=0, generate_kw={}, chamfer=dist,
-                    contact_gap=lambda p, t, o: dist(p, t), among=qs)
+    one = swap_test(
+        FakeGenerator(hand),
+        ds,
+        qs[:1],
+        n=2,
+        seed=0,
+        generate_kw={},
+        chamfer=dist,
+        contact_gap=lambda p, t, o: dist(p, t),
+        among=qs,
+    )
     assert one["pairs"] == 1 and one["rows"][0]["partner"] == "B" and one["own_nearer_cd"] == 1.0
-    assert swap_test(FakeGenerator(hand), ds, qs[:1], n=2, seed=0, generate_kw={}, chamfer=dist,
-                     contact_gap=lambda p, t, o: dist(p, t))["pairs"] == 0
+    assert (
+        swap_test(
+            FakeGenerator(hand),
+            ds,
+            qs[:1],
+            n=2,
+            seed=0,
+            generate_kw={},
+            chamfer=dist,
+            contact_gap=lambda p, t, o: dist(p, t),
+        )["pairs"]
+        == 0
+    )
 
 
 def test_intent_scores_keep_empty_lists_for_what_is_not_asked() -> None:

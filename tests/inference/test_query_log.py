@@ -66,10 +66,10 @@ def test_another_runs_log_is_refused(tmp_path):
 
 def test_a_header_torn_by_a_kill_starts_the_log_afresh(tmp_path) -> None:
     path = tmp_path / "run.partial.jsonl"
-    path.write_bytes(b'{"format": "dexgys-evalu')             # killed while writing the first line
+    path.write_bytes(b'{"format": "dexgys-evalu')  # killed while writing the first line
     log = QueryLog(path, KEY)
     assert log.rows == []
-    assert QueryLog(path, KEY).rows == []                      # and reads back as a fresh log
+    assert QueryLog(path, KEY).rows == []  # and reads back as a fresh log
 
 
 def test_partial_path_is_beside_the_scores(tmp_path) -> None:

@@ -36,11 +36,15 @@ def random_facts(rng: np.random.Generator) -> GraspFacts:
     grasp = None if rng.random() < 0.2 else GRASP_TYPES[int(rng.integers(len(GRASP_TYPES)))]
     approach = None if rng.random() < 0.3 else ("above", "below", "side")[int(rng.integers(3))]
     return GraspFacts(
-        category=cat, action_id=("0001", "0002", "0003", "0004")[int(rng.integers(4))],
+        category=cat,
+        action_id=("0001", "0002", "0003", "0004")[int(rng.integers(4))],
         by_part={p: tuple(fs) for p, fs in by_part.items() if fs},
-        tips_only=frozenset(f for f in touched if rng.random() < 0.5), grasp_type=grasp, approach=approach,
+        tips_only=frozenset(f for f in touched if rng.random() < 0.5),
+        grasp_type=grasp,
+        approach=approach,
         avoid=tuple(p for p in parts if p not in by_part and rng.random() < 0.5),
-        part_words=labels if rng.random() < 0.8 else {})
+        part_words=labels if rng.random() < 0.8 else {},
+    )
 
 
 @lru_cache(maxsize=1)
@@ -58,9 +62,18 @@ def intent_facts() -> tuple[GraspFacts, ...]:
                     if c.get("segments") == ["distal"]:
                         tips |= set(c["fingers"])
                 free = tuple(p for p in CATEGORIES[cat] if p not in by_part and p != v.get("place"))
-                out.append(GraspFacts(cat, INTENT_IDS[intent], {p: tuple(f) for p, f in by_part.items()},
-                                      frozenset(tips), v["grasp"], APPROACH_OF.get(v.get("approach", "any")), free,
-                                      CATEGORIES[cat]))
+                out.append(
+                    GraspFacts(
+                        cat,
+                        INTENT_IDS[intent],
+                        {p: tuple(f) for p, f in by_part.items()},
+                        frozenset(tips),
+                        v["grasp"],
+                        APPROACH_OF.get(v.get("approach", "any")),
+                        free,
+                        CATEGORIES[cat],
+                    )
+                )
     return tuple(out)
 
 
@@ -81,8 +94,13 @@ def _mismatches(f: GraspFacts, g, p) -> list[str]:
     errs = []
     if p.contacts != dict(g.mentions):
         errs.append(f"mentions {dict(g.mentions)} read as {p.contacts}")
-    for key, got in (("approach", p.approach), ("grasp_type", p.grasp_type), ("finger_count", p.finger_count),
-                     ("tips", p.tips or None), ("avoid", p.avoid or None)):
+    for key, got in (
+        ("approach", p.approach),
+        ("grasp_type", p.grasp_type),
+        ("finger_count", p.finger_count),
+        ("tips", p.tips or None),
+        ("avoid", p.avoid or None),
+    ):
         if g.stated.get(key) != got:
             errs.append(f"{key} {g.stated.get(key)!r} read as {got!r}")
     if set(p.parts) != {part for part, _ in g.mentions}:
@@ -90,9 +108,16 @@ def _mismatches(f: GraspFacts, g, p) -> list[str]:
     return errs
 
 
-MUG = GraspFacts("mug", "0001", {"handle": ("thumb", "index", "middle"), "body": ("ring", "little")},
-                 tips_only=frozenset({"thumb", "index"}), grasp_type="hook", approach="side", avoid=(),
-                 part_words={"handle": "handle", "body": "body"})
+MUG = GraspFacts(
+    "mug",
+    "0001",
+    {"handle": ("thumb", "index", "middle"), "body": ("ring", "little")},
+    tips_only=frozenset({"thumb", "index"}),
+    grasp_type="hook",
+    approach="side",
+    avoid=(),
+    part_words={"handle": "handle", "body": "body"},
+)
 
 
 def test_same_facts_and_seed_give_the_same_sentence():
@@ -102,21 +127,32 @@ def test_same_facts_and_seed_give_the_same_sentence():
 
 
 def test_sentences_do_not_depend_on_hash_randomisation():
-    code = ("from dexgys.language import GraspFacts, grounded_guidance\n"
-            "f = GraspFacts('trigger_sprayer', '0001', {'trigger': ('index',), 'body': ('thumb', 'middle', 'ring')},"
-            " frozenset({'index'}), 'index_press', 'side', ('nozzle', 'collar'))\n"
-            "print('|'.join(grounded_guidance(f, s).text for s in range(30)))")
-    outs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                           env={**os.environ, "PYTHONHASHSEED": seed, "OMP_NUM_THREADS": "1"}).stdout
-            for seed in ("0", "4242")}
+    code = (
+        "from dexgys.language import GraspFacts, grounded_guidance\n"
+        "f = GraspFacts('trigger_sprayer', '0001', {'trigger': ('index',), 'body': ('thumb', 'middle', 'ring')},"
+        " frozenset({'index'}), 'index_press', 'side', ('nozzle', 'collar'))\n"
+        "print('|'.join(grounded_guidance(f, s).text for s in range(30)))"
+    )
+    outs = {
+        subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, "PYTHONHASHSEED": seed, "OMP_NUM_THREADS": "1"},
+        ).stdout
+        for seed in ("0", "4242")
+    }
     assert len(outs) == 1 and outs.pop().count("|") == 29
 
 
 def test_a_known_sentence_is_stable_across_machines():
     # Pinned: numpy's default_rng and the phrase tables decide it; a change here changes every built dataset.
     g = grounded_guidance(MUG, seed=7)
-    assert g.text == ("I need to use the coffee mug; please make contact with the handle sideways using your thumb, "
-                      "pointer and middle fingers while you keep your ring finger and pinky around the body.")
+    assert g.text == (
+        "I need to use the coffee mug; please make contact with the handle sideways using your thumb, "
+        "pointer and middle fingers while you keep your ring finger and pinky around the body."
+    )
     assert g.stated == {"approach": "side"}
     assert g.brief == "To use a mug"
 
@@ -146,8 +182,11 @@ def _form(text: str, category: str) -> str:
     """The sentence with object nouns, part words and finger words replaced by placeholders."""
     nouns, parts = _placeholders(category)
     t = parts.sub("<P>", nouns.sub("<O>", text.lower()))
-    t = re.sub(r"\b(index finger|forefinger|pointer finger|middle finger|ring finger|little finger|pinky|thumb|palm)\b",
-               "<F>", t)
+    t = re.sub(
+        r"\b(index finger|forefinger|pointer finger|middle finger|ring finger|little finger|pinky|thumb|palm)\b",
+        "<F>",
+        t,
+    )
     t = re.sub(r"\b(index|pointer|middle|ring|little)\b(?=(,| and)[a-z ,]* finger| finger)", "<F>", t)
     t = re.sub(r"<F> (fingertips|fingertip|fingers|finger|tip)\b", "<F>", t)
     return re.sub(r"<F>((, | and | and your )<F>)+", "<F>", t)
@@ -168,12 +207,14 @@ def test_thousands_of_distinct_sentence_forms():
 def test_each_optional_fact_is_sometimes_stated_and_sometimes_not():
     rows = samples()
     rates = {}
-    for key, available in (("approach", lambda f: f.approach is not None),
-                           ("grasp_type", lambda f: f.grasp_type is not None),
-                           ("avoid", lambda f: bool(f.avoid)),
-                           ("task", lambda f: bool(tasks_for(f.category, f.action_id))),
-                           ("tips", lambda f: any(set(fs) <= f.tips_only for fs in f.by_part.values())),
-                           ("finger_count", lambda f: "palm" not in f.touching)):
+    for key, available in (
+        ("approach", lambda f: f.approach is not None),
+        ("grasp_type", lambda f: f.grasp_type is not None),
+        ("avoid", lambda f: bool(f.avoid)),
+        ("task", lambda f: bool(tasks_for(f.category, f.action_id))),
+        ("tips", lambda f: any(set(fs) <= f.tips_only for fs in f.by_part.values())),
+        ("finger_count", lambda f: "palm" not in f.touching),
+    ):
         pool = [g for f, g, _ in rows if available(f)]
         rates[key] = sum(key in g.stated for g in pool) / len(pool)
     assert 0.35 <= rates["approach"] <= 0.6, rates
@@ -265,8 +306,13 @@ def test_task_words_fit_the_category_and_intent():
 
 
 def test_index_press_is_a_verb_on_the_index_finger():
-    f = GraspFacts("power_drill", "0001", {"trigger": ("index",), "handle": ("thumb", "middle")},
-                   grasp_type="index_press", part_words=CATEGORIES["power_drill"])
+    f = GraspFacts(
+        "power_drill",
+        "0001",
+        {"trigger": ("index",), "handle": ("thumb", "middle")},
+        grasp_type="index_press",
+        part_words=CATEGORIES["power_drill"],
+    )
     texts = [g.text for s in range(60) if "grasp_type" in (g := grounded_guidance(f, s)).stated]
     assert len(texts) >= 15
     assert all(re.search(r"\b(pull|squeez|press|push|click)\w*\b", t) for t in texts)

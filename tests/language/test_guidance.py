@@ -37,7 +37,12 @@ def test_brief():
 
 
 CASES = [
-    ("0001", "trigger_sprayer", {"trigger": ["index"], "body": ["thumb", "middle", "ring", "little"]}, {"body": "bottle"}),
+    (
+        "0001",
+        "trigger_sprayer",
+        {"trigger": ["index"], "body": ["thumb", "middle", "ring", "little"]},
+        {"body": "bottle"},
+    ),
     ("0002", "mug", {"handle": ["thumb", "index", "middle"], "body": ["ring", "little"]}, {}),
     ("0004", "knife", {"blade": ["thumb", "index"]}, {}),
     ("0003", "bowl", {"body": FIVE}, {}),
@@ -55,12 +60,15 @@ def test_offline_sentences_name_exactly_the_contacts(action, category, by_part, 
         assert g.text.startswith(brief) and g.text.endswith(".")
         assert 10 <= g.n_words <= 25, g.text
         expected = {f for fs in by_part.values() for f in fs}
-        assert _named_fingers(g.text[len(brief):]) == expected, g.text
+        assert _named_fingers(g.text[len(brief) :]) == expected, g.text
         named_parts = {w for w in all_parts if re.search(rf"\bthe {w}\b", g.text)}
         assert named_parts == {words.get(p, p.replace("_", " ")) for p in by_part}, g.text
         texts.add(g.text)
     assert len(texts) >= 5  # varied
-    assert offline_guidance(brief, by_part, FIVE, words, seed=7).text == offline_guidance(brief, by_part, FIVE, words, seed=7).text
+    assert (
+        offline_guidance(brief, by_part, FIVE, words, seed=7).text
+        == offline_guidance(brief, by_part, FIVE, words, seed=7).text
+    )
 
 
 def test_offline_needs_contacts():

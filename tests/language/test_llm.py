@@ -72,7 +72,8 @@ def test_prompts_cache_and_auth(server, tmp_path):
     assert req["body"]["model"] == "test-model"
     # Second ask: from the on-disk cache, the server sees nothing.
     again = LLMClient(server.url, "test-model", cache_dir=tmp_path).guidance(
-        "To use a trigger sprayer", "forefinger touches the trigger.")
+        "To use a trigger sprayer", "forefinger touches the trigger."
+    )
     assert again == text and len(server.requests) == 1
 
 

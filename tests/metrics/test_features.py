@@ -50,8 +50,7 @@ def grasps():
     for r in picked:
         if r["obj_id"] not in cache:
             # The shape folder is git-ignored; its procedural objects are rebuilt bit for bit from their ids.
-            cache[r["obj_id"]] = (load_object(r["obj_id"], root=str(root)) if root.is_dir()
-                                  else load_object(r["obj_id"]))
+            cache[r["obj_id"]] = load_object(r["obj_id"], root=str(root)) if root.is_dir() else load_object(r["obj_id"])
     poses = torch.tensor([r["dex_grasp"] for r in picked], dtype=torch.float32)
     return poses, [cache[r["obj_id"]] for r in picked]
 

@@ -27,8 +27,13 @@ def _box_object(lo: list[float], hi: list[float]) -> ObjectAsset:
     lo_a, hi_a = np.array(lo), np.array(hi)
     mesh = trimesh.creation.box(extents=hi_a - lo_a)
     mesh.apply_translation((lo_a + hi_a) / 2)
-    return ObjectAsset(obj_id="box", category="box", mesh=mesh, part_names=["body"],
-                       face_part_ids=np.zeros(len(mesh.faces), dtype=np.int64))
+    return ObjectAsset(
+        obj_id="box",
+        category="box",
+        mesh=mesh,
+        part_names=["body"],
+        face_part_ids=np.zeros(len(mesh.faces), dtype=np.int64),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -111,9 +116,9 @@ def test_contact_distance() -> None:
 
 def test_diversity_units() -> None:
     poses = torch.zeros(2, 6 + 4, dtype=torch.float64)
-    poses[1, 0] = 0.02                      # 2 cm apart in x: std 1 cm in x, 0 in y, z
-    poses[1, 6] = math.radians(30.0)        # one joint 30 degrees apart: std 15 degrees
-    poses[1, 3] = math.radians(10.0)        # rotation about x by 10 degrees: Euler X differs by 10
+    poses[1, 0] = 0.02  # 2 cm apart in x: std 1 cm in x, 0 in y, z
+    poses[1, 6] = math.radians(30.0)  # one joint 30 degrees apart: std 15 degrees
+    poses[1, 3] = math.radians(10.0)  # rotation about x by 10 degrees: Euler X differs by 10
     out = diversity_std(poses)
     assert out["translation_cm"].item() == pytest.approx(1.0 / 3.0)
     assert out["joints_deg"].item() == pytest.approx(15.0 / 4.0)

@@ -39,16 +39,16 @@ def test_named_contacts_hold_where_the_fingers_are(wrap) -> None:
 
 def test_approach_is_read_off_the_palm_direction() -> None:
     hand = load_hand("shadow")
-    n = np.asarray(hand.config.palm_normal, dtype=float)   # (0, -1, 0) in the root frame
+    n = np.asarray(hand.config.palm_normal, dtype=float)  # (0, -1, 0) in the root frame
     pose = torch.zeros(4, 6 + hand.dof, dtype=torch.float64)
-    pose[1, 3:6] = torch.tensor([math.pi / 2, 0, 0])        # turns -y onto -z: palm down, from above
-    pose[2, 3:6] = torch.tensor([-math.pi / 2, 0, 0])       # palm up, from below
-    pose[3, 3:6] = torch.tensor([math.pi / 3, 0, 0])        # palm 60 degrees down: between side and above
+    pose[1, 3:6] = torch.tensor([math.pi / 2, 0, 0])  # turns -y onto -z: palm down, from above
+    pose[2, 3:6] = torch.tensor([-math.pi / 2, 0, 0])  # palm up, from below
+    pose[3, 3:6] = torch.tensor([math.pi / 3, 0, 0])  # palm 60 degrees down: between side and above
     d = palm_direction(hand, pose)
     np.testing.assert_allclose(d[0], n, atol=1e-12)
     assert approach_of(hand, pose) == ["side", "above", "below", "above"]
     tilt = pose[:1].clone()
-    tilt[0, 3:6] = torch.tensor([math.radians(40), 0, 0])   # 40 degrees below horizontal: neither
+    tilt[0, 3:6] = torch.tensor([math.radians(40), 0, 0])  # 40 degrees below horizontal: neither
     assert approach_of(hand, tilt) == [None]
     assert approach_scores(hand, pose, "above").tolist() == [False, True, False, True]
     with pytest.raises(ValueError, match="approach must be one of"):

@@ -69,8 +69,10 @@ def test_mask_and_float32() -> None:
     mask[:, 4:] = False
     got = q1(pts.float(), nrm.float(), mask)
     assert got.dtype == torch.float32
-    want = torch.tensor([reference_q1(p[:4].float().double().numpy(), n[:4].float().double().numpy())
-                         for p, n in zip(pts, nrm)], dtype=torch.float32)
+    want = torch.tensor(
+        [reference_q1(p[:4].float().double().numpy(), n[:4].float().double().numpy()) for p, n in zip(pts, nrm)],
+        dtype=torch.float32,
+    )
     torch.testing.assert_close(got, want, atol=1e-5, rtol=0)
 
 

@@ -15,8 +15,9 @@ ENC = dict(object_encoder="light_qgc", text_dim=32, text_max_tokens=16, hand_poi
 TINY = dict(width=32, depth=1, heads=2, dim_head=16, dropout=0.0)
 TABLES = {
     "graspcvae": dict(ENC, latent=8, encoder_sizes=[64], decoder_sizes=[128, 64]),
-    "grasptta": dict(ENC, latent=8, encoder_sizes=[64], decoder_sizes=[128, 64], contact_points=64,
-                     contact_width=32, tta_steps=5),
+    "grasptta": dict(
+        ENC, latent=8, encoder_sizes=[64], decoder_sizes=[128, 64], contact_points=64, contact_width=32, tta_steps=5
+    ),
     "scenediffuser": dict(ENC, **TINY, steps=10),
     "dgtr": dict(ENC, **TINY, queries=2),
     "idgc_tta": dict(ENC, **TINY, steps=10, contact_points=64, contact_width=32, tta_steps=5),
@@ -38,8 +39,14 @@ def batch(hand) -> dict:
     cloud = torch.as_tensor(pts)[None].expand(4, -1, -1).clone()
     # DGTR: condition i's target set is grasps i and i + 1 (one group per condition).
     sets = torch.stack([pose[[i, (i + 1) % 4]] for i in range(4)])
-    return {"points": cloud, "pose": pose, "guidance": SENTENCES, "targets": sets,
-            "target_mask": torch.ones(4, 2, dtype=torch.bool), "group": torch.arange(4)}
+    return {
+        "points": cloud,
+        "pose": pose,
+        "guidance": SENTENCES,
+        "targets": sets,
+        "target_mask": torch.ones(4, 2, dtype=torch.bool),
+        "group": torch.arange(4),
+    }
 
 
 def _model(kind: str, hand, **kw):
@@ -122,7 +129,7 @@ def test_dgtr_matcher_assigns_a_permuted_set_back(hand) -> None:
     g = torch.Generator().manual_seed(0)
     targets = model.codec.encode(hand.random_pose(6, g))
     perm = torch.randperm(6, generator=g)
-    preds = targets[perm]                       # query q predicts target perm[q]
+    preds = targets[perm]  # query q predicts target perm[q]
     assign = model.match(preds[None], targets[None], torch.ones(1, 6, dtype=torch.bool))[0]
     assert torch.equal(assign, perm)
     # fewer targets than queries: with fill_targets every query gets one (each target twice here), padding never

@@ -24,7 +24,11 @@ def _exact_x0(diff: GaussianDiffusion):
 
 def test_schedule_matches_the_release() -> None:
     d = GaussianDiffusion()
-    assert d.betas.shape == (100,) and d.betas[0].item() == pytest.approx(1e-4) and d.betas[-1].item() == pytest.approx(0.01)
+    assert (
+        d.betas.shape == (100,)
+        and d.betas[0].item() == pytest.approx(1e-4)
+        and d.betas[-1].item() == pytest.approx(0.01)
+    )
     assert d.alphas_cumprod[-1].item() == pytest.approx(0.6017, abs=1e-3)  # x_T still carries ~78 % of x0
     assert d.posterior_variance[0].item() == 0.0
     assert "betas" not in d.state_dict()
@@ -38,7 +42,7 @@ def test_q_sample_statistics() -> None:
     t = torch.full((n,), 60, dtype=torch.long)
     xt = d.q_sample(x0, t, torch.randn(n, 3, generator=g))
     a = d.alphas_cumprod[60].item()
-    assert xt.mean().item() == pytest.approx(0.7 * a ** 0.5, abs=0.01)
+    assert xt.mean().item() == pytest.approx(0.7 * a**0.5, abs=0.01)
     assert xt.var().item() == pytest.approx(1 - a, rel=0.03)
     assert torch.equal(d.q_sample(x0[:2], t[:2], torch.zeros(2, 3)), x0[:2] * d.sqrt_alphas_cumprod[60].float())
 
@@ -81,8 +85,9 @@ def test_ddpm_reproduces_a_toy_law() -> None:
 @pytest.mark.parametrize("eta", [0.0, 1.0])
 def test_ddim_reproduces_a_toy_law(eta: float) -> None:
     d = GaussianDiffusion()
-    out = d.ddim_sample(_exact_x0(d), (2000, 2), steps=20, eta=eta, generator=torch.Generator().manual_seed(3),
-                        dtype=torch.float64)
+    out = d.ddim_sample(
+        _exact_x0(d), (2000, 2), steps=20, eta=eta, generator=torch.Generator().manual_seed(3), dtype=torch.float64
+    )
     _check_toy(out)
 
 
@@ -100,8 +105,9 @@ def test_sampling_is_seeded_and_clip_works() -> None:
     assert torch.allclose(a, torch.ones(5, 2))  # the last step returns the clipped x0
     ts = d.ddim_timesteps(5)
     assert ts[0] == 19 and ts[-1] == 0 and len(ts) == 5
-    assert torch.allclose(d.ddim_sample(big, (5, 2), steps=5, generator=torch.Generator().manual_seed(0)),
-                          torch.full((5, 2), 3.0))
+    assert torch.allclose(
+        d.ddim_sample(big, (5, 2), steps=5, generator=torch.Generator().manual_seed(0)), torch.full((5, 2), 3.0)
+    )
     traj = d.ddpm_sample(big, (5, 2), torch.Generator().manual_seed(4), return_trajectory=True)
     assert traj.shape == (21, 5, 2)
 

@@ -10,10 +10,12 @@ from dexgys.models.idgc import IDGC, Condition, IDGCConfig, idgc_preset
 from dexgys.objects import make_object
 
 SMALL = dict(width=64, depth=1, heads=2, dim_head=32, dropout=0.0, object_encoder="light_qgc", hand_points=128)
-SENTENCES = ["hold the mug by its handle with the whole hand",
-             "pinch the rim of the mug with thumb and index finger",
-             "grip the knife handle firmly",
-             "press the index finger on the back of the blade"]
+SENTENCES = [
+    "hold the mug by its handle with the whole hand",
+    "pinch the rim of the mug with thumb and index finger",
+    "grip the knife handle firmly",
+    "press the index finger on the back of the blade",
+]
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +38,11 @@ def _grasps(hand, n: int = 4) -> torch.Tensor:
 
 
 def _batch(hand, clouds, b: int = 4) -> dict:
-    return {"points": torch.stack([clouds[i * 2 // b] for i in range(b)]), "guidance": SENTENCES[:b],
-            "pose": _grasps(hand, b)}
+    return {
+        "points": torch.stack([clouds[i * 2 // b] for i in range(b)]),
+        "guidance": SENTENCES[:b],
+        "pose": _grasps(hand, b),
+    }
 
 
 def _model(hand, seed: int = 0, **kw) -> IDGC:
@@ -66,8 +71,9 @@ def test_loss_backward_reaches_every_parameter(hand, clouds) -> None:
     out = model.loss(_batch(hand, clouds, 2), torch.Generator().manual_seed(0))
     assert set(out) == {"loss", "para", "chamfer", "self_pen"}
     cfg = model.cfg
-    assert torch.allclose(out["loss"], cfg.w_para * out["para"] + cfg.w_chamfer * out["chamfer"]
-                          + cfg.w_self_pen * out["self_pen"])
+    assert torch.allclose(
+        out["loss"], cfg.w_para * out["para"] + cfg.w_chamfer * out["chamfer"] + cfg.w_self_pen * out["self_pen"]
+    )
     out["loss"].backward()
     params = dict(model.named_parameters())
     assert not any("backbone" in k for k in params)  # the frozen text transformer is not ours to train
@@ -95,9 +101,13 @@ def test_sampling_shapes_seeds_and_mode(hand, clouds) -> None:
     model = _model(hand, dropout=0.1)
     b = _batch(hand, clouds, 2)
     model.train()
-    ddim = model.sample(b["points"], b["guidance"], n=3, sampler="ddim", steps=4, generator=torch.Generator().manual_seed(0))
+    ddim = model.sample(
+        b["points"], b["guidance"], n=3, sampler="ddim", steps=4, generator=torch.Generator().manual_seed(0)
+    )
     assert ddim.shape == (2, 3, 6 + hand.dof) and model.training
-    again = model.sample(b["points"], b["guidance"], n=3, sampler="ddim", steps=4, generator=torch.Generator().manual_seed(0))
+    again = model.sample(
+        b["points"], b["guidance"], n=3, sampler="ddim", steps=4, generator=torch.Generator().manual_seed(0)
+    )
     assert torch.equal(ddim, again)
     ddpm = model.sample(b["points"][:1], b["guidance"][:1], n=2, generator=torch.Generator().manual_seed(0))
     assert ddpm.shape == (1, 2, 6 + hand.dof) and torch.isfinite(ddpm).all()
@@ -116,7 +126,9 @@ def test_cached_context_keys_match_per_step_projection(hand, clouds) -> None:
     b = _batch(hand, clouds, 2)
     once = model.encode_condition(b["points"], b["guidance"])
     cond = once.repeat(3)
-    kv = [(k.repeat_interleave(3, dim=0), v.repeat_interleave(3, dim=0)) for k, v in model.decoder.context_kv(once.tokens)]
+    kv = [
+        (k.repeat_interleave(3, dim=0), v.repeat_interleave(3, dim=0)) for k, v in model.decoder.context_kv(once.tokens)
+    ]
     x, t = torch.randn(6, model.codec.dim), torch.tensor([0, 5, 17, 40, 80, 99])
     with torch.no_grad():
         ref = model.denoise(x, t, cond)
@@ -130,8 +142,10 @@ def test_config_round_trip_rebuilds_the_model(hand, clouds) -> None:
     again.load_state_dict(model.state_dict())
     b = _batch(hand, clouds, 2)
     g = lambda: torch.Generator().manual_seed(3)  # noqa: E731
-    assert torch.equal(model.sample(b["points"], b["guidance"], sampler="ddim", steps=2, generator=g()),
-                       again.sample(b["points"], b["guidance"], sampler="ddim", steps=2, generator=g()))
+    assert torch.equal(
+        model.sample(b["points"], b["guidance"], sampler="ddim", steps=2, generator=g()),
+        again.sample(b["points"], b["guidance"], sampler="ddim", steps=2, generator=g()),
+    )
     assert idgc_preset("official") == IDGCConfig() and idgc_preset("cpu").width == 256
     with pytest.raises(ValueError):
         IDGCConfig.from_dict({"depht": 2})
@@ -160,8 +174,19 @@ def test_overfits_four_grasps(hand, clouds) -> None:
     cannot pull out of within a few hundred steps.
     """
     torch.manual_seed(0)
-    model = IDGC(IDGCConfig(width=128, depth=2, heads=4, dim_head=32, dropout=0.0, object_encoder="light_object",
-                            hand_points=256, w_chamfer=0.1), hand)
+    model = IDGC(
+        IDGCConfig(
+            width=128,
+            depth=2,
+            heads=4,
+            dim_head=32,
+            dropout=0.0,
+            object_encoder="light_object",
+            hand_points=256,
+            w_chamfer=0.1,
+        ),
+        hand,
+    )
     batch = _batch(hand, clouds, 4)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     gen = torch.Generator().manual_seed(1)
@@ -175,8 +200,9 @@ def test_overfits_four_grasps(hand, clouds) -> None:
     with torch.no_grad():
         final = torch.stack([model.loss(batch, gen)["loss"] for _ in range(4)]).mean().item()
     assert final < 0.01 * first
-    samples = model.sample(batch["points"], batch["guidance"], n=3, sampler="ddim", steps=5,
-                           generator=torch.Generator().manual_seed(2))
+    samples = model.sample(
+        batch["points"], batch["guidance"], n=3, sampler="ddim", steps=5, generator=torch.Generator().manual_seed(2)
+    )
     x, x0 = model.codec.encode(samples), model.codec.encode(batch["pose"])
     rms = (x - x0[:, None]).norm(dim=-1) / x0.shape[-1] ** 0.5  # [4 grasps, 3 samples], normalised units
     assert rms.max() < 0.06, rms
@@ -207,8 +233,8 @@ def test_condition_dropout_replaces_sentences_with_the_null_one(hand, clouds, mo
     monkeypatch.setattr(model, "encode_condition", lambda p, s: again.append(list(s)) or orig(p, s))
     for k in range(8):
         model.loss(b, torch.Generator().manual_seed(k))
-    assert again == seen                                     # the dropout is part of the seeded draw
-    plain = _model(hand)                                      # 0: no draw, the sentences as given
+    assert again == seen  # the dropout is part of the seeded draw
+    plain = _model(hand)  # 0: no draw, the sentences as given
     plain.encode_condition = lambda p, s: again.append(list(s)) or IDGC.encode_condition(plain, p, s)
     plain.loss(b, torch.Generator().manual_seed(0))
     assert again[-1] == SENTENCES

@@ -178,7 +178,10 @@ def test_encoder_shapes_for_every_preset(name: str) -> None:
 def test_official_preset_sizes_follow_the_release() -> None:
     obj = encoder_preset("official_object")
     assert [(c.npoint, c.radius, c.nsample, c.mlp) for c in obj] == [
-        (1024, 0.02, 64, (64, 128)), (256, 0.05, 32, (256, 256)), (64, 0.1, 16, (512, 512))]
+        (1024, 0.02, 64, (64, 128)),
+        (256, 0.05, 32, (256, 256)),
+        (64, 0.1, 16, (512, 512)),
+    ]
     qgc = encoder_preset("official_qgc")
     assert [(c.npoint, c.radius, c.nsample) for c in qgc] == [(1024, 0.02, 64), (128, 0.04, 16), (16, 0.08, 4)]
 

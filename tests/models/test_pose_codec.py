@@ -44,7 +44,9 @@ def test_ranges_and_layout(hand) -> None:
     lo, hi = hand.joint_limits
     at_lo = codec.encode(torch.cat([pose[:1, :6], lo[None]], 1))
     at_hi = codec.encode(torch.cat([pose[:1, :6], hi[None]], 1))
-    assert torch.allclose(at_lo[0, s["joints"]], -torch.ones(22)) and torch.allclose(at_hi[0, s["joints"]], torch.ones(22))
+    assert torch.allclose(at_lo[0, s["joints"]], -torch.ones(22)) and torch.allclose(
+        at_hi[0, s["joints"]], torch.ones(22)
+    )
     assert torch.allclose(x[:, s["translation"]], pose[:, :3] / 0.22)
 
 
@@ -52,13 +54,16 @@ def test_euler_is_the_releases_flipped_zyx(hand) -> None:
     """x, y, z angles with R = Rz(z) Ry(y) Rx(x), divided by pi."""
     codec = PoseCodec(hand, "euler")
     ang = torch.tensor([[0.3, -0.4, 1.1]], dtype=torch.float64)
-    rz, ry, rx = (euler_to_matrix(torch.tensor([[a, 0.0, 0.0]], dtype=torch.float64), c) for a, c in
-                  [(1.1, "ZYX"), (-0.4, "YXZ"), (0.3, "XYZ")])
+    rz, ry, rx = (
+        euler_to_matrix(torch.tensor([[a, 0.0, 0.0]], dtype=torch.float64), c)
+        for a, c in [(1.1, "ZYX"), (-0.4, "YXZ"), (0.3, "XYZ")]
+    )
     r = rz @ ry @ rx
     from dexgys.geometry import matrix_to_axis_angle
 
-    pose = torch.cat([torch.zeros(1, 3, dtype=torch.float64), matrix_to_axis_angle(r),
-                      hand.open_pose(1, torch.float64)[:, 6:]], 1)
+    pose = torch.cat(
+        [torch.zeros(1, 3, dtype=torch.float64), matrix_to_axis_angle(r), hand.open_pose(1, torch.float64)[:, 6:]], 1
+    )
     rot = codec.encode(pose)[:, codec.slices()["rotation"]]
     assert torch.allclose(rot * math.pi, ang, atol=1e-9)
 

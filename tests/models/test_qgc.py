@@ -9,8 +9,16 @@ from dexgys.hands import load_hand
 from dexgys.models.qgc import OFFSET_SCALE, QGC, QGCConfig, hand_object_features, qgc_preset
 from dexgys.objects import make_object
 
-SMALL = dict(width=64, depth=1, heads=2, dim_head=32, dropout=0.0, object_encoder="light_qgc", hand_encoder="light_qgc",
-             hand_points=256)
+SMALL = dict(
+    width=64,
+    depth=1,
+    heads=2,
+    dim_head=32,
+    dropout=0.0,
+    object_encoder="light_qgc",
+    hand_encoder="light_qgc",
+    hand_points=256,
+)
 
 
 @pytest.fixture(scope="module")
@@ -52,8 +60,13 @@ def test_loss_terms_and_gradients(hand, cloud) -> None:
     out = model.loss(_batch(hand, cloud))
     assert set(out) == {"loss", "para", "chamfer", "obj_pen", "self_pen", "cmap"}
     cfg = model.cfg
-    total = (cfg.w_para * out["para"] + cfg.w_chamfer * out["chamfer"] + cfg.w_obj_pen * out["obj_pen"]
-             + cfg.w_self_pen * out["self_pen"] + cfg.w_cmap * out["cmap"])
+    total = (
+        cfg.w_para * out["para"]
+        + cfg.w_chamfer * out["chamfer"]
+        + cfg.w_obj_pen * out["obj_pen"]
+        + cfg.w_self_pen * out["self_pen"]
+        + cfg.w_cmap * out["cmap"]
+    )
     assert torch.allclose(out["loss"], total)
     out["loss"].backward()
     # With a zero output layer only that layer gets a gradient on the first step; it must get one.
@@ -72,8 +85,14 @@ def test_residual_term_pulls_towards_the_coarse_grasp(hand, cloud) -> None:
     out = model.loss(batch)
     assert out["residual"].item() == pytest.approx(0.01, rel=1e-4)
     cfg = model.cfg
-    total = (cfg.w_para * out["para"] + cfg.w_chamfer * out["chamfer"] + cfg.w_obj_pen * out["obj_pen"]
-             + cfg.w_self_pen * out["self_pen"] + cfg.w_cmap * out["cmap"] + 5.0 * out["residual"])
+    total = (
+        cfg.w_para * out["para"]
+        + cfg.w_chamfer * out["chamfer"]
+        + cfg.w_obj_pen * out["obj_pen"]
+        + cfg.w_self_pen * out["self_pen"]
+        + cfg.w_cmap * out["cmap"]
+        + 5.0 * out["residual"]
+    )
     assert torch.allclose(out["loss"], total)
 
 

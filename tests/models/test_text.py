@@ -160,8 +160,14 @@ def fake_clip(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     folder = tmp_path_factory.mktemp("clip_text")
     torch.manual_seed(0)
-    cfg = CLIPTextConfig(vocab_size=CLIP_VOCAB_SIZE, hidden_size=32, intermediate_size=64, num_hidden_layers=1,
-                         num_attention_heads=2, max_position_embeddings=77)
+    cfg = CLIPTextConfig(
+        vocab_size=CLIP_VOCAB_SIZE,
+        hidden_size=32,
+        intermediate_size=64,
+        num_hidden_layers=1,
+        num_attention_heads=2,
+        max_position_embeddings=77,
+    )
     CLIPTextModel(cfg).save_pretrained(folder)
     _write_tokenizer(folder, CLIP_VOCAB_SIZE)
     return folder
@@ -203,4 +209,4 @@ def test_loading_minilm_draws_no_progress_bar(capfd):
 
     _load("minilm", default_model_dir("minilm"))
     assert "Loading weights" not in capfd.readouterr().err
-    assert hf_logging.is_progress_bar_enabled()      # the caller's setting is restored
+    assert hf_logging.is_progress_bar_enabled()  # the caller's setting is restored

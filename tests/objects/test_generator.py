@@ -6,9 +6,26 @@ import pytest
 from dexgys.objects import ObjectError, categories, make_object
 from dexgys.objects.generator import category_table, object_id, parse_object_id
 
-DEXGYS_NAMES = {"mug", "cup", "bottle", "lotion_pump", "trigger_sprayer", "knife", "hammer", "screwdriver",
-                "fryingpan", "wineglass", "power_drill", "game_controller", "pincer", "flashlight", "teapot",
-                "scissors", "headphones", "bowl"}
+DEXGYS_NAMES = {
+    "mug",
+    "cup",
+    "bottle",
+    "lotion_pump",
+    "trigger_sprayer",
+    "knife",
+    "hammer",
+    "screwdriver",
+    "fryingpan",
+    "wineglass",
+    "power_drill",
+    "game_controller",
+    "pincer",
+    "flashlight",
+    "teapot",
+    "scissors",
+    "headphones",
+    "bowl",
+}
 
 
 def _check_instance(cat: str, seed: int) -> np.ndarray:

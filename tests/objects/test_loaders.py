@@ -19,7 +19,7 @@ def test_oakink_fixture_roundtrip(tmp_path):
         assert b.part_names == a.part_names
         assert np.array_equal(b.face_part_ids, a.face_part_ids)
         np.testing.assert_allclose(b.mesh.vertices, a.mesh.vertices, atol=1e-8)
-        assert load_oakink(tmp_path, a.name).obj_id == a.obj_id   # by name too
+        assert load_oakink(tmp_path, a.name).obj_id == a.obj_id  # by name too
 
 
 def test_oakink_layout_rules(tmp_path):
@@ -80,6 +80,7 @@ def test_bad_meshes(tmp_path):
     v[0, 0] = np.nan
     with pytest.raises(ObjectError, match="non-finite"):
         from dexgys.objects.loaders import validate_mesh
+
         validate_mesh(trimesh.Trimesh(v, box.faces, process=False), "nan.obj")
     # An open mesh whose hole can't be patched into a closed surface is refused.
     sheet = trimesh.Trimesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.1, 0.1, 0.02]], [[0, 1, 2], [1, 3, 2]])

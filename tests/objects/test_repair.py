@@ -21,8 +21,13 @@ def open_cylinder(r: float = 0.03, h: float = 0.1) -> trimesh.Trimesh:
 def open_tube_handle(big: float = 0.03, small: float = 0.006, n: int = 24, m: int = 12) -> trimesh.Trimesh:
     """Half a torus, open at both ends: a handle modelled as a bent tube."""
     us, vs = np.linspace(0, np.pi, n), np.linspace(0, 2 * np.pi, m, endpoint=False)
-    v = np.array([[(big + small * np.cos(b)) * np.cos(a), (big + small * np.cos(b)) * np.sin(a), small * np.sin(b)]
-                  for a in us for b in vs])
+    v = np.array(
+        [
+            [(big + small * np.cos(b)) * np.cos(a), (big + small * np.cos(b)) * np.sin(a), small * np.sin(b)]
+            for a in us
+            for b in vs
+        ]
+    )
     f = []
     for i in range(n - 1):
         for j in range(m):
@@ -46,11 +51,14 @@ def polygon_area(r: float, sides: int) -> float:
     return 0.5 * sides * r * r * np.sin(2 * np.pi / sides)
 
 
-@pytest.mark.parametrize("name, make, suffix, volume, pieces", [
-    ("can", open_cylinder, ".obj", polygon_area(0.03, 32) * 0.1, 1),
-    ("handle", open_tube_handle, ".obj", polygon_area(0.006, 12) * np.pi * 0.03, 1),
-    ("mug", mug_in_open_pieces, ".stl", None, 2),
-])
+@pytest.mark.parametrize(
+    "name, make, suffix, volume, pieces",
+    [
+        ("can", open_cylinder, ".obj", polygon_area(0.03, 32) * 0.1, 1),
+        ("handle", open_tube_handle, ".obj", polygon_area(0.006, 12) * np.pi * 0.03, 1),
+        ("mug", mug_in_open_pieces, ".stl", None, 2),
+    ],
+)
 def test_open_meshes_load_with_repair_auto(tmp_path, name, make, suffix, volume, pieces):
     path = tmp_path / f"{name}{suffix}"
     make().export(path)
@@ -68,15 +76,33 @@ def test_open_meshes_load_with_repair_auto(tmp_path, name, make, suffix, volume,
     assert ("joined 2 pieces into one solid" in line) == (pieces == 2)
 
 
-@pytest.mark.parametrize("name, make, suffix, size, repair", [
-    ("can", open_cylinder, ".obj", "6.0 x 6.0 x 10.0 cm (x y z, z up), diagonal 13.1 cm",
-     "repair: filled 2 holes in 1 open piece"),
-    ("handle", open_tube_handle, ".obj", "7.2 x 3.6 x 1.2 cm (x y z, z up), diagonal 8.1 cm",
-     "repair: filled 2 holes in 1 open piece"),
-    # 4 cm radius body (8 cm) plus the handle's reach (3.6 cm) across x, the body's 8 cm across y, 10 cm tall.
-    ("mug", mug_in_open_pieces, ".stl", "11.6 x 8.0 x 10.0 cm (x y z, z up), diagonal 17.3 cm",
-     "repair: filled 4 holes in 2 open pieces (96 new faces, pymeshfix); joined 2 pieces into one solid (manifold3d)"),
-])
+@pytest.mark.parametrize(
+    "name, make, suffix, size, repair",
+    [
+        (
+            "can",
+            open_cylinder,
+            ".obj",
+            "6.0 x 6.0 x 10.0 cm (x y z, z up), diagonal 13.1 cm",
+            "repair: filled 2 holes in 1 open piece",
+        ),
+        (
+            "handle",
+            open_tube_handle,
+            ".obj",
+            "7.2 x 3.6 x 1.2 cm (x y z, z up), diagonal 8.1 cm",
+            "repair: filled 2 holes in 1 open piece",
+        ),
+        # 4 cm radius body (8 cm) plus the handle's reach (3.6 cm) across x, the body's 8 cm across y, 10 cm tall.
+        (
+            "mug",
+            mug_in_open_pieces,
+            ".stl",
+            "11.6 x 8.0 x 10.0 cm (x y z, z up), diagonal 17.3 cm",
+            "repair: filled 4 holes in 2 open pieces (96 new faces, pymeshfix); joined 2 pieces into one solid (manifold3d)",
+        ),
+    ],
+)
 def test_cli_prints_size_and_repair(tmp_path, capsys, name, make, suffix, size, repair):
     path = tmp_path / f"{name}{suffix}"
     make().export(path)
@@ -152,13 +178,16 @@ def test_oakink_object_keeps_its_file_frame_when_simplified(tmp_path):
     np.testing.assert_allclose(ball.mesh.vertices.mean(0), sphere.vertices.mean(0) - (lo + hi) / 2, atol=2e-4)
 
 
-@pytest.mark.parametrize("extents, category, unit, scale", [
-    ((9.0, 9.0, 11.0), "mug", "centimetres", "0.01"),
-    ((30.0, 3.0, 10.0), "hammer", "centimetres", "0.01"),     # mm (0.032 m) fits the broad range, cm is nearer
-    ((0.8, 0.8, 0.75), None, "decimetres", "0.1"),             # a 1.36 m "object" is a toy in dm
-    ((80.0, 80.0, 100.0), None, "millimetres", "0.001"),
-    ((3.5, 3.5, 4.5), "cup", "inches", "0.0254"),
-])
+@pytest.mark.parametrize(
+    "extents, category, unit, scale",
+    [
+        ((9.0, 9.0, 11.0), "mug", "centimetres", "0.01"),
+        ((30.0, 3.0, 10.0), "hammer", "centimetres", "0.01"),  # mm (0.032 m) fits the broad range, cm is nearer
+        ((0.8, 0.8, 0.75), None, "decimetres", "0.1"),  # a 1.36 m "object" is a toy in dm
+        ((80.0, 80.0, 100.0), None, "millimetres", "0.001"),
+        ((3.5, 3.5, 4.5), "cup", "inches", "0.0254"),
+    ],
+)
 def test_unit_hint_comes_from_the_category_size(tmp_path, extents, category, unit, scale):
     trimesh.creation.box(extents).export(tmp_path / "x.obj")
     with pytest.raises(ObjectError, match=f"made in {unit}: pass scale={scale} ") as err:

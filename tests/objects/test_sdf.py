@@ -18,7 +18,7 @@ from dexgys.objects.sdf import (
 def _check_accuracy(cat, n, seed=1):
     o = make_object(cat, seed)
     pts = accuracy_queries(o, n)
-    ref = -trimesh.proximity.signed_distance(o.mesh, pts)   # trimesh is positive inside
+    ref = -trimesh.proximity.signed_distance(o.mesh, pts)  # trimesh is positive inside
     d, _ = o.signed_distance(torch.from_numpy(pts)[None])
     d = d[0].numpy().astype(np.float64)
     m = np.abs(ref) > 1e-3
@@ -83,8 +83,8 @@ def test_face_kernel_float32_on_thin_faces():
     rng = np.random.default_rng(3)
     tris = rng.normal(size=(3000, 3, 3)) * 0.05
     tris[:500, 2] = tris[:500, 0] + 0.3 * (tris[:500, 1] - tris[:500, 0]) + 1e-5 * rng.normal(size=(500, 3))
-    tris[500:520, 2] = tris[500:520, 0] + 0.5 * (tris[500:520, 1] - tris[500:520, 0])   # collinear
-    tris[520:530, 1] = tris[520:530, 2] = tris[520:530, 0]                             # a point
+    tris[500:520, 2] = tris[500:520, 0] + 0.5 * (tris[500:520, 1] - tris[500:520, 0])  # collinear
+    tris[520:530, 1] = tris[520:530, 2] = tris[520:530, 0]  # a point
     p = torch.from_numpy(rng.normal(size=(3000, 3)) * 0.05)
     t = torch.from_numpy(tris)
     q_ref, region_ref = closest_point_on_triangle(p, t[:, 0], t[:, 1], t[:, 2])
@@ -98,7 +98,7 @@ def _brute_distance(mesh, pts):
     t = torch.from_numpy(np.array(mesh.triangles))
     best = torch.full((len(pts),), np.inf, dtype=torch.float64)
     for f in range(0, len(t), 128):
-        tt = t[f:f + 128]
+        tt = t[f : f + 128]
         q, _ = closest_point_on_triangle(pts[:, None], tt[None, :, 0], tt[None, :, 1], tt[None, :, 2])
         best = torch.minimum(best, (pts[:, None] - q).norm(dim=2).min(1).values)
     return best

@@ -27,7 +27,7 @@ def test_camera_sees_only_the_near_side(box, method: str) -> None:
     assert pts.shape == (500, 3)
     assert (pts[:, 0] > centre[0]).all()  # nothing of the far half of a box seen along -x
     again = single_view_points(box, cam, 500, seed=0, method=method)
-    assert np.array_equal(pts, again)     # seeded
+    assert np.array_equal(pts, again)  # seeded
 
 
 def test_depth_buffer_hides_what_is_behind(ref_objects_mug) -> None:
@@ -61,8 +61,10 @@ def ref_objects_mug():
 
 
 def _pcd(points: np.ndarray, kind: str) -> bytes:
-    head = ("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
-            f"WIDTH {len(points)}\nHEIGHT 1\nPOINTS {len(points)}\nDATA {kind}\n")
+    head = (
+        "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+        f"WIDTH {len(points)}\nHEIGHT 1\nPOINTS {len(points)}\nDATA {kind}\n"
+    )
     if kind == "ascii":
         return (head + "\n".join(" ".join(f"{v:.7g}" for v in r) for r in points)).encode()
     return head.encode() + points.astype("<f4").tobytes()
@@ -78,11 +80,14 @@ def test_point_files_round_trip(tmp_path: Path) -> None:
         assert np.allclose(read_points(tmp_path / name), pts, atol=1e-6), name
 
 
-@pytest.mark.parametrize("name, data, match", [
-    ("x.txt", b"1 2 3", "expected a .npy, .ply or .pcd"),
-    ("x.pcd", b"VERSION 0.7\nFIELDS x y\n", "header has no SIZE"),
-    ("x.npy", b"not numpy", "cannot be read"),
-])
+@pytest.mark.parametrize(
+    "name, data, match",
+    [
+        ("x.txt", b"1 2 3", "expected a .npy, .ply or .pcd"),
+        ("x.pcd", b"VERSION 0.7\nFIELDS x y\n", "header has no SIZE"),
+        ("x.npy", b"not numpy", "cannot be read"),
+    ],
+)
 def test_bad_point_files_are_named(tmp_path: Path, name: str, data: bytes, match: str) -> None:
     (tmp_path / name).write_bytes(data)
     with pytest.raises(PointsError, match=match):

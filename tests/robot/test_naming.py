@@ -44,7 +44,7 @@ def test_shadow_coupled_actuator_is_the_pair_sum() -> None:
     names = hand.joint_names
     assert cmd["rh_A_FFJ0"] == pytest.approx(rq["rh_FFJ2"] + rq["rh_FFJ1"])
     assert cmd["rh_A_FFJ0"] == pytest.approx(q[names.index("robot0:FFJ1")] + q[names.index("robot0:FFJ0")])
-    assert rq["rh_FFJ4"] == pytest.approx(-q[names.index("robot0:FFJ3")])       # the reversed knuckle axis
+    assert rq["rh_FFJ4"] == pytest.approx(-q[names.index("robot0:FFJ3")])  # the reversed knuckle axis
     assert rq["rh_THJ1"] == pytest.approx(-q[names.index("robot0:THJ0")])
     # The real hand's ranges: THJ1 flexes 0..90 deg there (ours -90..0), FFJ3 stops at 1.5708, not 1.571.
     r = rmap.joint_names.index("rh_THJ1")

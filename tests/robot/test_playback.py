@@ -26,9 +26,29 @@ def test_played_trajectory_finds_the_evaluated_grasp(name: str, tmp_path: Path, 
     grasps.write_text(json.dumps([rec]))
     out = tmp_path / "traj.json"
     # Short phases keep the test quick; the motion is the same.
-    assert main(["export-trajectory", str(grasps), "--hand", name, "--object-pose", POSE, "--out", str(out),
-                 "--approach-time", "0.5", "--preshape-time", "0.4", "--close-time", "0.4",
-                 "--squeeze-time", "0.2"]) == 0
+    assert (
+        main(
+            [
+                "export-trajectory",
+                str(grasps),
+                "--hand",
+                name,
+                "--object-pose",
+                POSE,
+                "--out",
+                str(out),
+                "--approach-time",
+                "0.5",
+                "--preshape-time",
+                "0.4",
+                "--close-time",
+                "0.4",
+                "--squeeze-time",
+                "0.2",
+            ]
+        )
+        == 0
+    )
     hand = load_hand(name)
     traj = read_trajectory(json.loads(out.read_text()), hand, 0)
     obj = ref_objects["R_cylinder"]
@@ -45,11 +65,12 @@ def test_played_trajectory_finds_the_evaluated_grasp(name: str, tmp_path: Path, 
     sim._close(single_pose_qpos(hand, mapped, sim_config))
     tested_q = sim.data.qpos[sim.scene.hand_qadr]
     from dexgys.sim.dgb import delta_qpos
+
     tested_moved, tested_turned = delta_qpos(np.array([0, 0, 0, 1.0, 0, 0, 0]), sim.data.qpos[-7:])
 
     end = states[-1]
-    assert set(end.contacts) == set(res.contacts)           # the same links hold the object
-    assert np.abs(end.q - tested_q).max() < 0.1              # rad: the same squeezed hand
+    assert set(end.contacts) == set(res.contacts)  # the same links hold the object
+    assert np.abs(end.q - tested_q).max() < 0.1  # rad: the same squeezed hand
     # The object moves while the hand closes as much as it does in the test (which starts at the pregrasp).
     assert abs(end.object_moved - tested_moved) < 0.005 and abs(end.object_turned - tested_turned) < 3.0
     assert end.object_turned < sim_config.dgb_fc.max_rotation

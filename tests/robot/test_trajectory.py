@@ -109,8 +109,13 @@ def test_object_pose_argument(tmp_path) -> None:
     assert parse_object_pose(str(f)) == pytest.approx(WORLD)
     f.write_text(json.dumps({"position": [0, 0, 1]}))
     assert parse_object_pose(str(f))[2, 3] == 1.0
-    for text, match in [("1,2", "2 numbers"), ("a,b,c", "not numbers"), ("0,0,0,2,0,0,0", "norm 2"),
-                        ("1,nan,2", "non-finite"), (str(tmp_path / "none.json"), "no such file")]:
+    for text, match in [
+        ("1,2", "2 numbers"),
+        ("a,b,c", "not numbers"),
+        ("0,0,0,2,0,0,0", "norm 2"),
+        ("1,nan,2", "non-finite"),
+        (str(tmp_path / "none.json"), "no such file"),
+    ]:
         with pytest.raises(TrajectoryError, match=match):
             parse_object_pose(text)
     f.write_text(json.dumps({"matrix": (2 * np.eye(4)).tolist()}))

@@ -46,8 +46,9 @@ class Case:
             if a.startswith("-") or "{" in a or "/" in a:
                 break
             words.append(a)
-        return " ".join(words[:2] if words and words[0] in ("data", "train", "hands", "objects", "synth")
-                        else words[:1])
+        return " ".join(
+            words[:2] if words and words[0] in ("data", "train", "hands", "objects", "synth") else words[:1]
+        )
 
 
 def C(id: str, argv: str | list[str], code: int, *needles: str) -> Case:
@@ -69,8 +70,9 @@ def _write_obj(path: Path, mesh: trimesh.Trimesh) -> Path:
     return path
 
 
-def _shape_folder(root: Path, mesh_writer: Callable[[Path], object], category: str = "mug",
-                  name: str = "thing") -> Path:
+def _shape_folder(
+    root: Path, mesh_writer: Callable[[Path], object], category: str = "mug", name: str = "thing"
+) -> Path:
     """An OakInk folder holding one object X1 whose mesh file `mesh_writer(path)` writes."""
     (root / "metaV2").mkdir(parents=True)
     (root / "metaV2" / "object_id.json").write_text(json.dumps({"X1": {"name": name, "category": category}}))
@@ -81,8 +83,13 @@ def _shape_folder(root: Path, mesh_writer: Callable[[Path], object], category: s
 
 
 def _record(**kw) -> dict:  # type: ignore[no-untyped-def]
-    rec = {"cate_id": "mug", "obj_id": "X1", "action_id": "0001", "guidance": "hold it",
-           "dex_grasp": [0.0, 0.0, 0.12] + [0.0] * (SHADOW_LEN - 3)}
+    rec = {
+        "cate_id": "mug",
+        "obj_id": "X1",
+        "action_id": "0001",
+        "guidance": "hold it",
+        "dex_grasp": [0.0, 0.0, 0.12] + [0.0] * (SHADOW_LEN - 3),
+    }
     rec.update(kw)
     return rec
 
@@ -92,8 +99,14 @@ def _records(path: Path, recs: object) -> str:
     return str(path)
 
 
-def _model_variant(root: Path, name: str, edit=None, idgc_bytes: bytes | None = None,  # type: ignore[no-untyped-def]
-                   json_text: str | None = None, drop_idgc_file: bool = False) -> str:
+def _model_variant(
+    root: Path,
+    name: str,
+    edit=None,
+    idgc_bytes: bytes | None = None,  # type: ignore[no-untyped-def]
+    json_text: str | None = None,
+    drop_idgc_file: bool = False,
+) -> str:
     """A copy of the shipped model folder (weights linked) with one thing damaged."""
     folder = root / "models" / name
     folder.mkdir(parents=True)
@@ -136,12 +149,18 @@ def build_env(root: Path) -> dict[str, str]:
     sheet = trimesh.Trimesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.1, 0.1, 0.02]], [[0, 1, 2], [1, 3, 2]])
     env["sheet"] = str(_write_obj(m / "sheet.obj", sheet))
     cyl = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=24)
-    env["opencyl"] = str(_write_obj(m / "opencyl.obj", trimesh.Trimesh(
-        cyl.vertices, cyl.faces[np.abs(cyl.face_normals[:, 2]) < 0.5], process=False)))
+    env["opencyl"] = str(
+        _write_obj(
+            m / "opencyl.obj",
+            trimesh.Trimesh(cyl.vertices, cyl.faces[np.abs(cyl.face_normals[:, 2]) < 0.5], process=False),
+        )
+    )
     (m / "garbage.stl").write_text("hello, not a mesh\n")
     env["garbage_stl"] = str(m / "garbage.stl")
-    (m / "points.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                                  "property float z\nend_header\n0 0 0\n0.1 0 0\n0 0.1 0\n")
+    (m / "points.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+        "property float z\nend_header\n0 0 0\n0.1 0 0\n0 0.1 0\n"
+    )
     env["points"] = str(m / "points.ply")
     (m / "notes.txt").write_text("not a mesh")
     env["txt"] = str(m / "notes.txt")
@@ -210,13 +229,16 @@ def build_env(root: Path) -> dict[str, str]:
 
     # datasets (evaluate-model, data, train)
     d = root / "data"
-    env["toy"] = str(write_toy_dataset(d / "toy", categories=("mug",), objects_per_category=1,
-                                       records_per_object=1))
+    env["toy"] = str(write_toy_dataset(d / "toy", categories=("mug",), objects_per_category=1, records_per_object=1))
     (d / "toy" / "build_summary.json").write_text(json.dumps({"config": {"hand": "shadow"}}))
     (d / "empty").mkdir()
     env["data_empty"] = str(d / "empty")
-    for name, content in (("latin1", "[{\"guidance\": \"caf\u00e9\"}]".encode("latin-1")),
-                          ("dict", b"{}"), ("emptylist", b"[]"), ("broken", b"[{")):
+    for name, content in (
+        ("latin1", '[{"guidance": "caf\u00e9"}]'.encode("latin-1")),
+        ("dict", b"{}"),
+        ("emptylist", b"[]"),
+        ("broken", b"[{"),
+    ):
         folder = d / name
         shutil.copytree(d / "toy" / "objects", folder / "objects")
         for split in ("train", "test"):
@@ -251,7 +273,7 @@ def build_env(root: Path) -> dict[str, str]:
     env["m_empty"] = _model_variant(root, "empty", idgc_bytes=b"")
     env["m_trunc"] = _model_variant(root, "trunc", idgc_bytes=idgc[:1000])
     env["m_list"] = _model_variant(root, "list", json_text="[]")
-    env["m_badjson"] = _model_variant(root, "badjson", json_text="{\"format\": ")
+    env["m_badjson"] = _model_variant(root, "badjson", json_text='{"format": ')
     env["m_width"] = _model_variant(root, "width", edit=lambda doc: doc["idgc"]["config"].update(width=128))
     env["m_hand"] = _model_variant(root, "hand", edit=lambda doc: doc.update(hand="allegro"))
     env["m_nohand"] = _model_variant(root, "nohand", edit=lambda doc: doc.update(hand="robot9"))
@@ -303,12 +325,22 @@ CASES: list[Case] = [
     C("gen-render-under-file", _gen("--render", "{afile}/r.png"), 2, "--render", "is a file, not a folder"),
     C("gen-render-not-png", _gen("--render", "{out}/r.jpg"), 2, "--render", "expected a .png"),
     C("gen-render-is-input", _gen("--render", "{good}", obj="{good}"), 2, "--render", "is the object mesh"),
-    C("gen-render-views-bad", _gen("--render", "{out}/r.png", "--render-views", "iso,sideways"), 2,
-      "unknown view", "sideways"),
+    C(
+        "gen-render-views-bad",
+        _gen("--render", "{out}/r.png", "--render-views", "iso,sideways"),
+        2,
+        "unknown view",
+        "sideways",
+    ),
     C("gen-render-size-small", _gen("--render", "{out}/r.png", "--render-size", "10"), 2, "--render-size"),
     C("gen-render-size-big", _gen("--render", "{out}/r.png", "--render-size", "99999"), 2, "--render-size"),
-    C("gen-render-too-many", _gen("-n", "100", "--render", "{out}/r.png", "--render-views", "all"), 2,
-      "--render", "256 pictures"),
+    C(
+        "gen-render-too-many",
+        _gen("-n", "100", "--render", "{out}/r.png", "--render-views", "all"),
+        2,
+        "--render",
+        "256 pictures",
+    ),
     C("gen-render-views-alone", _gen("--render-views", "top"), 2, "--render-views", "--render"),
     C("gen-out-missing", GEN, 2, "missing option", "--out"),
     # --- generate: numbers --------------------------------------------------------------------------------------
@@ -356,8 +388,14 @@ CASES: list[Case] = [
     C("gen-object-mm", _gen(obj="{mm}"), 2, "implausible", "millimetres", "--scale 0.001"),
     C("gen-object-tiny", _gen(obj="{tiny}"), 2, "implausible", "0.00173"),
     C("gen-object-dm", _gen(obj="{dm}"), 2, "implausible", "decimetres", "--scale 0.1"),
-    C("gen-object-cm-mug", _gen("--category", "mug", obj="{cm}"), 2, "implausible for a mug", "centimetres",
-      "--scale 0.01"),
+    C(
+        "gen-object-cm-mug",
+        _gen("--category", "mug", obj="{cm}"),
+        2,
+        "implausible for a mug",
+        "centimetres",
+        "--scale 0.01",
+    ),
     C("gen-object-garbage-stl", _gen(obj="{garbage_stl}"), 2, "garbage.stl"),
     C("gen-object-points", _gen(obj="{points}"), 2, "points.ply"),
     C("gen-object-parts", _gen(obj="{badparts}"), 2, "cannot read part labels"),
@@ -391,95 +429,201 @@ CASES: list[Case] = [
     C("eg-objects-empty-meta", "evaluate-grasps {rec_good_x1} --objects {empty_meta}", 2, "lists no objects"),
     C("eg-objects-bad-meta", "evaluate-grasps {rec_good_x1} --objects {bad_meta}", 2, "not valid json"),
     C("eg-objects-absent", "evaluate-grasps {rec_good_x1} --objects {out}/none", 2, "--objects", "does not exist"),
-    C("eg-records-empty", "evaluate-grasps {rec_empty} --objects {obj_good} --out {out}/e.json", 2,
-      "holds no records"),
-    C("eg-records-dict", "evaluate-grasps {rec_dict} --objects {obj_good} --out {out}/e.json", 2,
-      "expected a json list"),
-    C("eg-records-broken", "evaluate-grasps {rec_broken} --objects {obj_good} --out {out}/e.json", 2,
-      "not valid json"),
-    C("eg-records-latin1", "evaluate-grasps {rec_latin1} --objects {obj_good} --out {out}/e.json", 2,
-      "not utf-8"),
-    C("eg-records-no-grasp", "evaluate-grasps {rec_no_grasp} --objects {obj_good} --out {out}/e.json", 2,
-      "none of the 1 records", "missing field `dex_grasp`"),
-    C("eg-records-27", "evaluate-grasps {rec_27} --objects {obj_good} --out {out}/e.json", 2,
-      "27 numbers, expected 28"),
-    C("eg-records-29", "evaluate-grasps {rec_29} --objects {obj_good} --out {out}/e.json", 2,
-      "29 numbers, expected 28"),
+    C("eg-records-empty", "evaluate-grasps {rec_empty} --objects {obj_good} --out {out}/e.json", 2, "holds no records"),
+    C(
+        "eg-records-dict",
+        "evaluate-grasps {rec_dict} --objects {obj_good} --out {out}/e.json",
+        2,
+        "expected a json list",
+    ),
+    C("eg-records-broken", "evaluate-grasps {rec_broken} --objects {obj_good} --out {out}/e.json", 2, "not valid json"),
+    C("eg-records-latin1", "evaluate-grasps {rec_latin1} --objects {obj_good} --out {out}/e.json", 2, "not utf-8"),
+    C(
+        "eg-records-no-grasp",
+        "evaluate-grasps {rec_no_grasp} --objects {obj_good} --out {out}/e.json",
+        2,
+        "none of the 1 records",
+        "missing field `dex_grasp`",
+    ),
+    C(
+        "eg-records-27",
+        "evaluate-grasps {rec_27} --objects {obj_good} --out {out}/e.json",
+        2,
+        "27 numbers, expected 28",
+    ),
+    C(
+        "eg-records-29",
+        "evaluate-grasps {rec_29} --objects {obj_good} --out {out}/e.json",
+        2,
+        "29 numbers, expected 28",
+    ),
     C("eg-records-nan", "evaluate-grasps {rec_nan} --objects {obj_good} --out {out}/e.json", 2, "non-finite"),
-    C("eg-records-strings", "evaluate-grasps {rec_strings} --objects {obj_good} --out {out}/e.json", 2,
-      "must be a list of numbers"),
-    C("eg-records-number", "evaluate-grasps {rec_number} --objects {obj_good} --out {out}/e.json", 2,
-      "must be a list of numbers"),
-    C("eg-records-not-objects", "evaluate-grasps {rec_strs} --objects {obj_good} --out {out}/e.json", 2,
-      "expected a json object"),
-    C("eg-records-empty-obj-id", "evaluate-grasps {rec_empty_obj} --objects {obj_good} --out {out}/e.json", 2,
-      "obj_id", "non-empty string"),
-    C("eg-unknown-obj", "evaluate-grasps {rec_unknown_obj} --objects {obj_good} --out {out}/e.json", 2,
-      "'nope' is not in"),
-    C("eg-other-hand", "evaluate-grasps {rec_good_x1} --hand allegro --objects {obj_good} --out {out}/e.json", 2,
-      "expected 22", "shadow grasps", "--hand shadow"),
-    C("eg-hand-unknown", "evaluate-grasps {rec_good_x1} --hand potato --objects {obj_good} --out {out}/e.json", 2,
-      "unknown hand", "potato"),
-    C("eg-wrist-far", "evaluate-grasps {rec_far} --objects {obj_good} --out {out}/e.json", 2,
-      "wrist 43.0 m", "millimetres"),
-    C("eg-joints-degrees", "evaluate-grasps {rec_degrees} --objects {obj_good} --out {out}/e.json", 2,
-      "radians", "degrees"),
+    C(
+        "eg-records-strings",
+        "evaluate-grasps {rec_strings} --objects {obj_good} --out {out}/e.json",
+        2,
+        "must be a list of numbers",
+    ),
+    C(
+        "eg-records-number",
+        "evaluate-grasps {rec_number} --objects {obj_good} --out {out}/e.json",
+        2,
+        "must be a list of numbers",
+    ),
+    C(
+        "eg-records-not-objects",
+        "evaluate-grasps {rec_strs} --objects {obj_good} --out {out}/e.json",
+        2,
+        "expected a json object",
+    ),
+    C(
+        "eg-records-empty-obj-id",
+        "evaluate-grasps {rec_empty_obj} --objects {obj_good} --out {out}/e.json",
+        2,
+        "obj_id",
+        "non-empty string",
+    ),
+    C(
+        "eg-unknown-obj",
+        "evaluate-grasps {rec_unknown_obj} --objects {obj_good} --out {out}/e.json",
+        2,
+        "'nope' is not in",
+    ),
+    C(
+        "eg-other-hand",
+        "evaluate-grasps {rec_good_x1} --hand allegro --objects {obj_good} --out {out}/e.json",
+        2,
+        "expected 22",
+        "shadow grasps",
+        "--hand shadow",
+    ),
+    C(
+        "eg-hand-unknown",
+        "evaluate-grasps {rec_good_x1} --hand potato --objects {obj_good} --out {out}/e.json",
+        2,
+        "unknown hand",
+        "potato",
+    ),
+    C(
+        "eg-wrist-far",
+        "evaluate-grasps {rec_far} --objects {obj_good} --out {out}/e.json",
+        2,
+        "wrist 43.0 m",
+        "millimetres",
+    ),
+    C(
+        "eg-joints-degrees",
+        "evaluate-grasps {rec_degrees} --objects {obj_good} --out {out}/e.json",
+        2,
+        "radians",
+        "degrees",
+    ),
     C("eg-values-huge", "evaluate-grasps {rec_huge} --objects {obj_good} --out {out}/e.json", 2, "1e+30"),
-    C("eg-object-mm", "evaluate-grasps {rec_good_x1} --objects {obj_mm} --out {out}/e.json", 2,
-      "implausible", "millimetres"),
-    C("eg-object-tiny", "evaluate-grasps {rec_good_x1} --objects {obj_tiny} --out {out}/e.json", 2,
-      "implausible"),
-    C("eg-object-empty", "evaluate-grasps {rec_good_x1} --objects {obj_empty} --out {out}/e.json", 2,
-      "mesh is empty"),
+    C(
+        "eg-object-mm",
+        "evaluate-grasps {rec_good_x1} --objects {obj_mm} --out {out}/e.json",
+        2,
+        "implausible",
+        "millimetres",
+    ),
+    C("eg-object-tiny", "evaluate-grasps {rec_good_x1} --objects {obj_tiny} --out {out}/e.json", 2, "implausible"),
+    C("eg-object-empty", "evaluate-grasps {rec_good_x1} --objects {obj_empty} --out {out}/e.json", 2, "mesh is empty"),
     C("eg-object-nan", "evaluate-grasps {rec_good_x1} --objects {obj_nan} --out {out}/e.json", 2, "non-finite"),
-    C("eg-object-binary", "evaluate-grasps {rec_good_x1} --objects {obj_binary} --out {out}/e.json", 2,
-      "binary data"),
-    C("eg-object-sheet", "evaluate-grasps {rec_good_x1} --objects {obj_sheet} --out {out}/e.json", 2,
-      "not closed"),
-    C("eg-object-open-none", "evaluate-grasps {rec_good_x1} --objects {obj_open} --repair none --out {out}/e.json",
-      2, "not closed", "--repair auto"),
-    C("eg-object-no-mesh", "evaluate-grasps {rec_good_x1} --objects {obj_missing_mesh} --out {out}/e.json", 2,
-      "no .obj/.ply mesh"),
-    C("eg-out-is-input", "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {rec_good_x1}", 2,
-      "is the grasps file"),
-    C("eg-out-under-file", "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {afile}/e.json", 2,
-      "is a file, not a folder"),
-    C("eg-out-unwritable", "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {unwritable}/e.json", 2,
-      "cannot write"),
+    C("eg-object-binary", "evaluate-grasps {rec_good_x1} --objects {obj_binary} --out {out}/e.json", 2, "binary data"),
+    C("eg-object-sheet", "evaluate-grasps {rec_good_x1} --objects {obj_sheet} --out {out}/e.json", 2, "not closed"),
+    C(
+        "eg-object-open-none",
+        "evaluate-grasps {rec_good_x1} --objects {obj_open} --repair none --out {out}/e.json",
+        2,
+        "not closed",
+        "--repair auto",
+    ),
+    C(
+        "eg-object-no-mesh",
+        "evaluate-grasps {rec_good_x1} --objects {obj_missing_mesh} --out {out}/e.json",
+        2,
+        "no .obj/.ply mesh",
+    ),
+    C(
+        "eg-out-is-input",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {rec_good_x1}",
+        2,
+        "is the grasps file",
+    ),
+    C(
+        "eg-out-under-file",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {afile}/e.json",
+        2,
+        "is a file, not a folder",
+    ),
+    C(
+        "eg-out-unwritable",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {unwritable}/e.json",
+        2,
+        "cannot write",
+    ),
     C("eg-out-dir", "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {out}", 2, "--out", "is a directory"),
-    C("eg-out-suffix", "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {out}/e.txt", 2,
-      "expected a .json"),
+    C("eg-out-suffix", "evaluate-grasps {rec_good_x1} --objects {obj_good} --out {out}/e.txt", 2, "expected a .json"),
     C("eg-protocol-old", "evaluate-grasps {rec_good_x1} --objects {obj_good} --protocol gravity6", 2, "--protocol"),
     C("eg-workers-zero", "evaluate-grasps {rec_good_x1} --objects {obj_good} --workers 0", 2, "--workers"),
-    C("eg-config-absent", "evaluate-grasps {rec_good_x1} --objects {obj_good} --config {out}/x.toml", 2,
-      "--config", "does not exist"),
-    C("eg-config-broken", "evaluate-grasps {rec_good_x1} --objects {obj_good} --config {bad_sim_toml}", 2,
-      "bad_sim.toml"),
-    C("eg-settle-set-form", "evaluate-grasps {rec_good_x1} --objects {obj_good} --settle-set iterations", 2,
-      "key=value"),
-    C("eg-settle-set-key", "evaluate-grasps {rec_good_x1} --objects {obj_good} --settle-set iteratoins=5", 2,
-      "iteratoins"),
+    C(
+        "eg-config-absent",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --config {out}/x.toml",
+        2,
+        "--config",
+        "does not exist",
+    ),
+    C(
+        "eg-config-broken",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --config {bad_sim_toml}",
+        2,
+        "bad_sim.toml",
+    ),
+    C(
+        "eg-settle-set-form",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --settle-set iterations",
+        2,
+        "key=value",
+    ),
+    C(
+        "eg-settle-set-key",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --settle-set iteratoins=5",
+        2,
+        "iteratoins",
+    ),
     C("eg-settle-seed", "evaluate-grasps {rec_good_x1} --objects {obj_good} --settle-seed -1", 2, "--settle-seed"),
     C("eg-grasps-absent", "evaluate-grasps {out}/none.json --objects {obj_good}", 2, "grasps", "does not exist"),
     C("eg-grasps-dir", "evaluate-grasps {out} --objects {obj_good}", 2, "grasps", "directory"),
-    C("eg-decomposition", "evaluate-grasps {rec_good_x1} --objects {obj_good} --decomposition vhacd", 2,
-      "--decomposition"),
+    C(
+        "eg-decomposition",
+        "evaluate-grasps {rec_good_x1} --objects {obj_good} --decomposition vhacd",
+        2,
+        "--decomposition",
+    ),
     # --- evaluate-model -----------------------------------------------------------------------------------------
     C("em-data-empty", "evaluate-model --data {data_empty} --no-sim", 2, "no test.json"),
     C("em-data-dict", "evaluate-model --data {data_dict} --no-sim", 2, "expected a json list"),
     C("em-data-latin1", "evaluate-model --data {data_latin1} --no-sim", 2, "not utf-8"),
     C("em-data-emptylist", "evaluate-model --data {data_emptylist} --no-sim", 2, "holds no records"),
     C("em-data-broken", "evaluate-model --data {data_broken} --no-sim", 2, "not valid json"),
-    C("em-objects-not-shapes", "evaluate-model --data {toy} --objects {no_meta} --no-sim", 2,
-      "not an oakink shape folder"),
+    C(
+        "em-objects-not-shapes",
+        "evaluate-model --data {toy} --objects {no_meta} --no-sim",
+        2,
+        "not an oakink shape folder",
+    ),
     C("em-out-is-input", "evaluate-model --data {toy} --no-sim --out {toy_test}", 2, "is the dataset file"),
     C("em-out-under-file", "evaluate-model --data {toy} --no-sim --out {afile}/s.json", 2, "is a file, not a folder"),
     C("em-out-dir", "evaluate-model --data {toy} --no-sim --out {out}", 2, "--out", "is a directory"),
     C("em-out-suffix", "evaluate-model --data {toy} --no-sim --out {out}/s.csv", 2, "expected a .json"),
     C("em-model-empty", "evaluate-model --data {toy} --no-sim --model {m_empty}", 2, "empty"),
     C("em-model-width", "evaluate-model --data {toy} --no-sim --model {m_width}", 2, "do not fit"),
-    C("em-model-and-run", "evaluate-model --data {toy} --no-sim --model {m_width} --run {run_empty}", 2,
-      "--model or --run"),
+    C(
+        "em-model-and-run",
+        "evaluate-model --data {toy} --no-sim --model {m_width} --run {run_empty}",
+        2,
+        "--model or --run",
+    ),
     C("em-steps-past", "evaluate-model --data {toy} --no-sim --steps 1000", 2, "--steps", "100 diffusion steps"),
     C("em-steps-ddpm", "evaluate-model --data {toy} --no-sim --sampler ddpm --steps 5", 2, "ddpm"),
     C("em-candidates-few", "evaluate-model --data {toy} --no-sim -n 8 --candidates 2", 2, "--candidates"),
@@ -504,8 +648,7 @@ CASES: list[Case] = [
     C("verify-objects", "data verify {data_noobjects} --no-sim", 2, "not an oakink shape folder"),
     C("verify-limit-zero", "data verify {toy} --limit 0", 2, "--limit"),
     C("verify-broken", "data verify {data_broken} --no-sim", 2, "not valid json"),
-    C("dobjects-category", "data objects --preset tiny --categories spaceship --out {out}/o", 2,
-      "unknown categories"),
+    C("dobjects-category", "data objects --preset tiny --categories spaceship --out {out}/o", 2, "unknown categories"),
     C("dobjects-out-file", "data objects --preset tiny --out {afile}", 2, "--out", "is a file"),
     C("dobjects-seed", "data objects --preset tiny --seed -5 --out {out}/o", 2, "--seed"),
     C("dobjects-preset", "data objects --preset huge --out {out}/o", 2, "--preset"),
@@ -519,22 +662,38 @@ CASES: list[Case] = [
     C("filter-scores-missing", "data filter {toy} --scores train={out}/none.json --out {out}/f", 2, "no such file"),
     C("filter-scores-broken", "data filter {toy} --scores train={scores_broken} --out {out}/f", 2, "not valid json"),
     C("filter-out-is-root", "data filter {toy} --scores train={rec_good_x1} --out {toy}", 2, "holds the dataset"),
-    C("filter-root-empty", "data filter {data_empty} --scores train={rec_good_x1} --out {out}/f", 2,
-      "no train/test record files"),
+    C(
+        "filter-root-empty",
+        "data filter {data_empty} --scores train={rec_good_x1} --out {out}/f",
+        2,
+        "no train/test record files",
+    ),
     # --- train / export -----------------------------------------------------------------------------------------
     C("train-out-file", "train idgc --data {toy} --config toy --out {afile}", 2, "--out", "is a file"),
     C("train-out-unwritable", "train idgc --data {toy} --config toy --out {unwritable}/run", 2, "cannot write"),
     C("train-device", "train idgc --data {toy} --config toy --out {out}/r --device potato", 2, "not a device"),
     C("train-data-empty", "train idgc --data {data_empty} --config toy --out {out}/r", 2, "no train/test record files"),
     C("train-data-latin1", "train all --data {data_latin1} --config toy --out {out}/r", 2, "not utf-8"),
-    C("train-data-record", "train all --data {data_badrecord} --config toy --out {out}/r", 2,
-      "missing field `dex_grasp`"),
-    C("train-idgc-data-record", "train idgc --data {data_badrecord} --config toy --out {out}/r", 2,
-      "missing field `dex_grasp`"),
+    C(
+        "train-data-record",
+        "train all --data {data_badrecord} --config toy --out {out}/r",
+        2,
+        "missing field `dex_grasp`",
+    ),
+    C(
+        "train-idgc-data-record",
+        "train idgc --data {data_badrecord} --config toy --out {out}/r",
+        2,
+        "missing field `dex_grasp`",
+    ),
     C("train-config-absent", "train idgc --data {toy} --config {out}/none.toml --out {out}/r", 2, "none.toml"),
     C("train-config-lr", "train idgc --data {toy} --config {bad_lr} --out {out}/r", 2, "idgc.optim.lr"),
-    C("train-objects", "train idgc --data {toy} --objects {no_meta} --config toy --out {out}/r", 2,
-      "not an oakink shape folder"),
+    C(
+        "train-objects",
+        "train idgc --data {toy} --objects {no_meta} --config toy --out {out}/r",
+        2,
+        "not an oakink shape folder",
+    ),
     C("train-init", "train all --data {toy} --config toy --init {out}/nothing --out {out}/r", 2, "--init"),
     C("train-max-steps", "train all --data {toy} --config toy --max-steps 0 --out {out}/r", 2, "--max-steps"),
     C("train-workers", "train all --data {toy} --config toy --num-workers -1 --out {out}/r", 2, "--num-workers"),
@@ -546,8 +705,7 @@ CASES: list[Case] = [
     C("export-max-mb", "export {run_empty} --out {out}/m --max-mb 0", 2, "--max-mb"),
     C("export-refine", "export {run_empty} --out {out}/m --refine-step 3", 2, "--refine-step"),
     C("export-dtype", "export {run_empty} --out {out}/m --dtype int8", 2, "--dtype"),
-    C("train-export-guidance", "train export {run_empty} --out {out}/m --guidance-scale nan", 2,
-      "--guidance-scale"),
+    C("train-export-guidance", "train export {run_empty} --out {out}/m --guidance-scale nan", 2, "--guidance-scale"),
     # --- hands --------------------------------------------------------------------------------------------------
     C("hands-show-unknown", "hands show nope --out {out}/h.png", 2, "unknown hand", "nope"),
     C("hands-show-jpg", "hands show shadow --out {out}/h.jpg", 2, "expected a .png"),
@@ -581,30 +739,67 @@ CASES: list[Case] = [
     C("human-objects", "synth human --objects {no_meta} --out {out}/h.json", 2, "not an oakink shape folder"),
     C("human-out-suffix", "synth human --objects {shapes} --out {out}/h.txt", 2, "expected a .json"),
     C("human-out-dir", "synth human --objects {shapes} --out {out}", 2, "--out", "is a directory"),
-    C("human-categories", "synth human --objects {shapes} --categories teapot --out {out}/h.json", 2,
-      "no object of categories"),
-    C("human-categories-unknown", "synth human --objects {shapes} --categories rocket --out {out}/h.json", 2,
-      "rocket"),
-    C("human-intents-absent", "synth human --objects {shapes} --intents {out}/i.toml --out {out}/h.json", 2,
-      "--intents", "does not exist"),
-    C("human-intents-broken", "synth human --objects {shapes} --intents {bad_intents} --out {out}/h.json", 2,
-      "intents.toml"),
-    C("human-grasps-zero", "synth human --objects {shapes} --grasps-per-object 0 --out {out}/h.json", 2,
-      "--grasps-per-object"),
-    C("human-grasps-huge", "synth human --objects {shapes} --grasps-per-object 100000 --out {out}/h.json", 2,
-      "--grasps-per-object"),
-    C("human-candidates-huge", "synth human --objects {shapes} --candidates 1000000 --out {out}/h.json", 2,
-      "--candidates"),
+    C(
+        "human-categories",
+        "synth human --objects {shapes} --categories teapot --out {out}/h.json",
+        2,
+        "no object of categories",
+    ),
+    C("human-categories-unknown", "synth human --objects {shapes} --categories rocket --out {out}/h.json", 2, "rocket"),
+    C(
+        "human-intents-absent",
+        "synth human --objects {shapes} --intents {out}/i.toml --out {out}/h.json",
+        2,
+        "--intents",
+        "does not exist",
+    ),
+    C(
+        "human-intents-broken",
+        "synth human --objects {shapes} --intents {bad_intents} --out {out}/h.json",
+        2,
+        "intents.toml",
+    ),
+    C(
+        "human-grasps-zero",
+        "synth human --objects {shapes} --grasps-per-object 0 --out {out}/h.json",
+        2,
+        "--grasps-per-object",
+    ),
+    C(
+        "human-grasps-huge",
+        "synth human --objects {shapes} --grasps-per-object 100000 --out {out}/h.json",
+        2,
+        "--grasps-per-object",
+    ),
+    C(
+        "human-candidates-huge",
+        "synth human --objects {shapes} --candidates 1000000 --out {out}/h.json",
+        2,
+        "--candidates",
+    ),
     C("human-old-broken", "synth human --objects {shapes} --out {synth_old_broken}", 2, "not valid json"),
     C("retarget-broken", "retarget {human_broken} --hand leap --out {out}/r.json", 2, "not valid json"),
     C("retarget-empty", "retarget {human_empty} --hand leap --out {out}/r.json", 2, "non-empty json list"),
-    C("retarget-out-is-input", "retarget {human_broken} --hand leap --out {human_broken}", 2,
-      "is the human grasps file"),
+    C(
+        "retarget-out-is-input",
+        "retarget {human_broken} --hand leap --out {human_broken}",
+        2,
+        "is the human grasps file",
+    ),
     C("retarget-hand", "retarget {human_empty} --hand mano --out {out}/r.json", 2, "--hand"),
-    C("retarget-objects", "retarget {human_nokeys} --hand leap --objects {no_meta} --out {out}/r.json", 2,
-      "not an oakink shape folder"),
-    C("retarget-mano-absent", "retarget {human_nokeys} --hand leap --mano-model {out}/m.pkl --out {out}/r.json", 2,
-      "--mano-model", "no such file"),
+    C(
+        "retarget-objects",
+        "retarget {human_nokeys} --hand leap --objects {no_meta} --out {out}/r.json",
+        2,
+        "not an oakink shape folder",
+    ),
+    C(
+        "retarget-mano-absent",
+        "retarget {human_nokeys} --hand leap --mano-model {out}/m.pkl --out {out}/r.json",
+        2,
+        "--mano-model",
+        "no such file",
+    ),
     C("retarget-no-keypoints", "retarget {human_nokeys} --hand leap --out {out}/r.json", 2, "record 0"),
     # --- the group ----------------------------------------------------------------------------------------------
     C("no-such-command", "grasp-everything", 2, "no such command"),

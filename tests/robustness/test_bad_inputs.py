@@ -17,10 +17,28 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corpus import CASES, build_env, problems, run_case, snapshot  # noqa: E402
 
-COMMANDS = ("generate", "evaluate-grasps", "evaluate-model", "data stats", "data verify", "data objects",
-            "data build", "data filter", "train idgc", "train qgc", "train all", "train export", "export",
-            "hands show", "hands export", "hands gallery", "objects make", "objects show", "synth human",
-            "retarget")
+COMMANDS = (
+    "generate",
+    "evaluate-grasps",
+    "evaluate-model",
+    "data stats",
+    "data verify",
+    "data objects",
+    "data build",
+    "data filter",
+    "train idgc",
+    "train qgc",
+    "train all",
+    "train export",
+    "export",
+    "hands show",
+    "hands export",
+    "hands gallery",
+    "objects make",
+    "objects show",
+    "synth human",
+    "retarget",
+)
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +67,14 @@ def test_no_case_prints_a_traceback(tmp_path) -> None:
     """Every case again, in a fresh interpreter: no traceback anywhere in what it printed."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     env.pop("DEXGYS_DEBUG", None)
-    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("corpus.py"))], capture_output=True,
-                          text=True, env=env, cwd=tmp_path, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).with_name("corpus.py"))],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=900,
+    )
     assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     assert report["cases"] == len(CASES) and report["tracebacks"] == [], report["tracebacks"]

@@ -19,12 +19,14 @@ def load_references(hand: str) -> list[dict]:
 @pytest.fixture(scope="session")
 def ref_objects():
     from dexgys.sim.reference import reference_objects
+
     return reference_objects()
 
 
 @pytest.fixture(scope="session")
 def sim_config():
     from dexgys.sim.config import load_sim_config
+
     return load_sim_config()
 
 
@@ -33,6 +35,7 @@ def simulators(ref_objects, sim_config):
     """Simulators built on demand, one per (hand, object, decomposition), kept for the session."""
     from dexgys.hands import load_hand
     from dexgys.sim.protocol import GraspSimulator
+
     cache: dict = {}
 
     def get(hand: str, obj_id: str, decomposition: str = "coacd") -> GraspSimulator:

@@ -17,7 +17,9 @@ from dexgys.sim.hand_xml import hand_xml
 
 
 def _ref(kind: str, obj_id: str = "R_cylinder") -> np.ndarray:
-    return np.array(next(r for r in load_references("shadow") if r["kind"] == kind and r["obj_id"] == obj_id)["dex_grasp"])
+    return np.array(
+        next(r for r in load_references("shadow") if r["kind"] == kind and r["obj_id"] == obj_id)["dex_grasp"]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +76,7 @@ def test_shadow_is_driven_as_built(dgb) -> None:
     for a in tendon_acts:
         t = m.actuator_trnid[a, 0]
         adr, num = m.tendon_adr[t], m.tendon_num[t]
-        assert num == 2 and np.allclose(m.wrap_prm[adr:adr + num], [1.0, 1.0])
+        assert num == 2 and np.allclose(m.wrap_prm[adr : adr + num], [1.0, 1.0])
     dof = np.array([m.jnt_dofadr[j] for j in range(1, m.njnt - 1)])
     assert np.allclose(m.dof_damping[dof], 0.05) and np.allclose(m.dof_armature[dof], 0.0002)
     assert np.allclose(m.dof_frictionloss[dof], 0.01)
@@ -83,12 +85,12 @@ def test_shadow_is_driven_as_built(dgb) -> None:
 def test_coupled_joints_follow_one_actuator(dgb) -> None:
     """With the sum driven to a target in free space, the pair reaches it and stays on the MJCF's coupling."""
     hand, m, d = dgb.hand, dgb.model, dgb.data
-    pose = np.concatenate([[0.0, 0.3, 0.0, 0.0, 0.0, 0.0], np.zeros(hand.dof)])   # far from the object
+    pose = np.concatenate([[0.0, 0.3, 0.0, 0.0, 0.0, 0.0], np.zeros(hand.dof)])  # far from the object
     q = single_pose_qpos(hand, pose, dgb.cfg)
     dgb.reset(q["grasp_qpos"])
     target = np.zeros(hand.dof)
     a, b = (hand.joint_names.index(n) for n in ("robot0:FFJ1", "robot0:FFJ0"))
-    target[a] = target[b] = 0.6                      # the actuator commands q_a + q_b = 1.2
+    target[a] = target[b] = 0.6  # the actuator commands q_a + q_b = 1.2
     d.ctrl[:] = dgb._qpos2ctrl(np.concatenate([q["grasp_qpos"][:7], target]))
     for _ in range(500):
         mujoco.mj_step(m, d)
@@ -136,7 +138,7 @@ def test_far_and_fingertip_grasps_fail(dgb) -> None:
     for kind in ("far", "fingertip"):
         res = dgb.run(_ref(kind))
         assert not res.success and res.failure_reason in ("no_contact", "slip")
-        assert len(res.direction_success) == 1   # the first failing push ends the test, as fc_mocap.py:62-63
+        assert len(res.direction_success) == 1  # the first failing push ends the test, as fc_mocap.py:62-63
 
 
 def test_copying_the_closed_state_equals_replaying_it(dgb) -> None:
@@ -149,7 +151,7 @@ def test_an_uncoupled_pose_is_mapped_and_reported(dgb) -> None:
     pose = _ref("far").copy()
     hand = dgb.hand
     a, b = (hand.joint_names.index(n) for n in ("robot0:MFJ1", "robot0:MFJ0"))
-    pose[6 + a], pose[6 + b] = 0.2, 1.2                      # distal 1.0 rad ahead of what J1 allows
+    pose[6 + a], pose[6 + b] = 0.2, 1.2  # distal 1.0 rad ahead of what J1 allows
     res = dgb.run(pose)
     assert res.coupling_error > 0.3 and not res.success and res.failure_reason == "uncoupled"
     assert "coupling" in res.detail
@@ -158,6 +160,7 @@ def test_an_uncoupled_pose_is_mapped_and_reported(dgb) -> None:
 def test_hand_xml_is_readable_by_mujoco_3() -> None:
     """DexGraspBench pins MuJoCo 3.3.2, which knows <position> but not MuJoCo 4's <general input=...>."""
     from dexgys.sim.config import load_sim_config
+
     text = hand_xml(load_hand("shadow"), load_sim_config().actuation_for("shadow"))
     assert "input=" not in text and text.count("<position") == 18 and 'tendon="dexgys_sum_robot0:FFJ1"' in text
 

@@ -15,14 +15,21 @@ from dexgys.sim.dgn import GRAVITY_DIRECTIONS, DgnGravity6Simulator, contraction
 
 
 def _ref(kind: str, obj_id: str = "R_cylinder") -> np.ndarray:
-    return np.array(next(r for r in load_references("shadow") if r["kind"] == kind and r["obj_id"] == obj_id)["dex_grasp"])
+    return np.array(
+        next(r for r in load_references("shadow") if r["kind"] == kind and r["obj_id"] == obj_id)["dex_grasp"]
+    )
 
 
 def test_gravity_directions_are_the_six_turned_scenes() -> None:
     """isaac_validator.py:108-134: the scene turned by each rotation under world gravity (0, -9.8, 0)."""
-    rots = [Rotation.identity(), Rotation.from_euler("z", 180, degrees=True), Rotation.from_euler("z", 90, degrees=True),
-            Rotation.from_euler("z", -90, degrees=True), Rotation.from_euler("x", 90, degrees=True),
-            Rotation.from_euler("x", -90, degrees=True)]
+    rots = [
+        Rotation.identity(),
+        Rotation.from_euler("z", 180, degrees=True),
+        Rotation.from_euler("z", 90, degrees=True),
+        Rotation.from_euler("z", -90, degrees=True),
+        Rotation.from_euler("x", 90, degrees=True),
+        Rotation.from_euler("x", -90, degrees=True),
+    ]
     for rot, (_, d) in zip(rots, GRAVITY_DIRECTIONS):
         np.testing.assert_allclose(rot.inv().apply([0, -1, 0]), d, atol=1e-12)
 
@@ -44,7 +51,7 @@ def test_contraction_is_one_gradient_step_toward_the_object(ref_objects, sim_con
     chosen = []
     for lk in np.unique(link.numpy()):
         idx = np.nonzero(link.numpy() == lk)[0]
-        i = idx[np.argmin(d[idx])]                     # deepest toward the object (DexGraspNet: argmax of -d)
+        i = idx[np.argmin(d[idx])]  # deepest toward the object (DexGraspNet: argmax of -d)
         if d[i] < g.thres_cont:
             chosen.append(i)
     assert len(chosen) >= 3
@@ -53,7 +60,7 @@ def test_contraction_is_one_gradient_step_toward_the_object(ref_objects, sim_con
     for j in range(hand.dof):
         p = p0.clone()
         p[0, 6 + j] += eps
-        jac = (points(p) - pts) / eps                   # [N, 3]
+        jac = (points(p) - pts) / eps  # [N, 3]
         expect[j] = -2 * g.grad_move * g.dis_move * sum(float(n[i] @ jac[i]) for i in chosen)
     np.testing.assert_allclose(q_new - pose[6:], expect, atol=2e-4)
     assert np.abs(q_new - pose[6:]).max() > 0.01
@@ -87,7 +94,9 @@ def test_far_grasp_loses_contact_in_every_direction(ref_objects, sim_config) -> 
 
 def test_mug_wrap_holds_in_all_six(ref_objects, sim_config) -> None:
     sim = DgnGravity6Simulator(load_hand("shadow"), ref_objects["R_mug"], sim_config)
-    pose = next(np.array(r["dex_grasp"]) for r in load_references("shadow") if r["obj_id"] == "R_mug" and r["kind"] == "wrap")
+    pose = next(
+        np.array(r["dex_grasp"]) for r in load_references("shadow") if r["obj_id"] == "R_mug" and r["kind"] == "wrap"
+    )
     res = sim.run(pose)
     assert res.success and res.success_all and len(res.direction_success) == 6
 

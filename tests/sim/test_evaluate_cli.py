@@ -16,6 +16,7 @@ from dexgys.cli.main import main
 @pytest.fixture(scope="module")
 def objects_dir(tmp_path_factory, ref_objects) -> Path:
     from dexgys.objects.io import write_dataset
+
     root = tmp_path_factory.mktemp("shapes")
     write_dataset([ref_objects["R_cylinder"]], root)
     return root
@@ -33,14 +34,31 @@ def test_evaluate_grasps_end_to_end(tmp_path: Path, objects_dir: Path, capsys) -
     grasps = tmp_path / "g.json"
     grasps.write_text(json.dumps([recs[0], corrupt, recs[1], missing, "junk"]))
     out = tmp_path / "res.json"
-    code = main(["evaluate-grasps", str(grasps), "--hand", "shadow", "--objects", str(objects_dir),
-                 "--out", str(out), "--workers", "1"])
+    code = main(
+        [
+            "evaluate-grasps",
+            str(grasps),
+            "--hand",
+            "shadow",
+            "--objects",
+            str(objects_dir),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+        ]
+    )
     assert code == 3  # the batch completed, but three of its inputs were invalid (issue 28's exit codes)
     rows = json.loads(out.read_text())
     assert [r["index"] for r in rows] == [0, 1, 2, 3, 4]
     assert [r["success"] for r in rows] == [True, False, False, False, False]
-    assert [r["failure_reason"] for r in rows] == [None, "invalid_record", "no_contact", "missing_object",
-                                                   "invalid_record"]
+    assert [r["failure_reason"] for r in rows] == [
+        None,
+        "invalid_record",
+        "no_contact",
+        "missing_object",
+        "invalid_record",
+    ]
     assert "record 1" in rows[1]["detail"] and "dex_grasp" in rows[1]["detail"]
     assert rows[0]["q1"] > 0.05 and 0 <= rows[0]["max_penetration"] < 0.005
     text = capsys.readouterr().out
@@ -51,8 +69,22 @@ def test_no_metrics_says_not_computed(tmp_path: Path, objects_dir: Path, capsys)
     grasps = tmp_path / "g.json"
     grasps.write_text(json.dumps(_records(["wrap"])))
     out = tmp_path / "res.json"
-    assert main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir), "--workers", "1",
-                 "--no-metrics", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate-grasps",
+                str(grasps),
+                "--objects",
+                str(objects_dir),
+                "--workers",
+                "1",
+                "--no-metrics",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     row = json.loads(out.read_text())[0]
     assert row["success"] and row["q1"] is None and row["max_penetration"] is None
@@ -103,8 +135,27 @@ def test_settle_tests_the_settled_grasp(tmp_path: Path, objects_dir: Path, ref_o
     grasps = tmp_path / "g.json"
     grasps.write_text(json.dumps([rec]))
     out = tmp_path / "res.json"
-    assert main(["evaluate-grasps", str(grasps), "--objects", str(objects_dir), "--workers", "1", "--no-metrics",
-                 "--settle", "--settle-set", "iterations=20", "--settle-seed", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate-grasps",
+                str(grasps),
+                "--objects",
+                str(objects_dir),
+                "--workers",
+                "1",
+                "--no-metrics",
+                "--settle",
+                "--settle-set",
+                "iterations=20",
+                "--settle-seed",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     row = json.loads(out.read_text())[0]
     assert row["input_pose"] == rec["dex_grasp"]
     hand, obj = load_hand("shadow"), ref_objects["R_cylinder"]

@@ -22,7 +22,11 @@ def _ref(hand: str, obj_id: str, kind: str) -> np.ndarray:
 
 # (text replaced in the default config, by what, the error it must raise)
 _BAD_CONFIGS = [
-    ("[physics]\ntimestep = 0.004", "[physics]\ntimestep = 0.004\nbogus = 1", r"unknown key `physics.bogus` = 1; \[physics\] knows: timestep, integrator"),
+    (
+        "[physics]\ntimestep = 0.004",
+        "[physics]\ntimestep = 0.004\nbogus = 1",
+        r"unknown key `physics.bogus` = 1; \[physics\] knows: timestep, integrator",
+    ),
     ('cone = "elliptic"', 'cone = "round"', "cone 'round'"),
     ("[dexgys_fc]", "[fcx]", "unknown sections"),
     # The old names: [fc] and [hands.*] now mean other things; each is refused with what replaced it.
@@ -94,6 +98,7 @@ def test_approach_then_squeeze_drive_the_hand_to_the_phase_targets(simulators) -
 def test_fc_push_is_dexgraspbench_s(simulators, sim_config, ref_objects, monkeypatch) -> None:
     from dexgys.hands import load_hand
     from dexgys.sim.protocol import GraspSimulator
+
     # DexGraspBench (fc_mocap.py): xfrc_applied = 10 * direction * obj_mass, i.e. 1 N on its 0.1 kg object.
     assert sim_config.dexgys_fc.push_acceleration == 10.0 and sim_config.object.mass == pytest.approx(0.1)
     sim = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], sim_config)
@@ -112,7 +117,9 @@ def test_fc_push_is_dexgraspbench_s(simulators, sim_config, ref_objects, monkeyp
     assert np.allclose(forces[:, 3:], 0.0)
     assert np.allclose(np.abs(forces[:, :3]).sum(1), 1.0) and np.allclose(np.abs(forces[:, :3]).max(1), 1.0)
     # The magnitude reaches the physics: fifty times the push tears the same wrap loose.
-    strong = dataclasses.replace(sim_config, dexgys_fc=dataclasses.replace(sim_config.dexgys_fc, push_acceleration=500.0))
+    strong = dataclasses.replace(
+        sim_config, dexgys_fc=dataclasses.replace(sim_config.dexgys_fc, push_acceleration=500.0)
+    )
     res = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], strong).run(pose, "dexgys-fc")
     assert not res.success and res.failure_reason == "slip"
 
@@ -121,6 +128,7 @@ def test_fc_push_is_dexgraspbench_s(simulators, sim_config, ref_objects, monkeyp
 def test_early_acceptance_keeps_the_outcome(simulators, sim_config, ref_objects, kind: str) -> None:
     from dexgys.hands import load_hand
     from dexgys.sim.protocol import GraspSimulator
+
     full = dataclasses.replace(sim_config, settle=dataclasses.replace(sim_config.settle, enabled=False))
     pose = _ref("shadow", "R_cylinder", kind)
     slow = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], full).run(pose)
@@ -153,8 +161,13 @@ def test_gravity6_reports_both_aggregations(simulators, sim_config, ref_objects)
 def test_pool_keeps_order_and_isolates_failures(ref_objects) -> None:
     wrap = _ref("shadow", "R_cylinder", "wrap").tolist()
     tip = _ref("shadow", "R_cylinder", "fingertip").tolist()
-    tasks = [GraspTask(0, "R_cylinder", wrap), GraspTask(1, "nope", wrap), GraspTask(2, "R_cylinder", [0.0] * 5),
-             GraspTask(3, "R_cylinder", tip), GraspTask(4, "R_cylinder", wrap)]
+    tasks = [
+        GraspTask(0, "R_cylinder", wrap),
+        GraspTask(1, "nope", wrap),
+        GraspTask(2, "R_cylinder", [0.0] * 5),
+        GraspTask(3, "R_cylinder", tip),
+        GraspTask(4, "R_cylinder", wrap),
+    ]
     objs = {"R_cylinder": ref_objects["R_cylinder"]}
     pooled = evaluate_tasks("shadow", tasks, objs, "dexgys-fc", workers=2, metrics=False)
     serial = evaluate_tasks("shadow", tasks, objs, "dexgys-fc", workers=1, metrics=False)
@@ -169,10 +182,12 @@ def test_pool_keeps_order_and_isolates_failures(ref_objects) -> None:
 def test_gravity6_failure_reasons_under_overload(simulators, sim_config, ref_objects) -> None:
     from dexgys.hands import load_hand
     from dexgys.sim.protocol import GraspSimulator
+
     # Gravity far beyond any grip: a grasp that touches the object slips; one that never touches it misses.
     # ("all": a direction that presses the object into the palm holds whatever the load.)
-    heavy = dataclasses.replace(sim_config, dexgys_gravity6=dataclasses.replace(
-        sim_config.dexgys_gravity6, gravity=2000.0, aggregate="all"))
+    heavy = dataclasses.replace(
+        sim_config, dexgys_gravity6=dataclasses.replace(sim_config.dexgys_gravity6, gravity=2000.0, aggregate="all")
+    )
     sim = GraspSimulator(load_hand("shadow"), ref_objects["R_cylinder"], heavy)
     wrap = sim.run(_ref("shadow", "R_cylinder", "wrap"), "dexgys-gravity6")
     far = sim.run(_ref("shadow", "R_cylinder", "far"), "dexgys-gravity6")

@@ -11,8 +11,13 @@ NO_CLAIM = {
     ("shadow", "R_mug", "handle", "coacd"): "the Shadow Hand as built (one actuator on each coupled distal pair, "
     "kp 5, 3 N m) lets the tall mug turn 22 degrees about the handle under the 1 N -x push",
 }
-CASES = [(hand, i, dec) for hand in HANDS for i, ref in enumerate(load_references(hand)) for dec in ("coacd", "hull")
-         if ref["expect_fc"][dec] is not None and (hand, ref["obj_id"], ref["kind"], dec) not in NO_CLAIM]
+CASES = [
+    (hand, i, dec)
+    for hand in HANDS
+    for i, ref in enumerate(load_references(hand))
+    for dec in ("coacd", "hull")
+    if ref["expect_fc"][dec] is not None and (hand, ref["obj_id"], ref["kind"], dec) not in NO_CLAIM
+]
 
 
 def _id(case) -> str:

@@ -27,9 +27,9 @@ def _tilted_wrap() -> np.ndarray:
 
 def _hand_bodies_in_object_frame(sim) -> np.ndarray:
     d, s = sim.data, sim.scene
-    q = d.qpos[s.obj_qadr + 3:s.obj_qadr + 7]
+    q = d.qpos[s.obj_qadr + 3 : s.obj_qadr + 7]
     r_obj = Rotation.from_quat([q[1], q[2], q[3], q[0]])
-    return r_obj.inv().apply(d.xpos[s.hand_bodies] - d.qpos[s.obj_qadr:s.obj_qadr + 3])
+    return r_obj.inv().apply(d.xpos[s.hand_bodies] - d.qpos[s.obj_qadr : s.obj_qadr + 3])
 
 
 def test_relaxed_grasp_is_the_end_state_in_the_object_frame(simulators) -> None:
@@ -44,8 +44,9 @@ def test_relaxed_grasp_is_the_end_state_in_the_object_frame(simulators) -> None:
     # (Joint limits and the Shadow's coupling tendons are soft constraints: the end state may sit a fraction of
     # a millimetre past what its angles, clipped into the limits, place.)
     np.testing.assert_allclose(sim.data.xpos[sim.scene.hand_bodies], end, atol=4e-4)
-    assert c.score == pytest.approx(max(c.translation / sim.cfg.dexgys_fc.max_translation,
-                                        c.rotation / sim.cfg.dexgys_fc.max_rotation))
+    assert c.score == pytest.approx(
+        max(c.translation / sim.cfg.dexgys_fc.max_translation, c.rotation / sim.cfg.dexgys_fc.max_rotation)
+    )
 
 
 def test_relaxation_moves_the_object_less_and_is_deterministic(simulators) -> None:

@@ -7,13 +7,24 @@ from dexgys.sim.summary import INVALID_REASONS, format_table, summarize
 
 
 def _row(i: int, success: bool, q1: float, pen: float | None, reason: str | None = None) -> dict:
-    return {"index": i, "success": success, "q1": q1, "max_penetration": pen, "failure_reason": reason,
-            "success_any": success, "success_all": False}
+    return {
+        "index": i,
+        "success": success,
+        "q1": q1,
+        "max_penetration": pen,
+        "failure_reason": reason,
+        "success_any": success,
+        "success_all": False,
+    }
 
 
 def test_rates_leave_the_invalid_inputs_out_of_the_simulated_rate() -> None:
-    rows = [_row(0, True, 0.2, 0.001), _row(1, False, 0.0, 0.003, "slipped"),
-            failed_record(2, "P1", INVALID_RECORD, "bad", "dgb-fc"), failed_record(3, "P2", MISSING_OBJECT, "x", "dgb-fc")]
+    rows = [
+        _row(0, True, 0.2, 0.001),
+        _row(1, False, 0.0, 0.003, "slipped"),
+        failed_record(2, "P1", INVALID_RECORD, "bad", "dgb-fc"),
+        failed_record(3, "P2", MISSING_OBJECT, "x", "dgb-fc"),
+    ]
     s = summarize(rows, invalid=2)
     assert s["grasps"] == 4 and s["invalid_inputs"] == 2
     assert s["success_rate"] == 0.25 and s["simulated_success_rate"] == 0.5

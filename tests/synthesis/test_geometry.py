@@ -35,8 +35,12 @@ def test_finger_distances_see_the_touching_finger():
     pose = hand.open_pose(1)
     tip = hand.fingertips(pose)[0]
     # A tiny "object": two parts, one cloud at the index tip and one 5 cm away.
-    pts = torch.cat([tip[1] + 0.001 * torch.randn(20, 3), tip[1] + torch.tensor([0.0, 0.0, 0.05])[None]
-                     + 0.001 * torch.randn(20, 3)])[None]
+    pts = torch.cat(
+        [
+            tip[1] + 0.001 * torch.randn(20, 3),
+            tip[1] + torch.tensor([0.0, 0.0, 0.05])[None] + 0.001 * torch.randn(20, 3),
+        ]
+    )[None]
     parts = torch.cat([torch.zeros(20, dtype=torch.long), torch.ones(20, dtype=torch.long)])[None]
     fs = FingerSurfaces(hand)
     d = fs.part_distances(*hand.forward_kinematics(pose), pts, parts, 2)[0]

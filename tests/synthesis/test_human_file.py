@@ -43,8 +43,10 @@ def test_other_settings_or_a_broken_file_are_not_resumed(tmp_path):
 
 
 def test_mano_parameter_records_need_a_model():
-    recs = [{"obj_id": "a", "cate_id": "mug", "action_id": "0001", "hand_pose": [0.0] * 48},
-            {"obj_id": "a", "cate_id": "mug", "action_id": "0001", "hand_pose": [0.0] * 48, "keypoints": []}]
+    recs = [
+        {"obj_id": "a", "cate_id": "mug", "action_id": "0001", "hand_pose": [0.0] * 48},
+        {"obj_id": "a", "cate_id": "mug", "action_id": "0001", "hand_pose": [0.0] * 48, "keypoints": []},
+    ]
     assert mano_missing(recs) == [0]
     with pytest.raises(ManoError, match=r"h\.json: 1 record\(s\) \(first: record 0\) carry MANO parameters"):
         human_batch_with_mano(recs, "h.json")

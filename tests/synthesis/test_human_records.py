@@ -21,8 +21,10 @@ def test_atomic_write_and_roundtrip(tmp_path, human_grasps):
 
 def test_keypoints_only_records_get_a_fitted_pose(tmp_path, human_grasps):
     human = load_hand("human")
-    recs = [{"obj_id": "P040000", "cate_id": "trigger_sprayer", "action_id": "0003",
-             "keypoints": g.keypoints} for g in human_grasps[:3]]
+    recs = [
+        {"obj_id": "P040000", "cate_id": "trigger_sprayer", "action_id": "0003", "keypoints": g.keypoints}
+        for g in human_grasps[:3]
+    ]
     path = write_json_atomic(tmp_path / "captured.json", recs)
     batch = load_human_records(path, human=human)
     err = (human.keypoints(batch.poses) - batch.keypoints).norm(dim=-1)

@@ -67,9 +67,9 @@ def test_synthesize_object_deals_the_need_over_variants(sprayer, monkeypatch):
     got = syn.synthesize_object(sprayer, need, seed=0)
     assert len(got) == need and len(calls) == 1
     asked = [k for k, _, _ in calls[0]]
-    assert len(asked) == len(set(asked)) == need          # one grasp from each of `need` distinct variants
+    assert len(asked) == len(set(asked)) == need  # one grasp from each of `need` distinct variants
     assert all(n == 4 for _, n, _ in calls[0])
-    if failing in asked:                                  # its grasp came from another variant's surplus
+    if failing in asked:  # its grasp came from another variant's surplus
         assert sum(g.endswith("#1") for g in got) == 1
     # Twice as many grasps as variants: every variant is asked for two, in one round.
     calls.clear()
@@ -87,10 +87,19 @@ def test_force_closure_term_has_a_gradient_toward_opposition():
     face = torch.stack([torch.full_like(yy, 0.02), yy, zz], -1).reshape(-1, 3)
     top = torch.stack([yy, zz, torch.full_like(yy, 0.02)], -1).reshape(-1, 3)
     pts = torch.cat([face, face * torch.tensor([-1.0, 1, 1]), top])
-    nrm = torch.cat([torch.tensor([[1.0, 0, 0]]).expand(81, 3), torch.tensor([[-1.0, 0, 0]]).expand(81, 3),
-                     torch.tensor([[0.0, 0, 1]]).expand(81, 3)])
-    tables = (torch.tensor([[0], [1]]), torch.ones(1, 2, 1, dtype=torch.bool), torch.stack([pts, pts]),
-              torch.stack([nrm, nrm]))
+    nrm = torch.cat(
+        [
+            torch.tensor([[1.0, 0, 0]]).expand(81, 3),
+            torch.tensor([[-1.0, 0, 0]]).expand(81, 3),
+            torch.tensor([[0.0, 0, 1]]).expand(81, 3),
+        ]
+    )
+    tables = (
+        torch.tensor([[0], [1]]),
+        torch.ones(1, 2, 1, dtype=torch.bool),
+        torch.stack([pts, pts]),
+        torch.stack([nrm, nrm]),
+    )
     cfg = SynthesisConfig(w_contact=0.0, w_force_closure=1.0)
     opposed = torch.tensor([[[0.021, 0.0, 0.0], [-0.021, 0.0, 0.0]]])
     same = torch.tensor([[[0.021, 0.0, 0.0], [0.021, 0.01, 0.0]]])

@@ -28,8 +28,13 @@ from dexgys.synthesis.mano import (
 
 TIPS = [FINGERTIP_VERTICES[f] for f in ("thumb", "index", "middle", "ring", "little")]
 # MANO's joint order: wrist, index 1-3, middle 1-3, little 1-3, ring 1-3, thumb 1-3; base (x along the palm).
-_BASES = {"index": (0.090, 0.0, 0.025), "middle": (0.095, 0.0, 0.005), "little": (0.080, 0.0, -0.033),
-          "ring": (0.090, 0.0, -0.015), "thumb": (0.030, 0.0, 0.030)}
+_BASES = {
+    "index": (0.090, 0.0, 0.025),
+    "middle": (0.095, 0.0, 0.005),
+    "little": (0.080, 0.0, -0.033),
+    "ring": (0.090, 0.0, -0.015),
+    "thumb": (0.030, 0.0, 0.030),
+}
 _LENGTHS = (0.04, 0.025, 0.02)
 
 
@@ -52,7 +57,7 @@ def _synthetic_mano(seed: int = 0) -> dict[str, np.ndarray]:
     joints, tips = _skeleton()
     parents = np.array(MANO_PARENTS)
     children = {j: [c for c in range(16) if parents[c] == j] for j in range(16)}
-    tip_of = {3: 1, 6: 2, 9: 4, 12: 3, 15: 0}           # distal joint -> row of `tips`
+    tip_of = {3: 1, 6: 2, 9: 4, 12: 3, 15: 0}  # distal joint -> row of `tips`
     bone = np.arange(778) % 16
     ends = np.array([tips[tip_of[j]] if j in tip_of else joints[children[j]].mean(0) for j in range(16)])
     t = rng.uniform(0.0, 1.0, 778)[:, None]
@@ -80,12 +85,19 @@ def _synthetic_mano(seed: int = 0) -> dict[str, np.ndarray]:
     posedirs = np.zeros((778, 3, 135))
     for k in range(1, 16):
         mask = np.isin(bone, list(desc[k]))
-        posedirs[mask, :, (k - 1) * 9:k * 9] = rng.normal(0.0, 0.002, (mask.sum(), 3, 9))
+        posedirs[mask, :, (k - 1) * 9 : k * 9] = rng.normal(0.0, 0.002, (mask.sum(), 3, 9))
     comps = np.linalg.qr(rng.normal(size=(45, 45)))[0]
-    return {"v_template": v, "shapedirs": rng.normal(0.0, 0.002, (778, 3, 10)), "posedirs": posedirs,
-            "J_regressor": reg, "weights": weights,
-            "kintree_table": np.array([[4294967295] + list(MANO_PARENTS[1:]), list(range(16))], dtype=np.int64),
-            "hands_components": comps, "hands_mean": rng.normal(0.0, 0.1, 45), "f": np.zeros((1538, 3), int)}
+    return {
+        "v_template": v,
+        "shapedirs": rng.normal(0.0, 0.002, (778, 3, 10)),
+        "posedirs": posedirs,
+        "J_regressor": reg,
+        "weights": weights,
+        "kintree_table": np.array([[4294967295] + list(MANO_PARENTS[1:]), list(range(16))], dtype=np.int64),
+        "hands_components": comps,
+        "hands_mean": rng.normal(0.0, 0.1, 45),
+        "f": np.zeros((1538, 3), int),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -130,7 +142,7 @@ def _write_chumpy_pickle(path, arrays) -> None:
     with _fake_chumpy() as Ch:
         doc = dict(arrays)
         doc["shapedirs"] = Ch(arrays["shapedirs"])
-        doc["posedirs"] = Ch(Ch(arrays["posedirs"]))              # nested, defensively unwrapped
+        doc["posedirs"] = Ch(Ch(arrays["posedirs"]))  # nested, defensively unwrapped
         doc["weights"] = Ch(arrays["weights"])
         doc["J_regressor"] = sp.csc_matrix(arrays["J_regressor"])
         doc["bs_style"], doc["bs_type"] = "lbs", "lrotmin"
@@ -174,10 +186,13 @@ def test_model_errors_name_file_key_and_shape(tmp_path, arrays):
     with _fake_chumpy() as Ch:
         obj = Ch(None)
         del obj.x
-        obj.a, obj.idxs = 1, [0]                                   # like chumpy.reordering.Select
+        obj.a, obj.idxs = 1, [0]  # like chumpy.reordering.Select
         (tmp_path / "d.pkl").write_bytes(pickle.dumps({"v_template": obj}, protocol=2))
-    with pytest.raises(ManoError, match=r"d\.pkl: key 'v_template': cannot recover an array from the pickled "
-                                        r"chumpy\.ch\.Ch"):
+    with pytest.raises(
+        ManoError,
+        match=r"d\.pkl: key 'v_template': cannot recover an array from the pickled "
+        r"chumpy\.ch\.Ch",
+    ):
         load_mano_model(tmp_path / "d.pkl")
     (tmp_path / "e.pkl").write_bytes(pickle.dumps({"v_template": sys.exit}, protocol=2))
     with pytest.raises(ManoError, match=r"e\.pkl: unexpected object sys\.exit"):
@@ -195,9 +210,9 @@ def test_zero_pose_is_the_template(model, arrays):
     np.testing.assert_allclose(kp[0].numpy(), expect[order], atol=1e-12)
     joints, tips = _skeleton()
     assert KEYPOINT_NAMES[0] == "wrist" and KEYPOINT_NAMES[8] == "index4" and KEYPOINT_NAMES[17] == "little1"
-    np.testing.assert_allclose(kp[0, 0].numpy(), 0.0, atol=1e-12)                    # wrist first
-    np.testing.assert_allclose(kp[0, [4, 8, 12, 16, 20]].numpy(), tips, atol=1e-12)   # tips as in hoir.MANO_TIPS
-    np.testing.assert_allclose(kp[0, 17].numpy(), joints[7], atol=1e-12)              # little MCP = MANO 7
+    np.testing.assert_allclose(kp[0, 0].numpy(), 0.0, atol=1e-12)  # wrist first
+    np.testing.assert_allclose(kp[0, [4, 8, 12, 16, 20]].numpy(), tips, atol=1e-12)  # tips as in hoir.MANO_TIPS
+    np.testing.assert_allclose(kp[0, 17].numpy(), joints[7], atol=1e-12)  # little MCP = MANO 7
 
 
 def test_translation_and_global_rotation(model):
@@ -209,10 +224,10 @@ def test_translation_and_global_rotation(model):
     g = torch.tensor([[0.4, -1.1, 0.7]], dtype=torch.float64)
     r = axis_angle_to_matrix(g)[0]
     v2, k2 = model(global_orient=g, transl=tr)
-    w = k0[0, 0]                                                     # rotation about the wrist joint
+    w = k0[0, 0]  # rotation about the wrist joint
     torch.testing.assert_close(k2[0], (k0[0] - w) @ r.T + w + tr[0])
     torch.testing.assert_close(v2[0], (v0[0] - w) @ r.T + w + tr[0])
-    _, k3 = model(global_orient=g, transl=tr, wrist_at_transl=True)   # OakInk: the wrist lands on transl
+    _, k3 = model(global_orient=g, transl=tr, wrist_at_transl=True)  # OakInk: the wrist lands on transl
     torch.testing.assert_close(k3[0, 0], tr[0])
     torch.testing.assert_close(k3[0], k2[0] - w)
 
@@ -220,13 +235,13 @@ def test_translation_and_global_rotation(model):
 def test_one_finger_joint_moves_only_its_downstream_keypoints(model):
     _, k0 = model()
     hp = torch.zeros(1, 45, dtype=torch.float64)
-    hp[0, 3:6] = torch.tensor([0.0, 0.0, 0.9])                      # MANO joint 2 = index PIP
+    hp[0, 3:6] = torch.tensor([0.0, 0.0, 0.9])  # MANO joint 2 = index PIP
     verts, k1 = model(hand_pose=hp)
     moved = (k1 - k0).norm(dim=-1)[0]
-    assert set(torch.nonzero(moved > 1e-9).flatten().tolist()) == {7, 8}   # index DIP and index tip
+    assert set(torch.nonzero(moved > 1e-9).flatten().tolist()) == {7, 8}  # index DIP and index tip
     assert float(moved[8]) > 0.01
     hp = torch.zeros(1, 45, dtype=torch.float64)
-    hp[0, 39:42] = torch.tensor([0.3, 0.2, 0.0])                     # MANO joint 14 = thumb MCP
+    hp[0, 39:42] = torch.tensor([0.3, 0.2, 0.0])  # MANO joint 14 = thumb MCP
     _, k2 = model(hand_pose=hp)
     assert set(torch.nonzero((k2 - k0).norm(dim=-1)[0] > 1e-9).flatten().tolist()) == {3, 4}
     torch.testing.assert_close(k1[:, [4, 8, 12, 16, 20]], verts[:, TIPS])
@@ -234,6 +249,7 @@ def test_one_finger_joint_moves_only_its_downstream_keypoints(model):
 
 def _reference_lbs(a, go, hp, betas, tr):
     """Plain numpy MANO (4x4 transforms, per joint), independent of ManoModel's einsum formulation."""
+
     def rod(w):
         th = np.linalg.norm(w)
         if th < 1e-12:
@@ -241,6 +257,7 @@ def _reference_lbs(a, go, hp, betas, tr):
         k = w / th
         kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
         return np.eye(3) + np.sin(th) * kx + (1 - np.cos(th)) * kx @ kx
+
     v = a["v_template"] + a["shapedirs"] @ betas
     j = a["J_regressor"] @ v
     rots = [rod(w) for w in np.concatenate([go, hp]).reshape(16, 3)]
@@ -252,8 +269,10 @@ def _reference_lbs(a, go, hp, betas, tr):
         g.append(local if p < 0 else g[p] @ local)
     out = np.zeros_like(v)
     for n in range(778):
-        m = sum(a["weights"][n, i] * (g[i] @ np.block([[np.eye(3), -j[i][:, None]], [np.zeros((1, 3)), 1]]))
-                for i in range(16))
+        m = sum(
+            a["weights"][n, i] * (g[i] @ np.block([[np.eye(3), -j[i][:, None]], [np.zeros((1, 3)), 1]]))
+            for i in range(16)
+        )
         out[n] = (m @ np.append(v[n], 1.0))[:3]
     joints = np.array([gi[:3, 3] for gi in g])
     return out + tr, joints + tr
@@ -270,10 +289,10 @@ def test_matches_a_plain_reference_and_batches(model, arrays):
     np.testing.assert_allclose(verts[0].numpy(), rv, atol=1e-10)
     np.testing.assert_allclose(kp[0, [0, 5, 6, 7]].numpy(), rj[[0, 1, 2, 3]], atol=1e-10)
     for i in range(3):
-        vi, ki = model(go[i:i + 1], hp[i:i + 1], be[i:i + 1], tr[i:i + 1])
+        vi, ki = model(go[i : i + 1], hp[i : i + 1], be[i : i + 1], tr[i : i + 1])
         torch.testing.assert_close(vi[0], verts[i])
         torch.testing.assert_close(ki[0], kp[i])
-    f32 = ManoModel(arrays)                                          # float32 by default
+    f32 = ManoModel(arrays)  # float32 by default
     v32, _ = f32(go.float(), hp.float(), be.float(), tr.float())
     assert v32.dtype == torch.float32 and float((v32.double() - verts).abs().max()) < 1e-5
 
@@ -309,14 +328,15 @@ def test_mano_records_load_as_captured_grasps(tmp_path, model):
     out = mano_records(recs, model, translation="wrist")
     assert len(out) == 2 and np.array(out[0]["keypoints"]).shape == (21, 3)
     assert np.array(out[1]["vertices"]).shape == (778, 3) and out[0]["hand_tsl"] == recs[0]["hand_tsl"]
-    np.testing.assert_allclose(out[0]["keypoints"][0], recs[0]["hand_tsl"], atol=2e-6)   # wrist at tsl
+    np.testing.assert_allclose(out[0]["keypoints"][0], recs[0]["hand_tsl"], atol=2e-6)  # wrist at tsl
     same = mano_records([_params_record(1, "oakink")], model)[0]
-    np.testing.assert_allclose(same["keypoints"], out[1]["keypoints"], atol=1e-9)     # both namings agree
+    np.testing.assert_allclose(same["keypoints"], out[1]["keypoints"], atol=1e-9)  # both namings agree
     raw = mano_records(recs[:1], model, translation="raw")[0]
     shaped = model.v_template.numpy() + model.shapedirs.numpy() @ np.array(recs[0]["hand_shape"])
-    wrist = (model.J_regressor.numpy() @ shaped)[0]                 # "raw" - "wrist" = the rest wrist
-    np.testing.assert_allclose(np.array(raw["keypoints"]) - out[0]["keypoints"], np.broadcast_to(wrist, (21, 3)),
-                               atol=3e-6)
+    wrist = (model.J_regressor.numpy() @ shaped)[0]  # "raw" - "wrist" = the rest wrist
+    np.testing.assert_allclose(
+        np.array(raw["keypoints"]) - out[0]["keypoints"], np.broadcast_to(wrist, (21, 3)), atol=3e-6
+    )
     path = tmp_path / "captured.json"
     path.write_text(json.dumps(out))
     batch = load_human_records(path, fit_iterations=3)

@@ -28,8 +28,9 @@ def _box(extents=(0.04, 0.04, 0.04), centre=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:
 def test_convex_union_distance_of_boxes():
     a, b = _box(), _box(centre=(0.03, 0.0, 0.0))
     u = ConvexUnion([a, b], dtype=torch.float64)
-    pts = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.03], [-0.025, 0.0, 0.0], [0.015, 0.0, 0.019]],
-                       dtype=torch.float64)
+    pts = torch.tensor(
+        [[0.0, 0.0, 0.0], [0.0, 0.0, 0.03], [-0.025, 0.0, 0.0], [0.015, 0.0, 0.019]], dtype=torch.float64
+    )
     d = u.signed_distance(pts)
     # Centre of a: 2 cm from its faces; above a by 1 cm; left of a by 5 mm; inside both, 1 mm under the top.
     assert torch.allclose(d, torch.tensor([-0.02, 0.01, 0.005, -0.001], dtype=torch.float64), atol=1e-12)
@@ -77,8 +78,12 @@ def test_settling_puts_a_finger_on_the_surface_without_penetration(gap):
         return float(torch.relu(-union.signed_distance(surf.transform(*hand.forward_kinematics(p)))).max())
 
     settler = ContactSettler(hand, SettleConfig(iterations=150))
-    anchor, _, active = settler.targets(pose, torch.as_tensor(obj.sample_points(2048, 0)[0], dtype=torch.float32),
-                                        torch.zeros(2048, dtype=torch.long), 1)
+    anchor, _, active = settler.targets(
+        pose,
+        torch.as_tensor(obj.sample_points(2048, 0)[0], dtype=torch.float32),
+        torch.zeros(2048, dtype=torch.long),
+        1,
+    )
     out = settler.settle(pose, obj)
     index = settler.fingers.index("index")
     assert bool(active[0, index])
@@ -116,23 +121,36 @@ def test_settling_energy_is_what_is_left_at_the_returned_pose():
     one.settle(pose, obj, return_energy=True)
     assert len(one.trace) == 1
     t = one.trace[0]
-    weighted = (cfg.lambda_pen * t["pen"] + cfg.lambda_contact * t["contact"] + cfg.lambda_part * t["part"]
-                + cfg.lambda_fc * t["fc"] + cfg.lambda_joint * t["joint"] + cfg.lambda_spen * t["spen"]
-                + cfg.lambda_self * t["self"])
+    weighted = (
+        cfg.lambda_pen * t["pen"]
+        + cfg.lambda_contact * t["contact"]
+        + cfg.lambda_part * t["part"]
+        + cfg.lambda_fc * t["fc"]
+        + cfg.lambda_joint * t["joint"]
+        + cfg.lambda_spen * t["spen"]
+        + cfg.lambda_self * t["self"]
+    )
     assert weighted == pytest.approx(float(start.sum()), rel=1e-5)
     empty, e0 = settler.settle(pose[:0], obj, return_energy=True)
     assert empty.shape == (0, pose.shape[1]) and e0.shape == (0,)
 
 
 def test_convex_union_matches_brute_force_on_pieces_of_different_sizes():
-    pieces = [_box(), trimesh.creation.icosphere(subdivisions=2, radius=0.02).apply_translation((0.03, 0, 0)),
-              trimesh.creation.cylinder(radius=0.01, height=0.05, sections=7).apply_translation((0, 0.03, 0))]
+    pieces = [
+        _box(),
+        trimesh.creation.icosphere(subdivisions=2, radius=0.02).apply_translation((0.03, 0, 0)),
+        trimesh.creation.cylinder(radius=0.01, height=0.05, sections=7).apply_translation((0, 0.03, 0)),
+    ]
     u = ConvexUnion(pieces, dtype=torch.float64)
     pts = torch.as_tensor(np.random.default_rng(0).uniform(-0.06, 0.06, (3000, 3)))
     # Per piece the max over its face planes, then the min over pieces.
-    per = [(pts @ torch.as_tensor(np.array(p.convex_hull.face_normals)).T
+    per = [
+        (
+            pts @ torch.as_tensor(np.array(p.convex_hull.face_normals)).T
             - torch.as_tensor(np.einsum("ij,ij->i", p.convex_hull.face_normals, p.convex_hull.triangles_center))
-            ).amax(1) for p in pieces]
+        ).amax(1)
+        for p in pieces
+    ]
     ref = torch.stack(per, 1).amin(1)
     assert torch.allclose(u.signed_distance(pts), ref, atol=1e-12)
     k = u.active_planes(pts)
@@ -146,7 +164,7 @@ def test_collision_skeleton_cores_lie_a_radius_inside_their_geoms():
     core, radius, geom = collision_skeleton(hand)
     pose = hand.random_pose(2, generator=torch.Generator().manual_seed(1))
     pos, rot = hand.forward_kinematics(pose)
-    d = hand.signed_distance(core.transform(pos, rot), pose)            # [2, S]
+    d = hand.signed_distance(core.transform(pos, rot), pose)  # [2, S]
     # Every core point is at least its radius deep in the hand, exactly so in its own capsule or sphere.
     assert (d <= -radius + 1e-9).all()
     assert ((d + radius).abs() < 1e-6).float().mean() > 0.5
@@ -171,8 +189,8 @@ def test_the_core_sees_a_finger_through_a_thin_wall_and_settling_removes_it():
     surf = collision_surface_points(hand, 4000, seed=3)
     surface_depth = float(torch.relu(-union.signed_distance(surf.transform(*hand.forward_kinematics(pose)))).max())
     core_depth = float(torch.relu(radius - union.signed_distance(pts)).max())
-    assert surface_depth <= 1.01e-3           # no surface sample can be deeper than half the wall
-    assert core_depth > float(radius[mask].min()) # the core sees the finger's full overlap
+    assert surface_depth <= 1.01e-3  # no surface sample can be deeper than half the wall
+    assert core_depth > float(radius[mask].min())  # the core sees the finger's full overlap
     obj = ObjectAsset("wall", "wall", wall, ["body"], np.zeros(len(wall.faces), dtype=np.int64))
     out = settler.settle(pose, obj)
     after = core.transform(*hand.forward_kinematics(out))[0]
@@ -189,7 +207,7 @@ def test_soft_normals_follow_the_surface_and_carry_a_gradient():
     n = soft_normals(p, samples, normals, 0.004)
     assert torch.allclose(n[0, 0], torch.tensor([1.0, 0.0, 0.0]), atol=1e-4)
     n[0, 0, 1].backward()
-    assert float(p.grad[0, 0, 1]) > 1.0   # d n_y / d y ~ 1 / radius = 20 per metre
+    assert float(p.grad[0, 0, 1]) > 1.0  # d n_y / d y ~ 1 / radius = 20 per metre
 
 
 def test_squeeze_weights_follow_the_contact_jacobian():
@@ -200,8 +218,7 @@ def test_squeeze_weights_follow_the_contact_jacobian():
     pose = torch.cat([torch.zeros(2, 6), lo + (hi - lo) * torch.rand(2, hand.dof)], 1)
     labels = np.asarray(hand.anchor_fingers)
     # Per finger its last anchor (a fingertip pad) in grasp 0, its first in grasp 1.
-    anchor = torch.as_tensor([[int(np.flatnonzero(labels == f)[k]) for f in settler.fingers]
-                              for k in (-1, 0)])
+    anchor = torch.as_tensor([[int(np.flatnonzero(labels == f)[k]) for f in settler.fingers] for k in (-1, 0)])
     normals = torch.nn.functional.normalize(torch.randn(2, len(settler.fingers), 3), dim=-1)
     active = torch.ones(2, len(settler.fingers))
     active[1, 0] = 0.0
@@ -210,11 +227,13 @@ def test_squeeze_weights_follow_the_contact_jacobian():
     for b in range(2):
         raw = []
         for f in range(len(settler.fingers)):
+
             def s(q, b=b, f=f):  # type: ignore[no-untyped-def]
                 x = torch.cat([pose[b, :6], q])[None]
                 return (hand.contact_anchors(x)[0, anchor[b, f]] * normals[b, f]).sum()
+
             jn = torch.autograd.functional.jacobian(s, pose[b, 6:])
-            raw.append(float(active[b, f]) / (float(jn.pow(2).sum()) + 0.01 ** 2))
+            raw.append(float(active[b, f]) / (float(jn.pow(2).sum()) + 0.01**2))
         raw_t = torch.tensor(raw)
         expect = raw_t / (raw_t.sum() / active[b].sum())
         assert torch.allclose(c[b], expect, rtol=1e-4, atol=1e-6)
@@ -251,14 +270,17 @@ def test_settling_pulls_overlapping_fingers_apart_with_lambda_self():
 
 def test_plane_tracker_follows_moving_points_exactly():
     """The incremental search gives the dense search's planes as points drift, jump and cross between pieces."""
-    pieces = [_box(), trimesh.creation.icosphere(subdivisions=3, radius=0.02).apply_translation((0.035, 0, 0)),
-              trimesh.creation.cylinder(radius=0.012, height=0.06, sections=40).apply_translation((0, 0.03, 0)),
-              _box((0.01, 0.05, 0.01), centre=(0.0, -0.01, 0.03))]
+    pieces = [
+        _box(),
+        trimesh.creation.icosphere(subdivisions=3, radius=0.02).apply_translation((0.035, 0, 0)),
+        trimesh.creation.cylinder(radius=0.012, height=0.06, sections=40).apply_translation((0, 0.03, 0)),
+        _box((0.01, 0.05, 0.01), centre=(0.0, -0.01, 0.03)),
+    ]
     u = ConvexUnion(pieces, dtype=torch.float64)
     g = torch.Generator().manual_seed(0)
     pts = (torch.rand(4, 500, 3, generator=g, dtype=torch.float64) - 0.5) * 0.12
     tracker = PlaneTracker(u)
-    steps = [0.0005] * 6 + [0.02, 0.001, 0.001, 0.05, 0.002]   # millimetre drifts, and jumps of 2 and 5 cm
+    steps = [0.0005] * 6 + [0.02, 0.001, 0.001, 0.05, 0.002]  # millimetre drifts, and jumps of 2 and 5 cm
     prev, changed = None, 0
     for scale in [0.0] + steps:
         pts = pts + scale * torch.randn(pts.shape, generator=g, dtype=torch.float64)
@@ -267,7 +289,7 @@ def test_plane_tracker_follows_moving_points_exactly():
         changed += int((got != prev).sum()) if prev is not None else 0
         prev = got
         assert torch.allclose(u.plane_distance(pts, got), u.signed_distance(pts), atol=1e-12)
-    assert changed > 100   # the planes did move on
+    assert changed > 100  # the planes did move on
     # Another set of points (a different shape) starts a dense search again.
     other = pts[:2]
     assert torch.equal(tracker(other), u.active_planes(other))
@@ -277,8 +299,8 @@ def _settler_and_near(lambda_self: float = 0.0):
     hand = load_hand("shadow")
     obj, pose = _cube_at_index(hand, -0.004)
     pose = pose.expand(3, -1).clone()
-    pose[1, :3] += 0.006 * torch.tensor(hand.config.palm_normal)   # deeper into the cube
-    pose[2, 6:] += 0.2                                               # fingers curled in
+    pose[1, :3] += 0.006 * torch.tensor(hand.config.palm_normal)  # deeper into the cube
+    pose[2, 6:] += 0.2  # fingers curled in
     settler = ContactSettler(hand, SettleConfig(lambda_self=lambda_self))
     geo = settler._object(obj, 0)
     pos, rot = hand.forward_kinematics(pose)
@@ -294,7 +316,7 @@ def test_sparse_hand_overlap_matches_the_dense_distance_value_and_gradient():
         x2 = pose.clone().requires_grad_()
         sparse = settler._hand_overlap(near, *hand.forward_kinematics(x2), margin)
         sparse.sum().backward()
-        assert float(dense.detach().min()) > 0.0   # every grasp has object samples inside the hand
+        assert float(dense.detach().min()) > 0.0  # every grasp has object samples inside the hand
         assert torch.allclose(sparse, dense, rtol=1e-5, atol=1e-7)
         assert torch.allclose(x2.grad, x1.grad, rtol=1e-4, atol=1e-5)
     # Nothing inside: zero, and no graph needed.
@@ -325,12 +347,12 @@ def test_object_geometry_is_built_once_per_object_and_seed():
     settler = ContactSettler(hand, SettleConfig())
     geo = settler._object(obj, 0)
     assert settler._object(obj, 0) is geo and settler._object(obj, 1) is not geo
-    twin, _ = _cube_at_index(hand, 0.003)          # an equal object is another object
+    twin, _ = _cube_at_index(hand, 0.003)  # an equal object is another object
     assert settler._object(twin, 0) is not geo
-    for k in range(ContactSettler.OBJECT_CACHE + 1):   # the oldest entries make room
+    for k in range(ContactSettler.OBJECT_CACHE + 1):  # the oldest entries make room
         settler._object(obj, 10 + k)
     assert settler._object(obj, 0) is not geo
-    assert torch.equal(settler._object(obj, 0).cloud, geo.cloud)   # built again, the same samples
+    assert torch.equal(settler._object(obj, 0).cloud, geo.cloud)  # built again, the same samples
 
 
 def test_settle_config_key_leaves_the_new_fields_out_at_their_defaults():
@@ -347,7 +369,7 @@ def test_settle_config_key_leaves_the_new_fields_out_at_their_defaults():
     cfg = SettleConfig()
     assert set(asdict(cfg)) - set(cfg.key()) == set(SettleConfig.NEUTRAL)
     for name, value in (("lr_final", 0.2), ("stop_tol", 1e-3), ("stop_window", 5)):
-        assert cfg.key() != replace(cfg, **{name: value}).key()   # off their defaults they count
+        assert cfg.key() != replace(cfg, **{name: value}).key()  # off their defaults they count
 
 
 def test_settle_config_rejects_bad_speed_settings():
@@ -362,8 +384,8 @@ def test_settle_config_rejects_bad_speed_settings():
 def _two_grasps(hand):
     obj, pose = _cube_at_index(hand, -0.003)
     pose = pose.expand(3, -1).clone()
-    pose[1, :3] += 0.004 * torch.tensor(hand.config.palm_normal)   # deeper into the cube
-    pose[2, :3] -= 0.01 * torch.tensor(hand.config.palm_normal)    # a centimetre off it
+    pose[1, :3] += 0.004 * torch.tensor(hand.config.palm_normal)  # deeper into the cube
+    pose[2, :3] -= 0.01 * torch.tensor(hand.config.palm_normal)  # a centimetre off it
     return obj, pose
 
 
@@ -391,10 +413,10 @@ def test_grasps_leaving_the_batch_early_leave_the_others_as_they_would_be_alone(
     batch = ContactSettler(hand, cfg)
     out, energy = batch.settle(pose, obj, return_energy=True)
     steps = batch.steps.clone()
-    assert len(set(steps.tolist())) > 1 and int(steps.min()) < 60    # some left early, not all at once
+    assert len(set(steps.tolist())) > 1 and int(steps.min()) < 60  # some left early, not all at once
     for i in range(len(pose)):
         alone = ContactSettler(hand, cfg)
-        one, e = alone.settle(pose[i:i + 1], obj, return_energy=True)
+        one, e = alone.settle(pose[i : i + 1], obj, return_energy=True)
         assert int(alone.steps[0]) == int(steps[i])
         assert torch.allclose(one[0], out[i], atol=1e-5) and torch.allclose(e[0], energy[i], rtol=1e-4, atol=1e-6)
 

@@ -16,7 +16,7 @@ def test_synth_then_retarget(tmp_path):
     doc = json.loads(human.read_text())
     assert doc["done"] == ["P040000"] and len(doc["grasps"]) >= 1
     before = human.read_text()
-    assert main(args) == 0                      # resumable: a finished object is not redone
+    assert main(args) == 0  # resumable: a finished object is not redone
     assert human.read_text() == before
     robot = tmp_path / "robot.json"
     assert main(["retarget", str(human), "--hand", "allegro", "--objects", str(objs), "--out", str(robot)]) == 0
@@ -24,8 +24,11 @@ def test_synth_then_retarget(tmp_path):
     assert len(recs) == len(doc["grasps"])
     r = recs[0]
     assert set(r) >= {"dex_grasp", "obj_id", "cate_id", "action_id", "hand", "contacts"}
-    assert len(r["dex_grasp"]) == 22 and r["hand"] == "allegro" and set(r["contacts"]) == {"thumb", "index",
-                                                                                           "middle", "ring"}
+    assert (
+        len(r["dex_grasp"]) == 22
+        and r["hand"] == "allegro"
+        and set(r["contacts"]) == {"thumb", "index", "middle", "ring"}
+    )
 
 
 def test_retarget_reports_bad_input(tmp_path, capsys):
@@ -37,8 +40,9 @@ def test_retarget_reports_bad_input(tmp_path, capsys):
 
 def test_synth_workers_give_the_same_file(tmp_path):
     objs = tmp_path / "objs"
-    assert main(["objects", "make", "--categories", "mug,trigger_sprayer", "--per-category", "1",
-                 "--out", str(objs)]) == 0
+    assert (
+        main(["objects", "make", "--categories", "mug,trigger_sprayer", "--per-category", "1", "--out", str(objs)]) == 0
+    )
     common = ["synth", "human", "--objects", str(objs), "--grasps-per-object", "2", "--iterations", "40"]
     one, two = tmp_path / "one.json", tmp_path / "two.json"
     assert main(common + ["--out", str(one)]) == 0

@@ -15,8 +15,9 @@ ENC = dict(hand="shadow", object_encoder="light_qgc", text_dim=32, text_max_toke
 TINY = dict(width=32, depth=1, heads=2, dim_head=16)
 TABLES = {
     "graspcvae": dict(ENC, latent=8, encoder_sizes=[32], decoder_sizes=[64]),
-    "grasptta": dict(ENC, latent=8, encoder_sizes=[32], decoder_sizes=[64], contact_points=64, contact_width=16,
-                     tta_steps=2),
+    "grasptta": dict(
+        ENC, latent=8, encoder_sizes=[32], decoder_sizes=[64], contact_points=64, contact_width=16, tta_steps=2
+    ),
     "scenediffuser": dict(ENC, **TINY, steps=10),
     "dgtr": dict(ENC, **TINY, queries=3, static_fraction=0.5, pen_fraction=0.5),
 }
@@ -44,7 +45,9 @@ def test_config_kinds_are_checked(data) -> None:
     with pytest.raises(TrainConfigError, match="idgc.kind"):
         from_dict(d)
     d["idgc"]["kind"] = "graspcvae"  # the toy's IDGC table is not a GraspCVAE's
-    with pytest.raises(TrainConfigError, match=r"unknown key `idgc.model.width` = 32; \[idgc.model\] knows: cmap_reduction"):
+    with pytest.raises(
+        TrainConfigError, match=r"unknown key `idgc.model.width` = 32; \[idgc.model\] knows: cmap_reduction"
+    ):
         from_dict(d)
     cfg = _cfg(data, "graspcvae")
     assert from_dict(cfg.to_dict()) == cfg and cfg.to_dict()["idgc"]["kind"] == "graspcvae"
@@ -52,11 +55,16 @@ def test_config_kinds_are_checked(data) -> None:
 
 
 def test_shipped_baseline_configs_load() -> None:
-    for name, kind, refiner in (("graspcvae_cpu", "graspcvae", "none"), ("graspcvae_nopen_qgc_cpu", "graspcvae", "qgc"),
-                                ("grasptta_cpu", "grasptta", "none"),
-                                ("scenediffuser_nopen_cpu", "scenediffuser", "none"),
-                                ("dgtr_cpu", "dgtr", "none"), ("idgc_pen100_cpu", "", "none"),
-                                ("idgc_tta_cpu", "idgc_tta", "none"), ("dgtr_paper", "dgtr", "none")):
+    for name, kind, refiner in (
+        ("graspcvae_cpu", "graspcvae", "none"),
+        ("graspcvae_nopen_qgc_cpu", "graspcvae", "qgc"),
+        ("grasptta_cpu", "grasptta", "none"),
+        ("scenediffuser_nopen_cpu", "scenediffuser", "none"),
+        ("dgtr_cpu", "dgtr", "none"),
+        ("idgc_pen100_cpu", "", "none"),
+        ("idgc_tta_cpu", "idgc_tta", "none"),
+        ("dgtr_paper", "dgtr", "none"),
+    ):
         cfg = load_train_config(name)
         assert (cfg.idgc.kind, cfg.qgc.kind or "qgc") == (kind, refiner), name
     assert load_train_config("graspcvae_nopen_cpu").idgc.model["w_obj_pen"] == 0.0
@@ -77,8 +85,9 @@ def test_baseline_trains_exports_and_generates(kind, data, tmp_path) -> None:
     assert type(gen.idgc).__name__.lower().startswith(kind[:4]) and gen.kind == kind
     res = gen.generate("mug", "To use the mug, hold its handle.", n=2, refine=False, n_points=64)
     assert res.poses.shape == (2, 6 + gen.hand.dof) and torch.isfinite(res.poses).all()
-    again = Generator.from_run(tmp_path / "run").generate("mug", "To use the mug, hold its handle.", n=2,
-                                                          refine=False, n_points=64)
+    again = Generator.from_run(tmp_path / "run").generate(
+        "mug", "To use the mug, hold its handle.", n=2, refine=False, n_points=64
+    )
     assert torch.allclose(res.poses, again.poses, atol=1e-5)
     if kind == "dgtr":
         meta = json.loads((tmp_path / "model" / "model.json").read_text())["idgc"]["config"]
@@ -123,7 +132,7 @@ def test_report_paper_evaluates_what_is_there_and_reuses_scores(data, tmp_path, 
 
     train_all(_cfg(data, "graspcvae", refiner="qgc"), tmp_path / "run", progress=False)
     export_model(tmp_path / "run", tmp_path / "runs" / "graspcvae_nopen_qgc")  # a model folder
-    (tmp_path / "runs" / "graspcvae").symlink_to(tmp_path / "run")            # a run folder
+    (tmp_path / "runs" / "graspcvae").symlink_to(tmp_path / "run")  # a run folder
     cfg = EvalConfig(n=2, simulate=False, features=False, max_queries=2, swap=False)
     res = report.paper_report(data, tmp_path / "runs", tmp_path / "out", cfg)
     assert res["evaluated"] == ["graspcvae", "graspcvae_nopen_qgc"] and "dgtr" in res["missing"]
@@ -145,8 +154,13 @@ def test_idgc_tta_trains_its_contactnet_on_a_trained_idgc(data, tmp_path) -> Non
     d["qgc"]["kind"] = "none"
     train_all(from_dict(d), tmp_path / "idgc", progress=False)  # a trained IDGC
     d["idgc"]["kind"] = "idgc_tta"
-    d["idgc"]["model"] = {**d["idgc"]["model"], "contact_points": 64, "contact_width": 16, "tta_steps": 2,
-                          "w_base": 0.0}
+    d["idgc"]["model"] = {
+        **d["idgc"]["model"],
+        "contact_points": 64,
+        "contact_width": 16,
+        "tta_steps": 2,
+        "w_base": 0.0,
+    }
     with pytest.raises(TrainConfigError, match="w_base = 0.*--init"):
         train_all(from_dict(d), tmp_path / "bare", progress=False)
     d["idgc"]["init"] = str(tmp_path / "idgc")

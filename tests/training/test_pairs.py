@@ -38,8 +38,11 @@ def test_cost_matrix_vs_brute_force():
         for k in range(7):
             ra = Rotation.from_rotvec(a[i, 3:6].double().numpy())
             rb = Rotation.from_rotvec(b[k, 3:6].double().numpy())
-            ref = (np.linalg.norm((a[i, :3] - b[k, :3]).double().numpy()) + 0.3 * (ra.inv() * rb).magnitude()
-                   + 0.2 * np.linalg.norm((a[i, 6:] - b[k, 6:]).double().numpy()))
+            ref = (
+                np.linalg.norm((a[i, :3] - b[k, :3]).double().numpy())
+                + 0.3 * (ra.inv() * rb).magnitude()
+                + 0.2 * np.linalg.norm((a[i, 6:] - b[k, 6:]).double().numpy())
+            )
             assert c[i, k].item() == pytest.approx(ref, abs=1e-6)
 
 
@@ -47,9 +50,9 @@ def test_rotation_weight_uses_the_true_angle():
     """Two candidates: equal translation and joints; the one with the smaller true rotation must win."""
     coarse = torch.zeros(1, 10)
     near = torch.zeros(10)
-    near[3:6] = torch.tensor([0.0, 0.0, 0.5])            # 0.5 rad about z
+    near[3:6] = torch.tensor([0.0, 0.0, 0.5])  # 0.5 rad about z
     far = torch.zeros(10)
-    far[3:6] = torch.tensor([0.3, 0.3, 0.3]) * 2.0       # ~1.04 rad about (1,1,1)
+    far[3:6] = torch.tensor([0.3, 0.3, 0.3]) * 2.0  # ~1.04 rad about (1,1,1)
     idx, cost = match_nearest(coarse, ["g"], torch.stack([far, near]), ["g", "g"], w_r=1.0, w_q=0.0)
     assert idx.tolist() == [1] and cost.item() == pytest.approx(0.5, abs=1e-6)
 

@@ -26,7 +26,7 @@ def test_split_by_object_within_category():
     val_objs = set(sp.val_objects)
     assert sum(o.startswith("mug") for o in val_objs) == 2
     assert sum(o.startswith("knife") for o in val_objs) == 1  # round(0.8) = 1
-    assert not any(o.startswith("apple") for o in val_objs)   # one object: stays in train
+    assert not any(o.startswith("apple") for o in val_objs)  # one object: stays in train
     assert sorted(sp.train + sp.val) == list(range(len(recs)))
     assert {recs[i].obj_id for i in sp.train}.isdisjoint({recs[i].obj_id for i in sp.val})
     assert sp.summary()["val_records"] == len(sp.val) == 3 * len(val_objs)

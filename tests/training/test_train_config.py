@@ -45,28 +45,31 @@ def test_round_trip_and_overrides():
     assert o.idgc.model["width"] == cfg.idgc.model["width"]
 
 
-@pytest.mark.parametrize("text,match", [
-    ("[optim]\nlr = 1", r"unknown key `optim` = .*sections: data, run, idgc, qgc, pairs"),
-    ("[idgc.optim]\nlrr = 1e-3", r"unknown key `idgc.optim.lrr` = 0.001; \[idgc.optim\] knows: lr, lr_min"),
-    ("[idgc.optim]\nlr = -1e-3", r"key `idgc.optim.lr` = -0.001: must be > 0"),
-    ("[idgc.optim]\nbatch_size = 1.5", r"key `idgc.optim.batch_size` = 1.5: expected an integer"),
-    ("[idgc.optim]\nlr = 1e-4\nlr_min = 1e-3", r"`idgc.optim.lr_min` = 0.001: must not exceed `idgc.optim.lr`"),
-    ("[qgc.optim]\nepochs = 0", r"`qgc.optim.epochs` = 0: set epochs >= 1 or max_steps >= 1"),
-    ("[data]\nval_fraction = 1.0", r"`data.val_fraction` = 1.0: must be in \[0, 1\)"),
-    ("[run]\ndevice = \"gpu\"", r"`run.device` = 'gpu': must be auto, cpu, cuda"),
-    ("[run]\ntensorboard = 1", r"`run.tensorboard` = 1: expected true or false"),
-    ("[pairs]\nsampler = \"euler\"", r"`pairs.sampler` = 'euler': must be 'ddpm' or 'ddim'"),
-    ("[pairs]\nmatch = \"nearest\"", r"`pairs.match` = 'nearest': must be 'pose' or 'chamfer'"),
-    ("[idgc]\nmodell = {}", r"unknown key `idgc.modell`"),
-    ("data = 3", r"key `data` = 3: expected a table"),
-    ("[data]\nhand = \"allegro\"\n[idgc.model]\nhand = \"shadow\"", r"`idgc.model.hand` = 'shadow': differs"),
-    ("[data\n", r"not valid TOML"),
-    # `extends`: a bad value, a missing base, a cycle, and the merged result still checked
-    ('extends = 3\n', r"key `extends` = 3: expected a preset name"),
-    ('extends = "nope.toml"\n', r"nope.toml: no such config file \(from `extends` in .*bad.toml\)"),
-    ('extends = "bad.toml"\n', r"`extends` goes round in a circle: .*bad.toml -> .*bad.toml"),
-    ('extends = "cpu_default"\nbogus = 1\n', r"unknown key `bogus`"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("[optim]\nlr = 1", r"unknown key `optim` = .*sections: data, run, idgc, qgc, pairs"),
+        ("[idgc.optim]\nlrr = 1e-3", r"unknown key `idgc.optim.lrr` = 0.001; \[idgc.optim\] knows: lr, lr_min"),
+        ("[idgc.optim]\nlr = -1e-3", r"key `idgc.optim.lr` = -0.001: must be > 0"),
+        ("[idgc.optim]\nbatch_size = 1.5", r"key `idgc.optim.batch_size` = 1.5: expected an integer"),
+        ("[idgc.optim]\nlr = 1e-4\nlr_min = 1e-3", r"`idgc.optim.lr_min` = 0.001: must not exceed `idgc.optim.lr`"),
+        ("[qgc.optim]\nepochs = 0", r"`qgc.optim.epochs` = 0: set epochs >= 1 or max_steps >= 1"),
+        ("[data]\nval_fraction = 1.0", r"`data.val_fraction` = 1.0: must be in \[0, 1\)"),
+        ('[run]\ndevice = "gpu"', r"`run.device` = 'gpu': must be auto, cpu, cuda"),
+        ("[run]\ntensorboard = 1", r"`run.tensorboard` = 1: expected true or false"),
+        ('[pairs]\nsampler = "euler"', r"`pairs.sampler` = 'euler': must be 'ddpm' or 'ddim'"),
+        ('[pairs]\nmatch = "nearest"', r"`pairs.match` = 'nearest': must be 'pose' or 'chamfer'"),
+        ("[idgc]\nmodell = {}", r"unknown key `idgc.modell`"),
+        ("data = 3", r"key `data` = 3: expected a table"),
+        ('[data]\nhand = "allegro"\n[idgc.model]\nhand = "shadow"', r"`idgc.model.hand` = 'shadow': differs"),
+        ("[data\n", r"not valid TOML"),
+        # `extends`: a bad value, a missing base, a cycle, and the merged result still checked
+        ("extends = 3\n", r"key `extends` = 3: expected a preset name"),
+        ('extends = "nope.toml"\n', r"nope.toml: no such config file \(from `extends` in .*bad.toml\)"),
+        ('extends = "bad.toml"\n', r"`extends` goes round in a circle: .*bad.toml -> .*bad.toml"),
+        ('extends = "cpu_default"\nbogus = 1\n', r"unknown key `bogus`"),
+    ],
+)
 def test_bad_values_name_file_key_value(tmp_path, text, match):
     p = tmp_path / "bad.toml"
     p.write_text(text)

@@ -47,7 +47,7 @@ class TinyModel(nn.Module):
         if self.noise:
             target = target + 0.01 * torch.randn_like(target)
         mse = ((pred - target) ** 2).mean()
-        reg = 1e-4 * sum((p ** 2).sum() for p in self.head.parameters())
+        reg = 1e-4 * sum((p**2).sum() for p in self.head.parameters())
         return {"loss": mse + reg, "mse": mse, "reg": reg}
 
 
@@ -68,8 +68,21 @@ def _train(data, out, resume=False, stop_after=None, on_step=None, workers=0, ru
     torch.manual_seed(0)
     model = TinyModel()
     tr, va = data
-    t = Trainer(model, tr, out, opt, run, va, name="tiny", resume=resume, stop_after=stop_after, progress=False,
-                on_step=on_step, num_workers=workers, meta={"what": "tiny"})
+    t = Trainer(
+        model,
+        tr,
+        out,
+        opt,
+        run,
+        va,
+        name="tiny",
+        resume=resume,
+        stop_after=stop_after,
+        progress=False,
+        on_step=on_step,
+        num_workers=workers,
+        meta={"what": "tiny"},
+    )
     return model, t.fit()
 
 
@@ -173,14 +186,16 @@ class _Points(torch.utils.data.Dataset):
 
 
 def _ddp_worker(rank, world, port, out):
-    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
-                      LOCAL_RANK=str(rank))
+    os.environ.update(
+        MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank)
+    )
     torch.set_num_threads(1)
     torch.manual_seed(0)
     model = TinyModel(noise=False)
     run = RunConfig(seed=0, device="cpu", checkpoint_every=3, log_every=1, val_every=3, tensorboard=False)
-    Trainer(model, _Points(), out, OptimConfig(lr=1e-2, batch_size=4, max_steps=6), run, _Points(6),
-            progress=False).fit()
+    Trainer(
+        model, _Points(), out, OptimConfig(lr=1e-2, batch_size=4, max_steps=6), run, _Points(6), progress=False
+    ).fit()
 
 
 def _free_port():
@@ -196,8 +211,15 @@ def test_ddp_gloo_matches_single_process(tmp_path):
     torch.manual_seed(0)
     single = TinyModel(noise=False)
     run = RunConfig(seed=0, device="cpu", checkpoint_every=3, log_every=1, val_every=3, tensorboard=False)
-    Trainer(single, _Points(), tmp_path / "one", OptimConfig(lr=1e-2, batch_size=4, max_steps=6), run, _Points(6),
-            progress=False).fit()
+    Trainer(
+        single,
+        _Points(),
+        tmp_path / "one",
+        OptimConfig(lr=1e-2, batch_size=4, max_steps=6),
+        run,
+        _Points(6),
+        progress=False,
+    ).fit()
     ddp = load_checkpoint(latest_checkpoint(tmp_path / "ddp"))
     assert ddp["world_size"] == 2 and ddp["step"] == 6
     for k, v in single.state_dict().items():

@@ -35,8 +35,11 @@ def test_init_loads_the_source_weights(trained, where, tmp_path):
 
     cfg, base = trained
     src = load_checkpoint(latest_checkpoint(base / "run" / "idgc"))["model"]
-    path = {"run": base / "run", "trainer": base / "run" / "idgc",
-            "checkpoint": latest_checkpoint(base / "run" / "idgc")}.get(where)
+    path = {
+        "run": base / "run",
+        "trainer": base / "run" / "idgc",
+        "checkpoint": latest_checkpoint(base / "run" / "idgc"),
+    }.get(where)
     if where == "model":
         export_model(base / "run", tmp_path / "model", dtype="float32")
         path = tmp_path / "model"

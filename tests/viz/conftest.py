@@ -29,9 +29,26 @@ def grasps_file(tmp_path: Path) -> Path:
 @pytest.fixture
 def eval_file(tmp_path: Path) -> Path:
     path = tmp_path / "g.eval.json"
-    path.write_text(json.dumps([
-        {"index": 0, "success": True, "protocol": "dgb-fc", "failure_reason": None, "detail": "",
-         "contacts": ["robot0:palm", "robot0:ffdistal", "robot0:thdistal"]},
-        {"index": 1, "success": False, "protocol": "dgb-fc", "failure_reason": "no_contact",
-         "detail": "object left the tolerance under the +x push (12.0 cm, 3.0 deg)", "contacts": []}]))
+    path.write_text(
+        json.dumps(
+            [
+                {
+                    "index": 0,
+                    "success": True,
+                    "protocol": "dgb-fc",
+                    "failure_reason": None,
+                    "detail": "",
+                    "contacts": ["robot0:palm", "robot0:ffdistal", "robot0:thdistal"],
+                },
+                {
+                    "index": 1,
+                    "success": False,
+                    "protocol": "dgb-fc",
+                    "failure_reason": "no_contact",
+                    "detail": "object left the tolerance under the +x push (12.0 cm, 3.0 deg)",
+                    "contacts": [],
+                },
+            ]
+        )
+    )
     return path

@@ -28,7 +28,7 @@ def test_grasp_scene_is_the_object_then_the_posed_hand(leap):
     # An ObjectAsset by part, in a palette of the caller's choosing; the hand alone; the object alone.
     meshes, colors = grasp_scene(leap, pose[0], obj, hand_color=SKIN_COLOR, part_colors=PART_COLORS[:1])
     assert len(meshes) == len(obj.part_names) + len(posed)
-    assert colors[:len(obj.part_names)] == [PART_COLORS[0]] * len(obj.part_names) and colors[-1] == SKIN_COLOR
+    assert colors[: len(obj.part_names)] == [PART_COLORS[0]] * len(obj.part_names) and colors[-1] == SKIN_COLOR
     assert grasp_scene(leap, pose)[1] == [HAND_COLOR] * len(posed)
     alone, _ = grasp_scene(obj=obj)
     assert len(alone) == 1 and alone[0] is obj.mesh

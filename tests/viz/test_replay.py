@@ -33,12 +33,19 @@ def test_pick_frames_keeps_phase_ends() -> None:
     assert len(picked) <= 14
 
 
-@pytest.mark.parametrize("protocol, phases", [
-    ("dgb-fc", ["pregrasp -> grasp", "grasp -> squeeze", "push -x", "push +x", "push -y", "push +y", "push -z",
-                "push +z"]),
-    ("dexgys-gravity6", ["pregrasp -> grasp", "gravity +x", "gravity -x", "gravity +y", "gravity -y", "gravity +z",
-                         "gravity -z"]),
-])
+@pytest.mark.parametrize(
+    "protocol, phases",
+    [
+        (
+            "dgb-fc",
+            ["pregrasp -> grasp", "grasp -> squeeze", "push -x", "push +x", "push -y", "push +y", "push -z", "push +z"],
+        ),
+        (
+            "dexgys-gravity6",
+            ["pregrasp -> grasp", "gravity +x", "gravity -x", "gravity +y", "gravity -y", "gravity +z", "gravity -z"],
+        ),
+    ],
+)
 def test_record_and_render_a_success(protocol: str, phases: list[str], ref_objects) -> None:
     hand, cfg = load_hand("shadow"), load_sim_config()
     rec = record_test(protocol, hand, ref_objects["R_cylinder"], _pose("wrap"), cfg, "hull")

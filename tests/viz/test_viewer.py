@@ -51,7 +51,7 @@ def test_html_page_is_self_contained(ref_objects, tmp_path: Path) -> None:
     assert size == len(text.encode()) and "__VISER_EMBED_DATA__" in text and "<title>two grasps</title>" in text
     assert "0-3 s</b> #0" in text and "3-6 s</b> #1" in text
     # Nothing is fetched from the network: no http(s) script or stylesheet sources.
-    assert 'src="http' not in text and "href=\"http" not in text
+    assert 'src="http' not in text and 'href="http' not in text
 
 
 def test_live_viewer_serves_its_page(ref_objects) -> None:

@@ -74,7 +74,7 @@ def upstream_url(rel: str) -> str | None:
         return _SPECIAL[rel]
     for prefix, base in _UPSTREAM:
         if rel.startswith(prefix):
-            return base + rel[len(prefix):]
+            return base + rel[len(prefix) :]
     return None
 
 

@@ -88,8 +88,10 @@ def _read_presets() -> dict[str, Preset]:
     """The build sizes of dexgys/build/build_presets.toml, by name, in the file's order."""
     source = "dexgys/build/build_presets.toml"
     text = resources.files("dexgys.build").joinpath("build_presets.toml").read_text()
-    return {name: from_dict(Preset, table, source=source, name=name, error=BuildError)
-            for name, table in parse_toml(text, source, BuildError).items()}
+    return {
+        name: from_dict(Preset, table, source=source, name=name, error=BuildError)
+        for name, table in parse_toml(text, source, BuildError).items()
+    }
 
 
 PRESETS = _read_presets()
@@ -107,12 +109,12 @@ class BuildConfig:
     # gravity directions) keeps about 45 % of the settled retargeted grasps; DexGraspBench's dgb-fc keeps 3-9 %,
     # too few to train on (docs/data.md): builds are filtered with the first and scored with both.
     protocol: str = "dexgys-gravity6"
-    quality: str = "sim"               # "sim": success and penetration; "penetration": penetration only
-    settle: bool = True                # contact settling after HOIR (dexgys.synthesis.settle)
+    quality: str = "sim"  # "sim": success and penetration; "penetration": penetration only
+    settle: bool = True  # contact settling after HOIR (dexgys.synthesis.settle)
     test_fraction: float = 0.2
-    guidance: str = "grounded"         # "grounded" (measured facts, dexgys.language), "offline" (the
-                                       # finger/part templates of builds before 2026-12-21) or "llm"
-    human_oversample: int = 2          # human grasps synthesised per grasp kept (the best by Q1, per intent variant)
+    guidance: str = "grounded"  # "grounded" (measured facts, dexgys.language), "offline" (the
+    # finger/part templates of builds before 2026-12-21) or "llm"
+    human_oversample: int = 2  # human grasps synthesised per grasp kept (the best by Q1, per intent variant)
     categories: list[str] | None = None
     workers: int = 1
     shard: tuple[int, int] = (0, 1)
@@ -164,8 +166,11 @@ def stage_key(cfg: BuildConfig, stage: str) -> str:
 @functools.lru_cache(maxsize=64)
 def _stage_key(hand: str, oversample: int, settle: bool, protocol: str, stage: str) -> str:
     intents = resources.files("dexgys.synthesis").joinpath("intents.toml").read_bytes()
-    settings: dict[str, Any] = {"human": asdict(SynthesisConfig()), "oversample": oversample,
-                                "intents": hashlib.sha256(intents).hexdigest()}
+    settings: dict[str, Any] = {
+        "human": asdict(SynthesisConfig()),
+        "oversample": oversample,
+        "intents": hashlib.sha256(intents).hexdigest(),
+    }
     if stage in ("robot", "sim"):
         settings["coacd"] = COACD  # settling and the simulator collide with the convex pieces
         mapping = JointMapping.load(hand)
@@ -241,8 +246,13 @@ class DatasetBuilder:
         """The sim stage of one object: the quality filter's verdict and metrics of each robot grasp."""
         tasks = [GraspTask(i, obj.obj_id, p) for i, p in enumerate(robot)]
         # Only the verdict, its reason and the metrics are kept: each test may stop once its verdict is known.
-        rows = (evaluate_tasks(self.cfg.hand, tasks, {obj.obj_id: obj}, protocol=self.cfg.protocol, workers=1,
-                               stop_early=True) if tasks else [])
+        rows = (
+            evaluate_tasks(
+                self.cfg.hand, tasks, {obj.obj_id: obj}, protocol=self.cfg.protocol, workers=1, stop_early=True
+            )
+            if tasks
+            else []
+        )
         keep = ("success", "q1", "max_penetration", "failure_reason")
         return json.loads(json.dumps([{k: r.get(k) for k in keep} for r in rows]))
 
@@ -270,9 +280,14 @@ class DatasetBuilder:
     def _run_object(self, obj) -> None:
         """Every missing stage of one object, each written as soon as it is done (a kill loses at most one)."""
         done = self._finished(obj)
-        for st in STAGES[len(done):]:
-            done[st] = (self.human(obj) if st == "human" else self.robot(obj, done["human"]) if st == "robot"
-                        else self.sim(obj, done["robot"]))
+        for st in STAGES[len(done) :]:
+            done[st] = (
+                self.human(obj)
+                if st == "human"
+                else self.robot(obj, done["human"])
+                if st == "robot"
+                else self.sim(obj, done["robot"])
+            )
             atomic_write_json(_work(self.cfg, st, obj.obj_id), done[st])
 
     # ----- assembly -----------------------------------------------------------------------------------------
@@ -334,13 +349,27 @@ class DatasetBuilder:
                 seed = record_seed(self.cfg.seed, obj.obj_id, i, "guidance")
                 stated = None
                 if self.cfg.guidance == "grounded":
-                    facts = measure_facts(hand, poses[keep.index(i)], obj, by_part, h["action_id"],
-                                          h.get("grasp_type"), seed=record_seed(self.cfg.seed, obj.obj_id, "facts") % 2**31)
+                    facts = measure_facts(
+                        hand,
+                        poses[keep.index(i)],
+                        obj,
+                        by_part,
+                        h["action_id"],
+                        h.get("grasp_type"),
+                        seed=record_seed(self.cfg.seed, obj.obj_id, "facts") % 2**31,
+                    )
                     g = grounded_guidance(GraspFacts(**facts), seed)
                     text = g.text
-                    stated = {"mentions": [[p, list(f)] for p, f in g.mentions], **_jsonable(g.stated),
-                              "facts": {"approach": facts["approach"], "grasp_type": facts["grasp_type"],
-                                        "tips_only": sorted(facts["tips_only"]), "avoid": list(facts["avoid"])}}
+                    stated = {
+                        "mentions": [[p, list(f)] for p, f in g.mentions],
+                        **_jsonable(g.stated),
+                        "facts": {
+                            "approach": facts["approach"],
+                            "grasp_type": facts["grasp_type"],
+                            "tips_only": sorted(facts["tips_only"]),
+                            "avoid": list(facts["avoid"]),
+                        },
+                    }
                 elif llm is None:
                     text = offline_guidance(brief, by_part, hand.finger_names, obj.part_labels, seed=seed).text
                 else:
@@ -349,9 +378,13 @@ class DatasetBuilder:
                 s = split[obj.obj_id]
                 files[s].append(rec.to_dict())
                 extras[s][record_key(rec)] = {
-                    "hand": self.cfg.hand, "brief": brief, "contacts": info.to_json(),
-                    "human_contacts": h.get("contacts"), "intent_variant": h.get("variant"),
-                    "grasp_type": h.get("grasp_type"), "metrics": sim[i],
+                    "hand": self.cfg.hand,
+                    "brief": brief,
+                    "contacts": info.to_json(),
+                    "human_contacts": h.get("contacts"),
+                    "intent_variant": h.get("variant"),
+                    "grasp_type": h.get("grasp_type"),
+                    "metrics": sim[i],
                 }
                 if stated is not None:
                     extras[s][record_key(rec)]["stated"] = stated  # what the sentence says (intent metrics)
@@ -359,10 +392,14 @@ class DatasetBuilder:
         for s in ("train", "test"):
             atomic_write_json(self.cfg.out / f"{s}.json", files[s])
             atomic_write_json(self.cfg.out / EXTRAS_FILE.format(split=s), extras[s])
-        summary = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self.cfg).items()},
-                   "counts": counts, "train": len(files["train"]), "test": len(files["test"]),
-                   # how many retargeted poses break the hand's joint coupling, and by how much
-                   "coupling": coupling_summary(coupling)}
+        summary = {
+            "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(self.cfg).items()},
+            "counts": counts,
+            "train": len(files["train"]),
+            "test": len(files["test"]),
+            # how many retargeted poses break the hand's joint coupling, and by how much
+            "coupling": coupling_summary(coupling),
+        }
         atomic_write_json(self.cfg.out / "build_summary.json", summary, indent=1)
         return summary
 

@@ -36,8 +36,9 @@ def _verdicts(scores: Path, records: list[Record]) -> list[bool]:
     except (OSError, json.JSONDecodeError) as exc:
         raise RecordError(f"{scores}: cannot read the scores ({exc})") from exc
     if not isinstance(rows, list):
-        raise RecordError(f"{scores}: expected a list of result rows (dexgys evaluate-grasps --out), "
-                          f"got {type(rows).__name__}")
+        raise RecordError(
+            f"{scores}: expected a list of result rows (dexgys evaluate-grasps --out), got {type(rows).__name__}"
+        )
     flags: list[bool | None] = [None] * len(records)
     for n, row in enumerate(rows):
         if not isinstance(row, dict) or not {"index", "obj_id", "success"} <= set(row):
@@ -46,13 +47,16 @@ def _verdicts(scores: Path, records: list[Record]) -> list[bool]:
         if not isinstance(i, int) or not 0 <= i < len(records):
             raise RecordError(f"{scores}: row {n}: index {i!r} is outside the {len(records)} records")
         if row["obj_id"] != records[i].obj_id:
-            raise RecordError(f"{scores}: row {n}: record {i} is object {records[i].obj_id}, the row says "
-                              f"{row['obj_id']}: scores of another file?")
+            raise RecordError(
+                f"{scores}: row {n}: record {i} is object {records[i].obj_id}, the row says "
+                f"{row['obj_id']}: scores of another file?"
+            )
         flags[i] = bool(row["success"])
     missing = [i for i, f in enumerate(flags) if f is None]
     if missing:
-        raise RecordError(f"{scores}: no verdict for {len(missing)} of {len(records)} records "
-                          f"(first: index {missing[0]})")
+        raise RecordError(
+            f"{scores}: no verdict for {len(missing)} of {len(records)} records (first: index {missing[0]})"
+        )
     return [bool(f) for f in flags]
 
 
@@ -100,9 +104,15 @@ def filter_dataset(src: str | Path, out: str | Path, scores: dict[str, str | Pat
     if unknown:
         raise RecordError(f"{src}: no split {', '.join(sorted(unknown))} to filter")
     _link_objects(src, out)
-    write_json_atomic(out / FILTER_SUMMARY, {
-        "source": str(src), "scores": {s: str(p) for s, p in scores.items()},
-        "kept": {s: {"kept": k, "of": n} for s, (k, n) in kept.items()}}, indent=1)
+    write_json_atomic(
+        out / FILTER_SUMMARY,
+        {
+            "source": str(src),
+            "scores": {s: str(p) for s, p in scores.items()},
+            "kept": {s: {"kept": k, "of": n} for s, (k, n) in kept.items()},
+        },
+        indent=1,
+    )
     if (src / "build_summary.json").is_file():
         shutil.copyfile(src / "build_summary.json", out / "source_build_summary.json")
     return FilterResult(out, kept)

@@ -14,8 +14,8 @@ import torch
 
 from dexgys.metrics.intent import approach_of
 
-TOUCH = 0.01        # m: a finger segment touches a part within this (the contact information's threshold)
-AWAY = 0.03         # m: a part no anchor of the hand comes within this of is one the grasp keeps away from
+TOUCH = 0.01  # m: a finger segment touches a part within this (the contact information's threshold)
+AWAY = 0.03  # m: a part no anchor of the hand comes within this of is one the grasp keeps away from
 LONG_FINGERS = ("index", "middle", "ring", "little")
 
 
@@ -39,20 +39,28 @@ def _confirmed(grasp_type: str | None, touching: set[str]) -> str | None:
     return grasp_type if ok else None
 
 
-def measure_facts(hand: Any, pose: torch.Tensor, obj: Any, by_part: dict[str, list[str]], action_id: str,
-                grasp_type: str | None, n_points: int = 4096, seed: int = 0) -> dict[str, Any]:
+def measure_facts(
+    hand: Any,
+    pose: torch.Tensor,
+    obj: Any,
+    by_part: dict[str, list[str]],
+    action_id: str,
+    grasp_type: str | None,
+    n_points: int = 4096,
+    seed: int = 0,
+) -> dict[str, Any]:
     """The facts of one grasp [6 + J] (the fields of `GraspFacts`): measured, or None where not clear."""
     pose = pose.reshape(1, -1).to(hand.dtype)
     pts, _, parts = obj.sample_points(n_points, seed)
     pts = torch.as_tensor(np.asarray(pts), dtype=torch.float64)
     parts = np.asarray(parts)
-    anchors = hand.contact_anchors(pose)[0].detach().double()                      # [A, 3]
-    d = torch.cdist(anchors, pts).numpy()                                           # [A, N]
+    anchors = hand.contact_anchors(pose)[0].detach().double()  # [A, 3]
+    d = torch.cdist(anchors, pts).numpy()  # [A, N]
     fingers = np.array(hand.anchor_fingers)
     segments = np.array(hand.anchor_segments)
     tips_only = []
     for part, names in by_part.items():
-        on = d[:, parts == obj.part_names.index(part)].min(1) <= TOUCH              # [A]
+        on = d[:, parts == obj.part_names.index(part)].min(1) <= TOUCH  # [A]
         for f in names:
             segs = set(segments[(fingers == f) & on].tolist())
             if segs == {"distal"}:
@@ -62,7 +70,8 @@ def measure_facts(hand: Any, pose: torch.Tensor, obj: Any, by_part: dict[str, li
     avoid = tuple(p for p in obj.part_names if p not in touched and nearest.get(p, 0.0) > AWAY)
     touching = {f for names in by_part.values() for f in names}
     return {
-        "category": obj.category, "action_id": action_id,
+        "category": obj.category,
+        "action_id": action_id,
         "by_part": {p: tuple(f) for p, f in by_part.items()},
         "tips_only": frozenset(tips_only),
         "grasp_type": _confirmed(grasp_type, touching),

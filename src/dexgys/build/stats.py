@@ -29,7 +29,9 @@ def _split_files(root: Path) -> dict[str, Path]:
                 found[split] = p
                 break
     if not found:
-        raise RecordError(f"{root}: no train/test record files ({', '.join(p.format(split='train') for p in SPLIT_FILES)})")
+        raise RecordError(
+            f"{root}: no train/test record files ({', '.join(p.format(split='train') for p in SPLIT_FILES)})"
+        )
     return found
 
 
@@ -69,8 +71,12 @@ def dataset_stats(root: str | Path) -> dict[str, Any]:
         categories=dict(sorted(cats.items())),
         intents=dict(sorted(intents.items())),
         hands=dict(sorted(hands.items())),
-        guidance_words={"mean": float(lens.mean()), "min": int(lens.min()), "max": int(lens.max()),
-                        "vocabulary": len(vocab)},
+        guidance_words={
+            "mean": float(lens.mean()),
+            "min": int(lens.min()),
+            "max": int(lens.max()),
+            "vocabulary": len(vocab),
+        },
         top_words=vocab.most_common(20),
         quality={k: {"n": len(v), "mean": float(np.mean(v)) if v else None} for k, v in quality.items()},
     )
@@ -79,11 +85,13 @@ def dataset_stats(root: str | Path) -> dict[str, Any]:
 
 def format_stats(stats: dict[str, Any]) -> str:
     """The statistics as a short text report."""
-    lines = [f"{stats['root']}: {stats['records']} records, {stats['objects']} objects",
-             "splits: " + ", ".join(f"{k} {v}" for k, v in stats["splits"].items()),
-             "hands: " + ", ".join(f"{k} {v}" for k, v in stats["hands"].items()),
-             "intents: " + ", ".join(f"{k} {v}" for k, v in stats["intents"].items()),
-             "categories: " + ", ".join(f"{k} {v}" for k, v in stats["categories"].items())]
+    lines = [
+        f"{stats['root']}: {stats['records']} records, {stats['objects']} objects",
+        "splits: " + ", ".join(f"{k} {v}" for k, v in stats["splits"].items()),
+        "hands: " + ", ".join(f"{k} {v}" for k, v in stats["hands"].items()),
+        "intents: " + ", ".join(f"{k} {v}" for k, v in stats["intents"].items()),
+        "categories: " + ", ".join(f"{k} {v}" for k, v in stats["categories"].items()),
+    ]
     g = stats["guidance_words"]
     lines.append(f"guidance: {g['mean']:.1f} words on average ({g['min']}-{g['max']}), vocabulary {g['vocabulary']}")
     q = stats["quality"]
@@ -104,7 +112,6 @@ def plot_stats(stats: dict[str, Any], path: str | Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # local: after matplotlib.use
-
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), dpi=100)
     c = stats["categories"]

@@ -31,21 +31,30 @@ class VerifyReport:
     """Counts of one verification; `mismatches` lists (split, index, what) for every disagreement."""
 
     records: int = 0
-    stored_pass: int = 0              # stored metrics pass the build's filter
-    verdict_same: int = 0             # re-simulated verdict (success and penetration bound) equals the stored one
-    contacts_same: int = 0            # recomputed per-finger parts equal the stored ones
+    stored_pass: int = 0  # stored metrics pass the build's filter
+    verdict_same: int = 0  # re-simulated verdict (success and penetration bound) equals the stored one
+    contacts_same: int = 0  # recomputed per-finger parts equal the stored ones
     mismatches: list[tuple[str, int, str]] = field(default_factory=list)
 
     def rates(self) -> dict[str, float]:
         """Fractions of records that agree."""
         n = max(self.records, 1)
-        return {"stored_pass": self.stored_pass / n, "verdict_same": self.verdict_same / n,
-                "contacts_same": self.contacts_same / n}
+        return {
+            "stored_pass": self.stored_pass / n,
+            "verdict_same": self.verdict_same / n,
+            "contacts_same": self.contacts_same / n,
+        }
 
 
-def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: tuple[str, ...] = ("train", "test"),
-                   limit: int | None = None, simulate: bool = True,
-                   progress: Callable[[int, int], None] | None = None, workers: int = 1) -> VerifyReport:
+def verify_dataset(
+    root: str | Path,
+    objects: str | Path | None = None,
+    splits: tuple[str, ...] = ("train", "test"),
+    limit: int | None = None,
+    simulate: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
+) -> VerifyReport:
     """Recompute every kept record's verdict and contact information and compare with the stored ones.
 
     The simulations run first, grouped by object over `workers` processes as the build ran them; `progress`
@@ -84,8 +93,9 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
                 progress(done, steps)
 
         tasks = [GraspTask(k, rec.obj_id, list(rec.dex_grasp)) for k, (_, _, rec, _) in enumerate(work)]
-        for row in evaluate_tasks(hand.name, tasks, objects, protocol=protocol, workers=workers, metrics=False,
-                                  progress=tick, stop_early=True):
+        for row in evaluate_tasks(
+            hand.name, tasks, objects, protocol=protocol, workers=workers, metrics=False, progress=tick, stop_early=True
+        ):
             sims[row["index"]] = row
     cache: dict[str, Any] = {}
     for k, (split, i, rec, extra) in enumerate(work):
@@ -106,8 +116,14 @@ def verify_dataset(root: str | Path, objects: str | Path | None = None, splits: 
             same = bool(row["success"]) == bool(m.get("success")) and (pen <= MAX_PENETRATION) == shallow
             report.verdict_same += same
             if not same:
-                report.mismatches.append((split, i, f"verdict: stored success {m.get('success')} pen "
-                                                    f"{m.get('max_penetration')}, now {row['success']} {pen:.4f}"))
+                report.mismatches.append(
+                    (
+                        split,
+                        i,
+                        f"verdict: stored success {m.get('success')} pen "
+                        f"{m.get('max_penetration')}, now {row['success']} {pen:.4f}",
+                    )
+                )
         got = contact_info(hand, pose, obj)[0].to_json()
         if got == extra.get("contacts"):
             report.contacts_same += 1

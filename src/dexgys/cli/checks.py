@@ -89,16 +89,19 @@ def probe_writable(folder: Path, option: str, target: Path) -> None:
     os.unlink(tmp)
 
 
-def check_output_file(path: Path, option: str, inputs: Iterable[tuple[str, Path | None]] = (),
-                      suffixes: tuple[str, ...] | None = None) -> Path:
+def check_output_file(
+    path: Path, option: str, inputs: Iterable[tuple[str, Path | None]] = (), suffixes: tuple[str, ...] | None = None
+) -> Path:
     """Refuse an output file that is a folder, would overwrite an input (`(what, path)` pairs), has the wrong
     suffix, or cannot be written; returns it."""
     if path.is_dir():
         raise InputError(f"{option} {path}: is a folder; give a file name")
     for what, inp in inputs:
         if inp is not None and _same(path, inp):
-            raise InputError(f"{option} {path}: is the {what} this command reads; writing it would destroy that "
-                             "input, choose another path")
+            raise InputError(
+                f"{option} {path}: is the {what} this command reads; writing it would destroy that "
+                "input, choose another path"
+            )
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise InputError(f"{option} {path}: expected a {' or '.join(suffixes)} file")
     probe_writable(path.parent, option, path)
@@ -111,8 +114,10 @@ def check_output_dir(path: Path, option: str, inputs: Iterable[tuple[str, Path |
         raise InputError(f"{option} {path}: is a file, not a folder")
     for what, inp in inputs:
         if inp is not None and (_same(path, inp) or _inside(inp, path)):
-            raise InputError(f"{option} {path}: holds the {what} this command reads ({inp}); writing there could "
-                             "destroy it, choose another folder")
+            raise InputError(
+                f"{option} {path}: holds the {what} this command reads ({inp}); writing there could "
+                "destroy it, choose another folder"
+            )
     probe_writable(path, option, path)
     return path
 
@@ -134,11 +139,11 @@ def device_name(ctx: click.Context, param: click.Parameter, value: str | None) -
         raise click.BadParameter(f"{value!r} is not a device; use auto, cpu, cuda or cuda:N", ctx=ctx, param=param)
     if v.startswith("cuda"):
         if not torch.cuda.is_available():
-            raise click.BadParameter(f"{value!r}: CUDA is not available here (use cpu or auto)", ctx=ctx,
-                                     param=param)
+            raise click.BadParameter(f"{value!r}: CUDA is not available here (use cpu or auto)", ctx=ctx, param=param)
         if ":" in v and int(v.split(":")[1]) >= torch.cuda.device_count():
-            raise click.BadParameter(f"{value!r}: this machine has {torch.cuda.device_count()} CUDA device(s)",
-                                     ctx=ctx, param=param)
+            raise click.BadParameter(
+                f"{value!r}: this machine has {torch.cuda.device_count()} CUDA device(s)", ctx=ctx, param=param
+            )
     return v
 
 
@@ -149,8 +154,10 @@ def check_text(text: str, option: str = "--text") -> str:
     if not any(c.isalpha() for c in text):
         raise InputError(f"{option} {text[:40]!r}: has no words (no letter at all); write the sentence to follow")
     if len(text) > MAX_TEXT_CHARS:
-        raise InputError(f"{option}: the sentence has {len(text)} characters; at most {MAX_TEXT_CHARS} (the model "
-                         "reads about 30 words)")
+        raise InputError(
+            f"{option}: the sentence has {len(text)} characters; at most {MAX_TEXT_CHARS} (the model "
+            "reads about 30 words)"
+        )
     return text
 
 
@@ -166,8 +173,9 @@ def read_json_file(path: Path, what: str = "file") -> Any:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
-                         f"expected a JSON {what}") from None
+        raise InputError(
+            f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); expected a JSON {what}"
+        ) from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -207,8 +215,9 @@ def check_hand(name: str, option: str = "--hand") -> str:
     return name
 
 
-def check_dataset(root: Path, option: str = "ROOT", splits: tuple[str, ...] = ("train", "test", "val"),
-                  need: tuple[str, ...] = ()) -> dict[str, Path]:
+def check_dataset(
+    root: Path, option: str = "ROOT", splits: tuple[str, ...] = ("train", "test", "val"), need: tuple[str, ...] = ()
+) -> dict[str, Path]:
     """The record files of a DexGYSNet folder ({split: path}), each checked to be readable JSON: a list of
     records, its extras and build summary JSON objects. `need`: splits that must be there."""
     found: dict[str, Path] = {}

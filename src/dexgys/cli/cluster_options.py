@@ -12,9 +12,15 @@ from dexgys.cluster import RayPool, ray_available
 
 # One declaration for both commands, so their help cannot drift apart.
 ray_option: Callable[[Any], Any] = click.option(
-    "--ray", "ray_address", is_flag=False, flag_value="", default=None, metavar="[ADDRESS]",
+    "--ray",
+    "ray_address",
+    is_flag=False,
+    flag_value="",
+    default=None,
+    metavar="[ADDRESS]",
     help="Run the per-object / per-query work as Ray tasks: on the cluster at ADDRESS (e.g. ray://head:10001 or "
-         "auto), or alone a local Ray instance; needs the `cluster` extra. Same files as a local run.")
+    "auto), or alone a local Ray instance; needs the `cluster` extra. Same files as a local run.",
+)
 
 
 def check_ray(address: str | None) -> None:

@@ -47,8 +47,12 @@ def data() -> None:
 
 @data.command("stats")
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="PNG figure to write (default: ROOT/stats.png)")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="PNG figure to write (default: ROOT/stats.png)",
+)
 @click.option("--json", "as_json", is_flag=True, help="print the statistics as JSON")
 def stats(root: Path, out: Path | None, as_json: bool) -> None:
     """Counts by category, intent and hand, guidance length and vocabulary, quality summary."""
@@ -63,8 +67,12 @@ def stats(root: Path, out: Path | None, as_json: bool) -> None:
 
 @data.command("verify")
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--objects", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-              help="Object folder [default: ROOT/objects].")
+@click.option(
+    "--objects",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    default=None,
+    help="Object folder [default: ROOT/objects].",
+)
 @click.option("--limit", type=click.IntRange(min=1), default=None, help="Check only the first records.")
 @click.option("--no-sim", is_flag=True, help="Skip re-simulating (contact information only).")
 @sim_workers_option
@@ -73,8 +81,10 @@ def verify(root: Path, objects: Path | None, limit: int | None, no_sim: bool, wo
     check_dataset(root, need=("train", "test"), splits=("train", "test"))
     if not (root / "build_summary.json").is_file():
         raise InputError(f"{root}: no build_summary.json; verify checks datasets made by `dexgys data build`")
-    check_shape_folder(objects if objects is not None else root / "objects",
-                       "--objects" if objects is not None else f"ROOT {root} (its objects/)")
+    check_shape_folder(
+        objects if objects is not None else root / "objects",
+        "--objects" if objects is not None else f"ROOT {root} (its objects/)",
+    )
     bar = tqdm(desc="records", unit="rec", leave=False)
 
     def progress(done: int, total: int) -> None:
@@ -133,21 +143,50 @@ def objects(preset: str, out: Path, seed: int, categories: str | None) -> None:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
 @seed_option
 @click.option("--shard", default="0/1", show_default=True, help="do the i-th of n shares of the objects")
-@click.option("--guidance", type=click.Choice(["grounded", "offline", "llm"]), default="grounded", show_default=True,
-              help="grounded: sentences from facts measured on each grasp (approach, grasp type, contacts, parts "
-                   "kept away from); offline: the finger/part templates of earlier builds; llm: a language model")
+@click.option(
+    "--guidance",
+    type=click.Choice(["grounded", "offline", "llm"]),
+    default="grounded",
+    show_default=True,
+    help="grounded: sentences from facts measured on each grasp (approach, grasp type, contacts, parts "
+    "kept away from); offline: the finger/part templates of earlier builds; llm: a language model",
+)
 @click.option("--categories", default=None, help="comma-separated categories (default: the preset's)")
-@protocol_option("simulated success test of the quality filter (dgb-fc and dgn-gravity6 are the references' tests, "
-                 "dexgys-* dexgys's own: docs/evaluation.md; dgb-fc keeps too few grasps to train on)",
-                 default="dexgys-gravity6")
-@click.option("--quality", type=click.Choice(QUALITY), default="sim", show_default=True,
-              help="keep grasps that pass the simulation and the penetration bound, or the bound only")
+@protocol_option(
+    "simulated success test of the quality filter (dgb-fc and dgn-gravity6 are the references' tests, "
+    "dexgys-* dexgys's own: docs/evaluation.md; dgb-fc keeps too few grasps to train on)",
+    default="dexgys-gravity6",
+)
+@click.option(
+    "--quality",
+    type=click.Choice(QUALITY),
+    default="sim",
+    show_default=True,
+    help="keep grasps that pass the simulation and the penetration bound, or the bound only",
+)
 @click.option("--no-settle", is_flag=True, help="skip contact settling after HOIR")
-@click.option("--human-oversample", type=click.IntRange(min=1), default=2, show_default=True,
-              help="human grasps synthesised per grasp kept (the best by Q1 go on to HOIR)")
+@click.option(
+    "--human-oversample",
+    type=click.IntRange(min=1),
+    default=2,
+    show_default=True,
+    help="human grasps synthesised per grasp kept (the best by Q1 go on to HOIR)",
+)
 @ray_option
-def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: str, categories: str | None,
-          protocol: str, quality: str, no_settle: bool, human_oversample: int, ray_address: str | None) -> None:
+def build(
+    hand: str,
+    preset: str,
+    out: Path,
+    seed: int,
+    shard: str,
+    guidance: str,
+    categories: str | None,
+    protocol: str,
+    quality: str,
+    no_settle: bool,
+    human_oversample: int,
+    ray_address: str | None,
+) -> None:
     """Build a DexGYSNet-format dataset: objects, human grasps, HOIR, quality filter, guidance."""
     part = _parse_shard(shard)
     cats = _categories(categories)
@@ -155,9 +194,19 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
         raise click.UsageError("--ray does every object of the build: drop --shard")
     check_ray(ray_address)
     check_output_dir(out, "--out")
-    cfg = BuildConfig(out=out, hand=hand, preset=preset, seed=seed, shard=part, guidance=guidance,
-                      categories=cats, protocol=protocol,
-                      quality=quality, settle=not no_settle, human_oversample=human_oversample)
+    cfg = BuildConfig(
+        out=out,
+        hand=hand,
+        preset=preset,
+        seed=seed,
+        shard=part,
+        guidance=guidance,
+        categories=cats,
+        protocol=protocol,
+        quality=quality,
+        settle=not no_settle,
+        human_oversample=human_oversample,
+    )
     bars: dict[str, tqdm] = {}
 
     def progress(stage: str, done: int, total: int) -> None:
@@ -178,15 +227,23 @@ def build(hand: str, preset: str, out: Path, seed: int, shard: str, guidance: st
         click.echo(f"shard {shard} done; other shards still have objects to do (rerun any shard to assemble)")
         return
     c = summary["counts"]
-    click.echo(f"objects {c['objects']} -> human grasps {c['human']} -> robot grasps {c['robot']} -> "
-               f"passed quality {c['passed_quality']} -> with guidance {c['described']}")
+    click.echo(
+        f"objects {c['objects']} -> human grasps {c['human']} -> robot grasps {c['robot']} -> "
+        f"passed quality {c['passed_quality']} -> with guidance {c['described']}"
+    )
     click.echo(f"wrote {out / 'train.json'} ({summary['train']}) and {out / 'test.json'} ({summary['test']})")
 
 
 @data.command("filter")
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--scores", "scores", multiple=True, required=True, metavar="SPLIT=FILE",
-              help="evaluate-grasps results of a split (e.g. train=train.eval.json); repeatable")
+@click.option(
+    "--scores",
+    "scores",
+    multiple=True,
+    required=True,
+    metavar="SPLIT=FILE",
+    help="evaluate-grasps results of a split (e.g. train=train.eval.json); repeatable",
+)
 @robot_hand_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
 def filter_cmd(root: Path, scores: tuple[str, ...], hand: str, out: Path) -> None:
@@ -195,8 +252,9 @@ def filter_cmd(root: Path, scores: tuple[str, ...], hand: str, out: Path) -> Non
     for item in scores:
         split, sep, file = item.partition("=")
         if not sep or split not in ("train", "test", "val") or not file:
-            raise click.BadParameter(f"expected SPLIT=FILE with SPLIT train, test or val, got {item!r}",
-                                     param_hint="--scores")
+            raise click.BadParameter(
+                f"expected SPLIT=FILE with SPLIT train, test or val, got {item!r}", param_hint="--scores"
+            )
         table[split] = file
         path = Path(file)
         if not path.is_file():

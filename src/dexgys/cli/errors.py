@@ -81,8 +81,11 @@ def run_guarded(group: click.Group, argv: list[str]) -> int:
     except Exception as exc:  # a bug: one line by default, the traceback on request
         if os.environ.get("DEXGYS_DEBUG"):
             raise
-        click.echo(f"error: internal error ({type(exc).__name__}: {one_line(str(exc))}); this is a dexgys bug, "
-                   "please report it (set DEXGYS_DEBUG=1 to see the traceback)", err=True)
+        click.echo(
+            f"error: internal error ({type(exc).__name__}: {one_line(str(exc))}); this is a dexgys bug, "
+            "please report it (set DEXGYS_DEBUG=1 to see the traceback)",
+            err=True,
+        )
         return EXIT_INTERNAL
     finally:
         sys.stderr.flush()

@@ -53,8 +53,9 @@ def _hand_hint(lengths: Counter, hand: str) -> str:
     if not others:
         return ""
     (length,) = lengths
-    return f"; {length} values are {' or '.join(others)} grasps: pass --hand {others[0]}" + \
-        (f" (or {', '.join(others[1:])})" if len(others) > 1 else "")
+    return f"; {length} values are {' or '.join(others)} grasps: pass --hand {others[0]}" + (
+        f" (or {', '.join(others[1:])})" if len(others) > 1 else ""
+    )
 
 
 def _settle_step(settle: bool, settle_set: tuple[str, ...], seed: int) -> Any:
@@ -67,8 +68,9 @@ def _settle_step(settle: bool, settle_set: tuple[str, ...], seed: int) -> Any:
         raise click.BadParameter(str(exc), param_hint="--settle-set") from exc
 
 
-def _read_records(grasps: Path, raw: list[Any], dof: int, hand: str, protocol: str
-                  ) -> tuple[Rows, Causes, list[tuple[int, Any]]]:
+def _read_records(
+    grasps: Path, raw: list[Any], dof: int, hand: str, protocol: str
+) -> tuple[Rows, Causes, list[tuple[int, Any]]]:
     """Every record checked: (rows with the invalid ones filled in, their causes, the valid (index, Record)).
 
     InputError when none is valid, with a hint when they all have another hand's length.
@@ -82,8 +84,9 @@ def _read_records(grasps: Path, raw: list[Any], dof: int, hand: str, protocol: s
         try:
             rec = validate_record(r, i, dof=dof, source=str(grasps), require_text=False)
         except RecordError as exc:
-            rows[i] = failed_record(i, r.get("obj_id") if isinstance(r, dict) else None, INVALID_RECORD, str(exc),
-                                    protocol)
+            rows[i] = failed_record(
+                i, r.get("obj_id") if isinstance(r, dict) else None, INVALID_RECORD, str(exc), protocol
+            )
             causes.append((i, str(exc)))
             g = r.get("dex_grasp") if isinstance(r, dict) else None
             lengths[len(g) if isinstance(g, list) else -1] += 1
@@ -103,8 +106,14 @@ def _read_records(grasps: Path, raw: list[Any], dof: int, hand: str, protocol: s
 
 def _check_objects(objects_dir: Path, wanted: list[str], repair: str, keep: bool) -> ObjectChecks:
     """Every object the records name, checked with a progress bar; one line each (a few) or one for all."""
-    bar = tqdm(total=len(wanted), desc="checking objects", unit="obj", file=sys.stderr, leave=False,
-               disable=len(wanted) <= LIST_OBJECTS)
+    bar = tqdm(
+        total=len(wanted),
+        desc="checking objects",
+        unit="obj",
+        file=sys.stderr,
+        leave=False,
+        disable=len(wanted) <= LIST_OBJECTS,
+    )
     try:
         found = check_objects(objects_dir, wanted, repair, keep, progress=bar.update)
     finally:
@@ -117,24 +126,32 @@ def _check_objects(objects_dir: Path, wanted: list[str], repair: str, keep: bool
     else:
         repaired = [oid for oid, (_, done) in found.info.items() if done]
         first = f"{repaired[0]}: {'; '.join(found.info[repaired[0]][1])}" if repaired else "none"
-        click.echo(f"checked {len(wanted)} objects: {len(found.info)} usable, {len(found.refused)} refused, "
-                   f"{len(repaired)} repaired on loading (first: {first})", err=True)
+        click.echo(
+            f"checked {len(wanted)} objects: {len(found.info)} usable, {len(found.refused)} refused, "
+            f"{len(repaired)} repaired on loading (first: {first})",
+            err=True,
+        )
     return found
 
 
-def _decompose(objects_dir: Path, todo: list[str], repair: str, workers: int, assets: dict[str, Any]
-               ) -> dict[str, Refusal]:
+def _decompose(
+    objects_dir: Path, todo: list[str], repair: str, workers: int, assets: dict[str, Any]
+) -> dict[str, Refusal]:
     """The CoACD pieces of the objects that have none cached yet, with a progress bar; the refused ones."""
     if not todo:
         return {}
-    click.echo(f"decomposing {len(todo)} new object{'s' * (len(todo) != 1)} into convex pieces (CoACD, often "
-               "a minute each; cached for the next run) ...", err=True)
+    click.echo(
+        f"decomposing {len(todo)} new object{'s' * (len(todo) != 1)} into convex pieces (CoACD, often "
+        "a minute each; cached for the next run) ...",
+        err=True,
+    )
     with tqdm(total=len(todo), desc="decomposing", unit="obj", file=sys.stderr) as bar:
         return decompose_new(objects_dir, todo, repair, workers, assets, progress=bar.update)
 
 
-def _tasks(grasps: Path, valid: list[tuple[int, Any]], refused: dict[str, Refusal], rows: Rows, causes: Causes,
-           protocol: str) -> list[GraspTask]:
+def _tasks(
+    grasps: Path, valid: list[tuple[int, Any]], refused: dict[str, Refusal], rows: Rows, causes: Causes, protocol: str
+) -> list[GraspTask]:
     """The grasps to simulate; those of refused objects get their row and cause instead (InputError: none left)."""
     tasks = []
     for i, rec in valid:
@@ -145,14 +162,25 @@ def _tasks(grasps: Path, valid: list[tuple[int, Any]], refused: dict[str, Refusa
         else:
             tasks.append(GraspTask(i, rec.obj_id, rec.dex_grasp))
     if not tasks:
-        raise InputError(f"none of the {len(rows)} records of {grasps} can be simulated: every object they name is "
-                         f"refused (first: {causes[-1][1] if causes else 'none'})")
+        raise InputError(
+            f"none of the {len(rows)} records of {grasps} can be simulated: every object they name is "
+            f"refused (first: {causes[-1][1] if causes else 'none'})"
+        )
     return tasks
 
 
-def _prepare_objects(grasps: Path, objects_dir: Path, valid: list[tuple[int, Any]], rows: Rows, causes: Causes,
-                     protocol: str, cfg: SimConfig, decomposition: str | None, repair: str, workers: int | None
-                     ) -> tuple[list[GraspTask], Any]:
+def _prepare_objects(
+    grasps: Path,
+    objects_dir: Path,
+    valid: list[tuple[int, Any]],
+    rows: Rows,
+    causes: Causes,
+    protocol: str,
+    cfg: SimConfig,
+    decomposition: str | None,
+    repair: str,
+    workers: int | None,
+) -> tuple[list[GraspTask], Any]:
     """Check the records' objects and decompose the new ones: (the grasps to simulate, where the workers find
     the objects)."""
     wanted = sorted({rec.obj_id for _, rec in valid})
@@ -171,24 +199,47 @@ def _prepare_objects(grasps: Path, objects_dir: Path, valid: list[tuple[int, Any
 @click.argument("grasps", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @hand_option
 @shape_folder_option
-@protocol_option("dgb-fc: DexGraspBench's evaluation; dgn-gravity6: DexGraspNet's validator; dexgys-fc / "
-                 "dexgys-gravity6: dexgys's own pregrasp/squeeze rule (docs/evaluation.md)")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Per-grasp results JSON [default: GRASPS with suffix .eval.json].")
+@protocol_option(
+    "dgb-fc: DexGraspBench's evaluation; dgn-gravity6: DexGraspNet's validator; dexgys-fc / "
+    "dexgys-gravity6: dexgys's own pregrasp/squeeze rule (docs/evaluation.md)"
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Per-grasp results JSON [default: GRASPS with suffix .eval.json].",
+)
 @click.option("--workers", type=click.IntRange(1, 512), default=None, help="Processes [default: all cores].")
 @sim_config_option()
 @decomposition_option("Object collision shape [default: the config's].")
-@repair_option("What loading may do to an object's mesh: auto fills holes (pymeshfix) and joins pieces, hull uses "
-               "its convex hull, none refuses a mesh that needs repair.")
+@repair_option(
+    "What loading may do to an object's mesh: auto fills holes (pymeshfix) and joins pieces, hull uses "
+    "its convex hull, none refuses a mesh that needs repair."
+)
 @click.option("--no-metrics", is_flag=True, help="Skip Q1 and penetration (simulation only).")
-@settle_options("Settle each grasp onto its object first (the contact settling of generated grasps, "
-                "dexgys.inference.contact) and test the settled grasp; rows keep the input as input_pose.",
-                settle_set=True)
-@click.option("--settle-seed", type=SEED, default=0, show_default=True,
-              help="Seed of the object samples the settling uses.")
-def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, out: Path | None,
-                    workers: int | None, config_path: Path | None, decomposition: str | None, repair: str,
-                    no_metrics: bool, settle: bool, settle_set: tuple[str, ...], settle_seed: int) -> None:
+@settle_options(
+    "Settle each grasp onto its object first (the contact settling of generated grasps, "
+    "dexgys.inference.contact) and test the settled grasp; rows keep the input as input_pose.",
+    settle_set=True,
+)
+@click.option(
+    "--settle-seed", type=SEED, default=0, show_default=True, help="Seed of the object samples the settling uses."
+)
+def evaluate_grasps(
+    grasps: Path,
+    hand: str,
+    objects_dir: Path,
+    protocol: str,
+    out: Path | None,
+    workers: int | None,
+    config_path: Path | None,
+    decomposition: str | None,
+    repair: str,
+    no_metrics: bool,
+    settle: bool,
+    settle_set: tuple[str, ...],
+    settle_seed: int,
+) -> None:
     """Simulate every grasp of GRASPS (DexGYSNet records) and report success, Q1 and penetration.
 
     Exit status: 0 when every record was simulated, 3 when some were invalid inputs (counted in the summary),
@@ -203,14 +254,25 @@ def evaluate_grasps(grasps: Path, hand: str, objects_dir: Path, protocol: str, o
     raw = check_json_list(grasps, "records")
     check_shape_folder(objects_dir)
     rows, causes, valid = _read_records(grasps, raw, load_hand(hand).dof, hand, protocol)
-    tasks, source = _prepare_objects(grasps, objects_dir, valid, rows, causes, protocol, cfg, decomposition, repair,
-                                     workers)
+    tasks, source = _prepare_objects(
+        grasps, objects_dir, valid, rows, causes, protocol, cfg, decomposition, repair, workers
+    )
 
     # ---- the work -------------------------------------------------------------------------------------------
     desc = f"{protocol} {hand}" + (" settled" if prepare is not None else "")
     with tqdm(total=len(tasks), desc=desc, unit="grasp", file=sys.stderr) as bar:
-        results = evaluate_tasks(hand, tasks, source, protocol, workers, config_path, decomposition,
-                                 metrics=not no_metrics, progress=bar.update, prepare=prepare)
+        results = evaluate_tasks(
+            hand,
+            tasks,
+            source,
+            protocol,
+            workers,
+            config_path,
+            decomposition,
+            metrics=not no_metrics,
+            progress=bar.update,
+            prepare=prepare,
+        )
     for row in results:
         rows[row["index"]] = row
     final = [r for r in rows if r is not None]

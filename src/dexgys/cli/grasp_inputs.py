@@ -18,8 +18,9 @@ from dexgys.objects.loaders import read_meta
 from dexgys.sim.plausibility import implausible
 
 
-def read_grasps(path: Path, dof: int, hand: str, index: int | None = None
-                ) -> tuple[list[tuple[int, Any]], list[tuple[int, str]]]:
+def read_grasps(
+    path: Path, dof: int, hand: str, index: int | None = None
+) -> tuple[list[tuple[int, Any]], list[tuple[int, str]]]:
     """The usable records of a grasps file as (index, Record), and (index, why) of the others.
 
     With `index` only that record is read; it must exist and be usable. InputError when none is usable.
@@ -44,8 +45,11 @@ def read_grasps(path: Path, dof: int, hand: str, index: int | None = None
     if not good:
         first = bad[0][1] if bad else "no record"
         what = f"record {index} of {path}" if index is not None else f"none of the {len(raw)} records of {path}"
-        raise InputError(f"{what} can be used for hand {hand!r} ({first})" if index is None
-                         else f"{what} cannot be used for hand {hand!r}: {first}")
+        raise InputError(
+            f"{what} can be used for hand {hand!r} ({first})"
+            if index is None
+            else f"{what} cannot be used for hand {hand!r}: {first}"
+        )
     return good, bad
 
 
@@ -55,8 +59,10 @@ def read_evaluation(path: Path, grasps: Path) -> dict[int, dict[str, Any]]:
     out: dict[int, dict[str, Any]] = {}
     for k, row in enumerate(rows):
         if not isinstance(row, dict) or not isinstance(row.get("index"), int) or "success" not in row:
-            raise InputError(f"--eval {path}: row {k} is not an evaluate-grasps result (needs index and success); "
-                             f"write one with `dexgys evaluate-grasps {grasps}`")
+            raise InputError(
+                f"--eval {path}: row {k} is not an evaluate-grasps result (needs index and success); "
+                f"write one with `dexgys evaluate-grasps {grasps}`"
+            )
         out[row["index"]] = row
     return out
 
@@ -66,13 +72,15 @@ def load_grasp_object(objects_dir: Path, obj_id: str, repair: str = "auto") -> A
     meta = read_meta(objects_dir)
     names = {rec["name"] for rec, _ in meta.values()}
     if obj_id not in meta and obj_id not in names:
-        raise InputError(f"--objects {objects_dir}: object {obj_id!r} is not there (its metaV2/ lists "
-                         f"{len(meta)} objects)")
+        raise InputError(
+            f"--objects {objects_dir}: object {obj_id!r} is not there (its metaV2/ lists {len(meta)} objects)"
+        )
     try:
         asset = load_checked(objects_dir, obj_id, repair)
     except ObjectError as exc:
         raise InputError(f"--objects {objects_dir}: {exc}") from None
     except Exception as exc:  # a mesh no reader survives
-        raise InputError(f"--objects {objects_dir}: object {obj_id!r} cannot be loaded "
-                         f"({type(exc).__name__}: {exc})") from None
+        raise InputError(
+            f"--objects {objects_dir}: object {obj_id!r} cannot be loaded ({type(exc).__name__}: {exc})"
+        ) from None
     return asset

@@ -23,11 +23,17 @@ def objects() -> None:
 
 
 @objects.command("make")
-@click.option("--categories", "cats", default="all", show_default=True,
-              help="Comma-separated category names, or 'all'.")
+@click.option(
+    "--categories", "cats", default="all", show_default=True, help="Comma-separated category names, or 'all'."
+)
 @click.option("--per-category", type=click.IntRange(1, 1000), default=1, show_default=True)
-@click.option("--seed", type=click.IntRange(0, 2**32 - 1001), default=0, show_default=True,
-              help="First seed; instance k of a category uses seed + k.")
+@click.option(
+    "--seed",
+    type=click.IntRange(0, 2**32 - 1001),
+    default=0,
+    show_default=True,
+    help="First seed; instance k of a category uses seed + k.",
+)
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
 def make(cats: str, per_category: int, seed: int, out: Path) -> None:
     """Write an OakInk-style shape folder (meta JSON, meshes, part labels)."""
@@ -46,21 +52,44 @@ def make(cats: str, per_category: int, seed: int, out: Path) -> None:
 
 @objects.command("show")
 @click.argument("target")
-@click.option("--root", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-              help="OakInk-style shape folder that TARGET (an obj_id or name) is in.")
+@click.option(
+    "--root",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    default=None,
+    help="OakInk-style shape folder that TARGET (an obj_id or name) is in.",
+)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="PNG file to write.")
-@click.option("--scale", type=float, default=None, callback=positive_finite,
-              help="Scale a mesh file by this factor (e.g. 0.001 for mm); a finite number > 0.")
-@click.option("--up", type=click.Choice(["x", "y", "z"]), default=None,
-              help="A mesh file's up axis, turned to z [default: z].")
-@click.option("--repair", type=click.Choice(["auto", "hull", "none"]), default=None,
-              help="auto fills holes and joins open pieces, hull uses the convex hull, none refuses a mesh that "
-                   "needs repair [default: auto].")
+@click.option(
+    "--scale",
+    type=float,
+    default=None,
+    callback=positive_finite,
+    help="Scale a mesh file by this factor (e.g. 0.001 for mm); a finite number > 0.",
+)
+@click.option(
+    "--up", type=click.Choice(["x", "y", "z"]), default=None, help="A mesh file's up axis, turned to z [default: z]."
+)
+@click.option(
+    "--repair",
+    type=click.Choice(["auto", "hull", "none"]),
+    default=None,
+    help="auto fills holes and joins open pieces, hull uses the convex hull, none refuses a mesh that "
+    "needs repair [default: auto].",
+)
 @click.option("--category", default=None, help="The object's category (sets the sizes the unit check accepts).")
 @click.option("--width", type=PIXELS, default=640, show_default=True)
 @click.option("--height", type=PIXELS, default=480, show_default=True)
-def show(target: str, root: Path | None, out: Path, scale: float | None, up: str | None, repair: str | None,
-         category: str | None, width: int, height: int) -> None:
+def show(
+    target: str,
+    root: Path | None,
+    out: Path,
+    scale: float | None,
+    up: str | None,
+    repair: str | None,
+    category: str | None,
+    width: int,
+    height: int,
+) -> None:
     """Render TARGET coloured by part: an id/name, a mesh file, or a whole shape folder (a contact sheet)."""
     p = Path(target)
     folder = root is None and p.is_dir() and (p / META_DIR).is_dir()
@@ -72,8 +101,10 @@ def show(target: str, root: Path | None, out: Path, scale: float | None, up: str
         if not ids:
             raise InputError(f"{p}: the shape folder lists no objects")
         if len(ids) > MAX_TILES:
-            raise InputError(f"{p}: the shape folder holds {len(ids)} objects; a sheet shows at most {MAX_TILES} "
-                             f"(show one with TARGET ID --root {p})")
+            raise InputError(
+                f"{p}: the shape folder holds {len(ids)} objects; a sheet shows at most {MAX_TILES} "
+                f"(show one with TARGET ID --root {p})"
+            )
     check_gl()
     if folder:
         assets = [load_oakink(p, i, repair=repair or "auto") for i in ids]

@@ -32,29 +32,47 @@ def robot_hands() -> list[str]:
 
 
 # The hand of a grasps file; checked (check_hand) by the command, which may refuse the human hand with a reason.
-hand_option: Decorator = click.option("--hand", default=DEFAULT_HAND, show_default=True,
-                                      help="Hand the dex_grasp vectors belong to.")
+hand_option: Decorator = click.option(
+    "--hand", default=DEFAULT_HAND, show_default=True, help="Hand the dex_grasp vectors belong to."
+)
 # The robot hand a build or a filter works for.
-robot_hand_option: Decorator = click.option("--hand", type=click.Choice(robot_hands()), default=DEFAULT_HAND,
-                                            show_default=True)
+robot_hand_option: Decorator = click.option(
+    "--hand", type=click.Choice(robot_hands()), default=DEFAULT_HAND, show_default=True
+)
 
 # The shape folder a grasps file's objects are in.
 shape_folder_option: Decorator = click.option(
-    "--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
-    help="OakInk-style shape folder holding the objects (metaV2/...).")
+    "--objects",
+    "objects_dir",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    required=True,
+    help="OakInk-style shape folder holding the objects (metaV2/...).",
+)
 
 
 def dataset_objects_option(dest: str = "objects_dir") -> Decorator:
     """--objects beside --data: the object folder of a dataset, its objects/ by default."""
-    return click.option("--objects", dest, type=click.Path(exists=True, file_okay=False, path_type=Path),
-                        default=None, help="OakInk-style object folder [default: DATA/objects].")
+    return click.option(
+        "--objects",
+        dest,
+        type=click.Path(exists=True, file_okay=False, path_type=Path),
+        default=None,
+        help="OakInk-style object folder [default: DATA/objects].",
+    )
 
 
 def protocol_option(help: str, default: str = DEFAULT_PROTOCOL, multiple: bool = False) -> Decorator:
     """--protocol, one of the grasp tests; `multiple`: repeatable, into the `protocols` tuple."""
     if multiple:
-        return click.option("--protocol", "protocols", type=click.Choice(PROTOCOLS), multiple=True,
-                            default=(default,), show_default=True, help=help)
+        return click.option(
+            "--protocol",
+            "protocols",
+            type=click.Choice(PROTOCOLS),
+            multiple=True,
+            default=(default,),
+            show_default=True,
+            help=help,
+        )
     return click.option("--protocol", type=click.Choice(PROTOCOLS), default=default, show_default=True, help=help)
 
 
@@ -65,8 +83,9 @@ def _shown(default: str | None) -> bool | None:
 
 def repair_option(help: str, default: str | None = "auto") -> Decorator:
     """--repair, what loading may do to a mesh (dexgys.objects.loaders.REPAIRS)."""
-    return click.option("--repair", type=click.Choice(REPAIRS), default=default, show_default=_shown(default),
-                        help=help)
+    return click.option(
+        "--repair", type=click.Choice(REPAIRS), default=default, show_default=_shown(default), help=help
+    )
 
 
 def device_option(help: str, default: str | None = None) -> Decorator:
@@ -75,16 +94,24 @@ def device_option(help: str, default: str | None = None) -> Decorator:
 
 
 seed_option: Decorator = click.option("--seed", type=SEED, default=0, show_default=True)
-sim_workers_option: Decorator = click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-                                             help="Simulation processes.")
+sim_workers_option: Decorator = click.option(
+    "--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Simulation processes."
+)
 
 # The model to generate with: an exported model folder or a training run (model_choice checks the pair).
 model_option: Decorator = click.option(
-    "--model", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-    help="Model folder from `dexgys export` [default: the shipped model].")
+    "--model",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    default=None,
+    help="Model folder from `dexgys export` [default: the shipped model].",
+)
 run_option: Decorator = click.option(
-    "--run", "run_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-    help="Use a training run folder instead of an exported model.")
+    "--run",
+    "run_dir",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    default=None,
+    help="Use a training run folder instead of an exported model.",
+)
 
 
 def check_model_choice(model: Path | None, run_dir: Path | None) -> None:
@@ -107,11 +134,18 @@ SAMPLERS = ("ddim", "ddpm")
 def sampler_options(f: Any) -> Any:
     """--sampler, --steps and --eta: how the diffusion model is sampled (check_sampler checks them together)."""
     # Applied last to first, so that --help lists them in this order.
-    f = click.option("--eta", type=FiniteRange(0.0, 1.0), default=None,
-                     help="DDIM's noise (0: deterministic, 1: ancestral) [default: the model's].")(f)
-    f = click.option("--steps", type=click.IntRange(min=1), default=None,
-                     help="DDIM steps, 1 to the model's diffusion steps (100 for the shipped model) [default: the "
-                          "model's].")(f)
+    f = click.option(
+        "--eta",
+        type=FiniteRange(0.0, 1.0),
+        default=None,
+        help="DDIM's noise (0: deterministic, 1: ancestral) [default: the model's].",
+    )(f)
+    f = click.option(
+        "--steps",
+        type=click.IntRange(min=1),
+        default=None,
+        help="DDIM steps, 1 to the model's diffusion steps (100 for the shipped model) [default: the model's].",
+    )(f)
     return click.option("--sampler", type=click.Choice(SAMPLERS), default="ddim", show_default=True)(f)
 
 
@@ -122,17 +156,20 @@ def check_sampler(sampler: str, steps: int | None, eta: float | None) -> None:
 
 
 # Scoring a model on a dataset split (evaluate-model, report paper).
-grasps_per_query_option: Decorator = click.option("-n", "n", type=click.IntRange(min=2), default=8,
-                                                  show_default=True, help="Grasps per query.")
-max_queries_option: Decorator = click.option("--max-queries", type=click.IntRange(min=1), default=None,
-                                             help="Only this many queries, evenly spaced.")
+grasps_per_query_option: Decorator = click.option(
+    "-n", "n", type=click.IntRange(min=2), default=8, show_default=True, help="Grasps per query."
+)
+max_queries_option: Decorator = click.option(
+    "--max-queries", type=click.IntRange(min=1), default=None, help="Only this many queries, evenly spaced."
+)
 no_sim_option: Decorator = click.option("--no-sim", is_flag=True, help="Skip the simulated success test.")
 
 
 def sim_config_option(help: str = "Simulation config TOML [default: the packaged one].") -> Decorator:
     """--config, a simulation config TOML (dexgys.sim.config), into `config_path`."""
-    return click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-                        default=None, help=help)
+    return click.option(
+        "--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None, help=help
+    )
 
 
 # The object collision shapes a simulation config names (dexgys.sim.config checks its own against them).

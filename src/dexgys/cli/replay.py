@@ -29,20 +29,36 @@ from dexgys.viz.replay import record_test, render_frames, verdict_text, write_vi
 @click.option("--index", type=click.IntRange(0), required=True, help="The record to replay (0-based).")
 @shape_folder_option
 @protocol_option("The test to replay (as evaluate-grasps).")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="The video: .gif or .mp4.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The video: .gif or .mp4.")
 @hand_option
 @sim_config_option()
 @decomposition_option("Object collision shape [default: the protocol's in the config].")
 @repair_option("What loading may do to the object's mesh (as evaluate-grasps).")
-@click.option("--frames", type=click.IntRange(2, 2000), default=150, show_default=True,
-              help="About this many frames, spread over the whole test (each phase's ends always kept).")
+@click.option(
+    "--frames",
+    type=click.IntRange(2, 2000),
+    default=150,
+    show_default=True,
+    help="About this many frames, spread over the whole test (each phase's ends always kept).",
+)
 @click.option("--fps", type=click.IntRange(1, 60), default=15, show_default=True, help="Frames per second.")
 @click.option("--width", type=PIXELS, default=480, show_default=True, help="Picture width (px).")
 @click.option("--height", type=PIXELS, default=360, show_default=True, help="Picture height (px).")
-def replay(grasps: Path, index: int, objects_dir: Path, protocol: str, out: Path, hand: str,
-           config_path: Path | None, decomposition: str | None, repair: str, frames: int, fps: int, width: int,
-           height: int) -> None:
+def replay(
+    grasps: Path,
+    index: int,
+    objects_dir: Path,
+    protocol: str,
+    out: Path,
+    hand: str,
+    config_path: Path | None,
+    decomposition: str | None,
+    repair: str,
+    frames: int,
+    fps: int,
+    width: int,
+    height: int,
+) -> None:
     """Render the simulated test of record INDEX of GRASPS (closing, squeeze, each push or gravity direction)
     with the phase, each direction's outcome and the verdict written over the pictures."""
     # ---- inputs and outputs, before any work ----------------------------------------------------------------
@@ -52,7 +68,7 @@ def replay(grasps: Path, index: int, objects_dir: Path, protocol: str, out: Path
     check_output_file(out, "--out", [("grasps file", grasps), ("config", config_path)], suffixes=(".gif", ".mp4"))
     cfg = load_sim_config(config_path)
     model = load_hand(hand)
-    (i, rec), = read_grasps(grasps, model.dof, hand, index)[0]
+    ((i, rec),) = read_grasps(grasps, model.dof, hand, index)[0]
     check_shape_folder(objects_dir)
     asset = load_grasp_object(objects_dir, rec.obj_id, repair)
     shape = protocol_decomposition(protocol, cfg, decomposition)
@@ -68,5 +84,7 @@ def replay(grasps: Path, index: int, objects_dir: Path, protocol: str, out: Path
     pictures = render_frames(recording, frames, width, height)
     size = write_video(out, pictures, fps)
     click.echo(f"{verdict_text(recording.result, protocol)}")
-    click.echo(f"wrote {out} ({len(pictures)} frames, {len(pictures) / fps:.1f} s, {size / 1e6:.2f} MB; phases: "
-               f"{', '.join(recording.phases())})")
+    click.echo(
+        f"wrote {out} ({len(pictures)} frames, {len(pictures) / fps:.1f} s, {size / 1e6:.2f} MB; phases: "
+        f"{', '.join(recording.phases())})"
+    )

@@ -12,17 +12,23 @@ from dexgys.config import ConfigError, parse_assignments
 
 # One declaration for every command, so their help cannot drift apart.
 settle_set_option: Callable[[Any], Any] = click.option(
-    "--settle-set", "settle_set", multiple=True, metavar="KEY=VALUE",
+    "--settle-set",
+    "settle_set",
+    multiple=True,
+    metavar="KEY=VALUE",
     help="Change a setting of the settling (a SettleConfig field, e.g. contact_threshold=0.04); repeat it; "
-         "implies --settle.")
+    "implies --settle.",
+)
 
 
-def settle_options(settle: str, candidates: str | None = None, relax: str | None = None,
-                   settle_set: bool = False) -> Callable[[Any], Any]:
+def settle_options(
+    settle: str, candidates: str | None = None, relax: str | None = None, settle_set: bool = False
+) -> Callable[[Any], Any]:
     """--settle, then --settle-set (when `settle_set`), --candidates and --relax (when their help is given).
 
     The help texts are the command's own: each command says what settling, selection and relaxation do there.
     """
+
     def apply(f: Any) -> Any:
         # Applied last to first, so that --help lists them in the order above.
         if relax is not None:
@@ -39,8 +45,9 @@ def settle_options(settle: str, candidates: str | None = None, relax: str | None
 def check_candidates(candidates: int | None, n: int) -> None:
     """--candidates are drawn to keep -n of them: a usage error when they are fewer."""
     if candidates is not None and candidates < n:
-        raise click.UsageError(f"--candidates {candidates} must be at least -n ({n}): the -n kept are chosen "
-                               "among them")
+        raise click.UsageError(
+            f"--candidates {candidates} must be at least -n ({n}): the -n kept are chosen among them"
+        )
 
 
 def parse_settle_set(items: tuple[str, ...]) -> dict[str, str]:

@@ -31,8 +31,10 @@ def _ids(objects_dir: Path, categories: str | None, limit: int | None) -> list[t
         present = {str(rec.get("category") or rec.get("cate_id") or "") for rec, _ in meta.values()}
         bad = [c for c in categories.split(",") if c and c not in present and c not in known_categories()]
         if bad:
-            raise InputError(f"--categories: {bad} are not categories of {objects_dir} "
-                             f"({', '.join(sorted(p for p in present if p)) or 'none named'})")
+            raise InputError(
+                f"--categories: {bad} are not categories of {objects_dir} "
+                f"({', '.join(sorted(p for p in present if p)) or 'none named'})"
+            )
     out = []
     for oid in sorted(meta):
         rec = meta[oid][0]
@@ -44,8 +46,13 @@ def _ids(objects_dir: Path, categories: str | None, limit: int | None) -> list[t
 
 
 @synth.command("human")
-@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              required=True, help="OakInk-style object folder (e.g. from `dexgys objects make`).")
+@click.option(
+    "--objects",
+    "objects_dir",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    required=True,
+    help="OakInk-style object folder (e.g. from `dexgys objects make`).",
+)
 @click.option("--grasps-per-object", type=click.IntRange(1, 1000), default=8, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
 @click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True)
@@ -53,16 +60,34 @@ def _ids(objects_dir: Path, categories: str | None, limit: int | None) -> list[t
 @click.option("--limit-objects", type=click.IntRange(min=1), default=None, help="Only the first N objects.")
 @click.option("--candidates", type=click.IntRange(1, 4096), default=None, help="Poses optimised per variant batch.")
 @click.option("--iterations", type=click.IntRange(min=1), default=None)
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Processes (one thread each); the output is the same for any number.")
-@click.option("--intents", "intents_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=None, help="A custom intent library TOML (default: the packaged one).")
-def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categories: str | None,
-          limit_objects: int | None, candidates: int | None, iterations: int | None, workers: int,
-          intents_file: Path | None) -> None:
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Processes (one thread each); the output is the same for any number.",
+)
+@click.option(
+    "--intents",
+    "intents_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="A custom intent library TOML (default: the packaged one).",
+)
+def human(
+    objects_dir: Path,
+    grasps_per_object: int,
+    out: Path,
+    seed: int,
+    categories: str | None,
+    limit_objects: int | None,
+    candidates: int | None,
+    iterations: int | None,
+    workers: int,
+    intents_file: Path | None,
+) -> None:
     """Synthesise human grasps with intent for every object of a folder (resumable: done objects are kept)."""
     # Imported here, not at the top: they load torch, and every `dexgys` command imports this module.
-
 
     cfg = SynthesisConfig()
     if candidates:
@@ -91,8 +116,17 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
         bar.set_postfix(grasps=len(f.grasps))
 
     try:
-        synthesize_into(file, todo, objects_dir, grasps_per_object, seed=seed, config=cfg, workers=workers,
-                        intents=intents_file, on_saved=saved)
+        synthesize_into(
+            file,
+            todo,
+            objects_dir,
+            grasps_per_object,
+            seed=seed,
+            config=cfg,
+            workers=workers,
+            intents=intents_file,
+            on_saved=saved,
+        )
     except ObjectError as exc:
         # Objects done so far are saved: fix or remove the bad one and rerun to resume.
         raise click.ClickException(f"{objects_dir}: {exc}") from exc
@@ -104,32 +138,69 @@ def human(objects_dir: Path, grasps_per_object: int, out: Path, seed: int, categ
 @click.command("retarget")
 @click.argument("human_file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--hand", type=click.Choice(["shadow", "allegro", "leap"]), required=True)
-@click.option("--objects", "objects_dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
-              default=None, help="Object folder the human grasps refer to (default: procedural ids).")
+@click.option(
+    "--objects",
+    "objects_dir",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    default=None,
+    help="Object folder the human grasps refer to (default: procedural ids).",
+)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
-@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
-              help="Seed of the object samples the losses use.")
+@click.option(
+    "--seed",
+    type=click.IntRange(0, 2**32 - 1),
+    default=0,
+    show_default=True,
+    help="Seed of the object samples the losses use.",
+)
 @click.option("--batch-size", type=click.IntRange(min=1), default=None)
-@click.option("--mapping", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
-              help="A custom joint-mapping TOML (default: dexgys/synthesis/configs/<hand>.toml).")
-@click.option("--mano-model", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Your MANO right-hand model (MANO_RIGHT.pkl or .npz): records with MANO parameters but no "
-                   "keypoints get keypoints and vertices from it.")
-@click.option("--mano-translation", type=click.Choice(["wrist", "raw"]), default="wrist", show_default=True,
-              help="MANO translation: the wrist's position (OakInk) or added to the model output (smplx).")
-def retarget(human_file: Path, hand: str, objects_dir: Path | None, out: Path, seed: int,
-             batch_size: int | None, mapping: Path | None, mano_model: Path | None, mano_translation: str) -> None:
+@click.option(
+    "--mapping",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="A custom joint-mapping TOML (default: dexgys/synthesis/configs/<hand>.toml).",
+)
+@click.option(
+    "--mano-model",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Your MANO right-hand model (MANO_RIGHT.pkl or .npz): records with MANO parameters but no "
+    "keypoints get keypoints and vertices from it.",
+)
+@click.option(
+    "--mano-translation",
+    type=click.Choice(["wrist", "raw"]),
+    default="wrist",
+    show_default=True,
+    help="MANO translation: the wrist's position (OakInk) or added to the model output (smplx).",
+)
+def retarget(
+    human_file: Path,
+    hand: str,
+    objects_dir: Path | None,
+    out: Path,
+    seed: int,
+    batch_size: int | None,
+    mapping: Path | None,
+    mano_model: Path | None,
+    mano_translation: str,
+) -> None:
     """Retarget human grasps (HOIR, 3 steps) onto a robot hand; write DexGYSNet-format records."""
     # Imported here, not at the top: they load torch, and every `dexgys` command imports this module.
 
-
-    check_output_file(out, "--out", [("human grasps file", human_file), ("joint mapping", mapping),
-                                     ("MANO model", mano_model)], suffixes=(".json",))
+    check_output_file(
+        out,
+        "--out",
+        [("human grasps file", human_file), ("joint mapping", mapping), ("MANO model", mano_model)],
+        suffixes=(".json",),
+    )
     doc = read_json_file(human_file, "list of human grasps")
     grasps = doc.get("grasps") if isinstance(doc, dict) else doc
     if not isinstance(grasps, list) or not grasps:
-        raise InputError(f"{human_file}: expected a non-empty JSON list of human grasps (or {{\"grasps\": [...]}}, "
-                         "as `dexgys synth human` writes)")
+        raise InputError(
+            f'{human_file}: expected a non-empty JSON list of human grasps (or {{"grasps": [...]}}, '
+            "as `dexgys synth human` writes)"
+        )
     if objects_dir is not None:
         check_shape_folder(objects_dir)
     if mano_model is not None and not mano_model.is_file():
@@ -140,7 +211,8 @@ def retarget(human_file: Path, hand: str, objects_dir: Path | None, out: Path, s
         if need and mano_model is None:
             raise click.ClickException(
                 f"{human_file}: {len(need)} record(s) (first: record {need[0]}) carry MANO parameters but no "
-                "'keypoints'; pass --mano-model MANO_RIGHT.pkl (your MANO model, .pkl or .npz) to compute them")
+                "'keypoints'; pass --mano-model MANO_RIGHT.pkl (your MANO model, .pkl or .npz) to compute them"
+            )
         batch = human_batch_with_mano(recs, human_file, mano_model, mano_translation)
         hoir = HOIR(hand, mapping=JointMapping.load(mapping) if mapping else None)
     except (RecordError, MappingError, ManoError) as exc:

@@ -43,8 +43,15 @@ def part_point_cloud(obj, n: int = 4096, seed: int = 0) -> tuple[np.ndarray, np.
     return np.asarray(pts, dtype=np.float64), np.asarray(parts, dtype=np.int64)
 
 
-def contact_info(hand, pose: torch.Tensor, obj, threshold: float = DEFAULT_THRESHOLD, n_points: int = 4096,
-                 seed: int = 0, include_palm: bool = False) -> list[ContactInfo]:
+def contact_info(
+    hand,
+    pose: torch.Tensor,
+    obj,
+    threshold: float = DEFAULT_THRESHOLD,
+    n_points: int = 4096,
+    seed: int = 0,
+    include_palm: bool = False,
+) -> list[ContactInfo]:
     """For each pose of the batch: each finger's touched part (the nearest part within `threshold`), or None."""
     points, part_ids = part_point_cloud(obj, n_points, seed)
     names, dist = finger_part_distances(hand, pose, points, part_ids, len(obj.part_names))

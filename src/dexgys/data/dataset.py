@@ -52,9 +52,18 @@ class DexGYSDataset(Dataset):
     `cate_id`, `obj_id`, `action_id`, `index`.
     """
 
-    def __init__(self, root: str | Path, split: str = "train", objects: str | Path | None = None,
-                 n_points: int = 4096, hand: str = "shadow", seed: int = 0, cache_objects: int = 64,
-                 dof: int | None = None, partial_share: float = 0.0) -> None:
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        objects: str | Path | None = None,
+        n_points: int = 4096,
+        hand: str = "shadow",
+        seed: int = 0,
+        cache_objects: int = 64,
+        dof: int | None = None,
+        partial_share: float = 0.0,
+    ) -> None:
         if split not in ("train", "test", "val"):
             raise ValueError(f"split must be 'train', 'test' or 'val', got {split!r}")
         if not 0.0 <= partial_share <= 1.0:
@@ -139,4 +148,3 @@ class DexGYSDataset(Dataset):
                 key = key + (self.contact_parts(i),)
             groups.setdefault(key, []).append(i)
         return groups
-

@@ -31,8 +31,13 @@ class Record:
 
     def to_dict(self) -> dict[str, Any]:
         """The record as DexGYSNet writes it (current spelling `guidance`), extra fields kept."""
-        out = {"cate_id": self.cate_id, "obj_id": self.obj_id, "action_id": self.action_id,
-               "guidance": self.guidance, "dex_grasp": [float(x) for x in self.dex_grasp]}
+        out = {
+            "cate_id": self.cate_id,
+            "obj_id": self.obj_id,
+            "action_id": self.action_id,
+            "guidance": self.guidance,
+            "dex_grasp": [float(x) for x in self.dex_grasp],
+        }
         out.update(self.extra)
         return out
 
@@ -41,8 +46,9 @@ def _where(source: str, index: int) -> str:
     return f"{source}: record {index}" if source else f"record {index}"
 
 
-def validate_record(raw: Any, index: int = 0, dof: int | None = None, source: str = "",
-                    require_text: bool = True) -> Record:
+def validate_record(
+    raw: Any, index: int = 0, dof: int | None = None, source: str = "", require_text: bool = True
+) -> Record:
     """Check one raw record (dict) and return it as a Record; `dof` = hand joints J (dex_grasp has 6 + J)."""
     where = _where(source, index)
     if not isinstance(raw, dict):
@@ -73,8 +79,10 @@ def validate_record(raw: Any, index: int = 0, dof: int | None = None, source: st
     if not all(math.isfinite(x) for x in g):
         raise RecordError(f"{where}: field `dex_grasp` holds non-finite values")
     if dof is not None and len(g) != 6 + dof:
-        raise RecordError(f"{where}: field `dex_grasp` has {len(g)} numbers, expected {6 + dof} "
-                          f"(translation 3, axis-angle 3, {dof} joints)")
+        raise RecordError(
+            f"{where}: field `dex_grasp` has {len(g)} numbers, expected {6 + dof} "
+            f"(translation 3, axis-angle 3, {dof} joints)"
+        )
     if len(g) < 7:
         raise RecordError(f"{where}: field `dex_grasp` has {len(g)} numbers, expected 6 + J")
     extra = {k: v for k, v in raw.items() if k not in ("cate_id", "obj_id", "action_id", "guidance", "dex_grasp")}
@@ -106,8 +114,9 @@ def read_records(path: str | Path, dof: int | None = None, require_text: bool = 
     return [validate_record(r, i, dof, str(path), require_text) for i, r in enumerate(load_raw(path))]
 
 
-def read_records_lenient(path: str | Path, dof: int | None = None,
-                         require_text: bool = False) -> list[Record | RecordError]:
+def read_records_lenient(
+    path: str | Path, dof: int | None = None, require_text: bool = False
+) -> list[Record | RecordError]:
     """Read every record, keeping a RecordError in place of each bad one (batch tools report, then go on)."""
     out: list[Record | RecordError] = []
     for i, r in enumerate(load_raw(path)):

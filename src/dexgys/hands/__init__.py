@@ -5,5 +5,13 @@ from dexgys.hands.model import HandModel
 from dexgys.hands.points import PointLayout
 from dexgys.hands.registry import available_hands, build_spec, load_hand
 
-__all__ = ["HandConfig", "HandConfigError", "HandModel", "PointLayout", "available_hands", "build_spec", "load_config",
-           "load_hand"]
+__all__ = [
+    "HandConfig",
+    "HandConfigError",
+    "HandModel",
+    "PointLayout",
+    "available_hands",
+    "build_spec",
+    "load_config",
+    "load_hand",
+]

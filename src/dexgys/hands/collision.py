@@ -42,16 +42,18 @@ def self_collision_pairs(model: mujoco.MjModel, root_free: bool = True) -> np.nd
         return b
 
     welds = np.array([weld(b) for b in range(nb)])
-    parent_weld = welds[model.body_parentid[welds]]   # the weld group of each weld group's parent
-    excluded = {int(sig) for sig in model.exclude_signature[:model.nexclude]}
+    parent_weld = welds[model.body_parentid[welds]]  # the weld group of each weld group's parent
+    excluded = {int(sig) for sig in model.exclude_signature[: model.nexclude]}
     filter_parent = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     body = model.geom_bodyid[ids]
     out = np.zeros((len(ids), len(ids)), dtype=bool)
     for i, gi in enumerate(ids):
         for j in range(i + 1, len(ids)):
             gj = ids[j]
-            if not ((model.geom_contype[gi] & model.geom_conaffinity[gj])
-                    or (model.geom_contype[gj] & model.geom_conaffinity[gi])):
+            if not (
+                (model.geom_contype[gi] & model.geom_conaffinity[gj])
+                or (model.geom_contype[gj] & model.geom_conaffinity[gi])
+            ):
                 continue
             wi, wj = welds[body[i]], welds[body[j]]
             if wi == wj:

@@ -165,7 +165,11 @@ def _robot(table: object, where: str) -> RobotNaming:
     joints = []
     for i, j in enumerate(table["joints"]):
         jw = f"{where}.joints[{i}]"
-        if not isinstance(j, dict) or not {"name", "joint"} <= set(j) or set(j) - {"name", "joint", "sign", "offset", "range"}:
+        if (
+            not isinstance(j, dict)
+            or not {"name", "joint"} <= set(j)
+            or set(j) - {"name", "joint", "sign", "offset", "range"}
+        ):
             raise HandConfigError(f"{jw}: needs name and joint (and optionally sign, offset, range), got {j!r}")
         if not isinstance(j["name"], str) or not isinstance(j["joint"], str):
             raise HandConfigError(f"{jw}: name and joint must be strings")
@@ -177,8 +181,7 @@ def _robot(table: object, where: str) -> RobotNaming:
             rng = tuple(_number(v, f"{jw}.range") for v in _pair(j["range"], f"{jw}.range", (int, float), "numbers"))
             if rng[0] > rng[1]:
                 raise HandConfigError(f"{jw}.range: low {rng[0]} is above high {rng[1]}")
-        joints.append(RobotJoint(j["name"], j["joint"], sign, _number(j.get("offset", 0.0), f"{jw}.offset"),
-                                 rng))  # type: ignore[arg-type]
+        joints.append(RobotJoint(j["name"], j["joint"], sign, _number(j.get("offset", 0.0), f"{jw}.offset"), rng))  # type: ignore[arg-type]
     for what in ("name", "joint"):
         seen = [getattr(j, what) for j in joints]
         dup = sorted({x for x in seen if seen.count(x) > 1})

@@ -133,8 +133,9 @@ class JointCouplings:
             for c in self.couplings:
                 (la, ua), (lb, ub) = c.limits
                 smin, smax = c._sums
-                rows.append((c.coef[0], c.coef[1], c.range[0], c.range[1], la, ua, lb, ub, smin, smax,
-                             c.coef[0] - c.coef[1]))   # d in float64 first, as Coupling does, then rounded
+                rows.append(
+                    (c.coef[0], c.coef[1], c.range[0], c.range[1], la, ua, lb, ub, smin, smax, c.coef[0] - c.coef[1])
+                )  # d in float64 first, as Coupling does, then rounded
             cols = torch.tensor(rows, dtype=torch.float64).T.to(q.dtype)
             ia = torch.tensor([a for a, _ in self.index], device=q.device)
             ib = torch.tensor([b for _, b in self.index], device=q.device)
@@ -151,8 +152,7 @@ class JointCouplings:
         qa, qb = q[..., ia], q[..., ib]
         s = qa + qb
         r = ca * qa + cb * qb
-        keep = ((torch.relu(lo - r) + torch.relu(r - hi)) <= 1e-12) & (qa >= la) & (qa <= ua) & (qb >= lb) & \
-            (qb <= ub)
+        keep = ((torch.relu(lo - r) + torch.relu(r - hi)) <= 1e-12) & (qa >= la) & (qa <= ua) & (qb >= lb) & (qb <= ub)
         s = torch.minimum(torch.maximum(s, smin), smax)
         b1, b2 = (lo - cb * s) / d, (hi - cb * s) / d
         band_lo, band_hi = torch.minimum(b1, b2), torch.maximum(b1, b2)

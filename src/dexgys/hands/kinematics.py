@@ -18,15 +18,15 @@ class KinematicTree(torch.nn.Module):
     """Forward kinematics of the bodies of `model` below the world (root body fixed at the origin)."""
 
     # Buffers registered in __init__, in level order; declared so their type is Tensor, not Tensor | Module.
-    off_pos: Tensor    # [L, 3] float64
-    off_rot: Tensor    # [L, 3, 3]
-    rot_b: Tensor      # [L, 3, 3]
-    rot_c: Tensor      # [L, 3, 3]
-    k1: Tensor         # [S, L, 3, 3]
-    k2: Tensor         # [S, L, 3, 3]
-    anchor: Tensor     # [S, L, 3]
-    slot: Tensor       # [L, S] long
-    inverse: Tensor    # [L] long
+    off_pos: Tensor  # [L, 3] float64
+    off_rot: Tensor  # [L, 3, 3]
+    rot_b: Tensor  # [L, 3, 3]
+    rot_c: Tensor  # [L, 3, 3]
+    k1: Tensor  # [S, L, 3, 3]
+    k2: Tensor  # [S, L, 3, 3]
+    anchor: Tensor  # [S, L, 3]
+    slot: Tensor  # [L, S] long
+    inverse: Tensor  # [L] long
 
     def __init__(self, model: mujoco.MjModel, joint_names: list[str]) -> None:
         super().__init__()

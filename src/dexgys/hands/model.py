@@ -39,8 +39,13 @@ class HandModel:
     Poses are [B, 6 + J] = [t (3, m), axis-angle (3, rad), q (J, rad)] of the root body; world = R p + t.
     """
 
-    def __init__(self, cfg: HandConfig, spec: mujoco.MjSpec, device: str | torch.device = "cpu",
-                 dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self,
+        cfg: HandConfig,
+        spec: mujoco.MjSpec,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
         self.config = cfg
         self.name = cfg.name
         self.device = torch.device(device)
@@ -149,9 +154,7 @@ class HandModel:
         mask &= link_t[:, None] != link_t[None, :]
         if pen.get("exclude_adjacent", False):
             parent = self.mj_model.body_parentid[1:] - 1
-            adj = torch.tensor(
-                [[parent[a] == b or parent[b] == a for b in links] for a in links], dtype=torch.bool
-            )
+            adj = torch.tensor([[parent[a] == b or parent[b] == a for b in links] for a in links], dtype=torch.bool)
             mask &= ~adj
         self._pen_link = link_t.to(self.device)
         self._pen_off = self._const(offs)
@@ -233,8 +236,9 @@ class HandModel:
         pose = np.concatenate([np.zeros(6), q])
         return torch.tensor(pose, dtype=dtype or self.dtype, device=self.device).expand(batch, -1).clone()
 
-    def random_pose(self, batch: int, generator: torch.Generator | None = None, root: bool = True,
-                    dtype: torch.dtype | None = None) -> Tensor:
+    def random_pose(
+        self, batch: int, generator: torch.Generator | None = None, root: bool = True, dtype: torch.dtype | None = None
+    ) -> Tensor:
         """Joint angles uniform within limits; with `root`, a random rotation and a translation within 10 cm."""
         dtype = dtype or self.dtype
         lo, hi = (x.to(dtype) for x in self.joint_limits)

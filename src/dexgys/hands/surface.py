@@ -19,7 +19,9 @@ def geom_mesh(model: mujoco.MjModel, gid: int) -> trimesh.Trimesh:
         mid = model.geom_dataid[gid]
         v0, nv = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
         f0, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
-        mesh = trimesh.Trimesh(model.mesh_vert[v0 : v0 + nv].copy(), model.mesh_face[f0 : f0 + nf].copy(), process=False)
+        mesh = trimesh.Trimesh(
+            model.mesh_vert[v0 : v0 + nv].copy(), model.mesh_face[f0 : f0 + nf].copy(), process=False
+        )
     elif gtype == SPHERE:
         mesh = trimesh.creation.icosphere(subdivisions=3, radius=size[0])
     elif gtype == CAPSULE:

@@ -27,8 +27,13 @@ GENERATED_SETTLE = settle_preset("generated")
 # Faster still (about 0.7x the time of GENERATED_SETTLE): half the samples, re-read less often. Within the
 # issue's time goals by estimate, but lower gravity6 success and named-contact share on the same queries
 # (docs/benchmarks.md), so not the default; `--settle-set` takes these.
-FAST_SETTLE_OVERRIDES = {"near_points": 256, "object_points": 2048, "part_points": 1024, "refresh_every": 10,
-                         "plane_every": 5}
+FAST_SETTLE_OVERRIDES = {
+    "near_points": 256,
+    "object_points": 2048,
+    "part_points": 1024,
+    "refresh_every": 10,
+    "plane_every": 5,
+}
 
 
 def settle_config(overrides: Mapping[str, Any] | None = None) -> SettleConfig:
@@ -44,8 +49,9 @@ class GraspSettler:
         self._settler = ContactSettler(hand, self.config)
         self.hand = hand
 
-    def __call__(self, poses: Tensor, asset: Any, seed: int = 0, batch_size: int = 64,
-                 return_energy: bool = False) -> Any:
+    def __call__(
+        self, poses: Tensor, asset: Any, seed: int = 0, batch_size: int = 64, return_energy: bool = False
+    ) -> Any:
         """Settled poses [M, 6 + J] (the hand's dtype and device) for grasps `poses` [M, 6 + J] of `asset`.
 
         With `return_energy`, (poses, energy [M]): what settling left of its objective at each settled pose
@@ -60,8 +66,10 @@ class GraspSettler:
             return (poses.clone(), poses.new_zeros(0)) if return_energy else poses.clone()
         # Settling optimises the pose: gradients are needed even when the caller generates under no_grad.
         with torch.enable_grad():
-            parts = [self._settler.settle(chunk, asset, seed=seed, return_energy=return_energy)
-                     for chunk in poses.split(batch_size)]
+            parts = [
+                self._settler.settle(chunk, asset, seed=seed, return_energy=return_energy)
+                for chunk in poses.split(batch_size)
+            ]
         if not return_energy:
             return torch.cat(parts)
         return torch.cat([p for p, _ in parts]), torch.cat([e for _, e in parts])
@@ -73,8 +81,9 @@ def select_lowest(energy: Tensor, groups: int, keep: int) -> Tensor:
     Each block's picks come lowest first; ties keep the sampling order, so the choice is deterministic.
     """
     if energy.ndim != 1 or groups < 1 or len(energy) % groups:
-        raise ValueError(f"energy must be [groups * candidates] with groups >= 1, got {tuple(energy.shape)} "
-                         f"for {groups} groups")
+        raise ValueError(
+            f"energy must be [groups * candidates] with groups >= 1, got {tuple(energy.shape)} for {groups} groups"
+        )
     per = len(energy) // groups
     if not 1 <= keep <= per:
         raise ValueError(f"keep must be between 1 and the {per} candidates per group, got {keep}")

@@ -41,38 +41,43 @@ SETTLED = "idgc+qgc+settle"
 SELECTED = "idgc+qgc+settle+select"
 RELAXED = "idgc+qgc+settle+relax"
 SELECTED_RELAXED = "idgc+qgc+settle+select+relax"
-STAGE_NAMES = {"idgc": "IDGC", "idgc+qgc": "IDGC + QGC", SETTLED: "IDGC + QGC + settling",
-               SELECTED: "IDGC + QGC + settling + selection", RELAXED: "IDGC + QGC + settling + sim relaxation",
-               SELECTED_RELAXED: "IDGC + QGC + settling + selection + sim relaxation"}
+STAGE_NAMES = {
+    "idgc": "IDGC",
+    "idgc+qgc": "IDGC + QGC",
+    SETTLED: "IDGC + QGC + settling",
+    SELECTED: "IDGC + QGC + settling + selection",
+    RELAXED: "IDGC + QGC + settling + sim relaxation",
+    SELECTED_RELAXED: "IDGC + QGC + settling + selection + sim relaxation",
+}
 
 
 @dataclass
 class EvalConfig:
     """What to generate and how to score it."""
 
-    n: int = 8                        # grasps per query (the paper's 8 samples per object and guidance)
+    n: int = 8  # grasps per query (the paper's 8 samples per object and guidance)
     sampler: str = "ddim"
-    steps: int | None = None          # None: the model's default for the sampler
-    eta: float | None = None          # DDIM's noise (0: deterministic); None: the model's default
+    steps: int | None = None  # None: the model's default for the sampler
+    eta: float | None = None  # DDIM's noise (0: deterministic); None: the model's default
     protocols: tuple[str, ...] = ("dgb-fc",)  # simulated success tests (dexgys.sim); the first is "success"
-    grouping: str = "official"        # target groups: "official" or "paper"
+    grouping: str = "official"  # target groups: "official" or "paper"
     seed: int = 0
-    max_queries: int | None = None    # evaluate this many queries, evenly spaced over the sorted list
-    hand_points: int = 1024           # hand surface samples for CD and contact maps
-    object_points: int = 2048         # object samples for contact maps
-    workers: int = 1                  # simulation processes
+    max_queries: int | None = None  # evaluate this many queries, evenly spaced over the sorted list
+    hand_points: int = 1024  # hand surface samples for CD and contact maps
+    object_points: int = 2048  # object samples for contact maps
+    workers: int = 1  # simulation processes
     simulate: bool = True
     refine_step: float | None = None  # QGC residual scale (Generator.generate's; None: the model's)
-    settle: bool = False              # also score the refined grasps after contact settling
+    settle: bool = False  # also score the refined grasps after contact settling
     settle_overrides: dict[str, Any] | None = None  # changes to GENERATED_SETTLE (dexgys.inference.contact)
-    relax: bool = False               # also score the settled grasps after simulated relaxation (dexgys.sim.relax)
-    relax_rounds: int | None = None   # relaxations after the first closing (None: dexgys.sim.relax.DEFAULT_ROUNDS)
-    candidates: int | None = None     # grasps drawn per query for the selection row (None: no selection)
+    relax: bool = False  # also score the settled grasps after simulated relaxation (dexgys.sim.relax)
+    relax_rounds: int | None = None  # relaxations after the first closing (None: dexgys.sim.relax.DEFAULT_ROUNDS)
+    candidates: int | None = None  # grasps drawn per query for the selection row (None: no selection)
     guidance_scale: float | None = None  # classifier-free guidance (None: the model's default)
-    swap: bool = True                 # the swap test: the query's sentence against another of the same object
-    swap_queries: int | None = None   # swap pairs at most (None: every query that has a partner)
-    features: bool = True             # FID (dexgys CNN) and P-FID (dexgys PointNet) against the queries' targets
-    observation: str = "full"         # "full": the model sees points of the whole surface; "partial": the single
+    swap: bool = True  # the swap test: the query's sentence against another of the same object
+    swap_queries: int | None = None  # swap pairs at most (None: every query that has a partner)
+    features: bool = True  # FID (dexgys CNN) and P-FID (dexgys PointNet) against the queries' targets
+    observation: str = "full"  # "full": the model sees points of the whole surface; "partial": the single
     # view of a camera at a seeded random place (dexgys.objects.views); success is simulated on the whole object
 
 
@@ -115,7 +120,7 @@ def _nearest_target(pred: Tensor, targets: Tensor, fn: Callable[[Tensor, Tensor]
 
 # Settings that only change how the run is carried out, not what a query's row holds.
 _RESUMABLE = ("workers", "simulate", "protocols", "swap", "swap_queries", "features")
-_ROW_FORMAT = 2   # query-log rows: 2 adds the intent scores (named contacts, approach)
+_ROW_FORMAT = 2  # query-log rows: 2 adds the intent scores (named contacts, approach)
 
 
 def _weights_digest(gen: Any) -> str:
@@ -144,10 +149,17 @@ def _selection_stages(hand: Any, obj: Any, res: Any, cfg: EvalConfig) -> tuple[T
     return out
 
 
-def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str | Path | None = None,
-                   cfg: EvalConfig | None = None, progress: Callable[[int, int], None] | None = None,
-                   sim_progress: Callable[[int, int], None] | None = None,
-                   checkpoint: str | Path | None = None, pool: Any | None = None) -> dict[str, Any]:
+def evaluate_model(
+    gen: Any,
+    root: str | Path,
+    split: str = "test",
+    objects: str | Path | None = None,
+    cfg: EvalConfig | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    sim_progress: Callable[[int, int], None] | None = None,
+    checkpoint: str | Path | None = None,
+    pool: Any | None = None,
+) -> dict[str, Any]:
     """Scores of `gen` (a dexgys Generator) on a split: {"config", "queries", "grasps", "stages": {stage: {...}}}.
 
     `split` is "test", "train", "val" (a file of the dataset) or "heldout": the records of the training file
@@ -170,10 +182,16 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     threads = torch.get_num_threads()  # of the generation: poses are bit-reproducible for one count only
     log = None
     if checkpoint is not None:
-        key = {"config": {k: v for k, v in asdict(cfg).items() if k not in _RESUMABLE}, "rows": _ROW_FORMAT,
-               "split": split, "root": str(root), "objects": None if objects is None else str(objects),
-               "model": _weights_digest(gen), "torch_threads": threads,
-               "queries": [[ds.records[first].obj_id, text] for first, text, _ in qs]}
+        key = {
+            "config": {k: v for k, v in asdict(cfg).items() if k not in _RESUMABLE},
+            "rows": _ROW_FORMAT,
+            "split": split,
+            "root": str(root),
+            "objects": None if objects is None else str(objects),
+            "model": _weights_digest(gen),
+            "torch_threads": threads,
+            "queries": [[ds.records[first].obj_id, text] for first, text, _ in qs],
+        }
         try:
             log = QueryLog(checkpoint, key)
         except QueryLogError as exc:
@@ -185,10 +203,17 @@ def evaluate_model(gen: Any, root: str | Path, split: str = "test", objects: str
     # Poses are bit-reproducible for one torch thread count only (summation order): a borderline verdict can
     # flip between runs with different counts, so the count is part of the record.
     kind = getattr(gen, "kind", "idgc")
-    out = {"config": asdict(cfg), "split": split, "root": str(root), "queries": len(qs),
-           **({"model_kind": kind} if kind != "idgc" else {}),
-           "grasps": len(qs) * cfg.n, "sampling": rows.sampling, "torch_threads": threads,
-           "stages": stages}
+    out = {
+        "config": asdict(cfg),
+        "split": split,
+        "root": str(root),
+        "queries": len(qs),
+        **({"model_kind": kind} if kind != "idgc" else {}),
+        "grasps": len(qs) * cfg.n,
+        "sampling": rows.sampling,
+        "torch_threads": threads,
+        "stages": stages,
+    }
     if cfg.swap:
         out["swap"] = _swap_scores(gen, ds, qs, all_qs, cfg, refine)
     if failures:
@@ -225,8 +250,9 @@ def _checked_config(cfg: EvalConfig) -> tuple[EvalConfig, Any]:
 Query = tuple[int, str, list[int]]  # (first record index, guidance, target record indices)
 
 
-def _split_queries(gen: Any, root: str | Path, split: str, objects: str | Path | None, cfg: EvalConfig
-                   ) -> tuple[Any, list[Query], list[Query]]:
+def _split_queries(
+    gen: Any, root: str | Path, split: str, objects: str | Path | None, cfg: EvalConfig
+) -> tuple[Any, list[Query], list[Query]]:
     """(the dataset, every query of the split, the queries to score: `max_queries` of them)."""
     hand = gen.hand
     if split == "heldout":
@@ -253,8 +279,12 @@ def _active_stages(gen: Any, cfg: EvalConfig) -> tuple[tuple[str, ...], bool]:
     refine = gen.qgc is not None  # a generator alone (a baseline without the plug-in QGC) has the first row only
     if not refine and (cfg.settle or select):
         raise InferenceError("settling and selection rows score QGC's grasps: this model has no QGC")
-    active = (STAGES if refine else STAGES[:1]) + ((SETTLED,) if cfg.settle else ()) + \
-        ((SELECTED,) if select else ()) + (((SELECTED_RELAXED if select else RELAXED),) if cfg.relax else ())
+    active = (
+        (STAGES if refine else STAGES[:1])
+        + ((SETTLED,) if cfg.settle else ())
+        + ((SELECTED,) if select else ())
+        + (((SELECTED_RELAXED if select else RELAXED),) if cfg.relax else ())
+    )
     return active, refine
 
 
@@ -265,10 +295,12 @@ class _Rows:
         self.active = active
         self.log = log
         self.per: dict[str, dict[str, list[float]]] = {
-            s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": [], "named_share": [], "named_all": [],
-                "approach_ok": []} for s in active}
+            s: {"cd_cm2": [], "con": [], "pen_cm": [], "q1": [], "named_share": [], "named_all": [], "approach_ok": []}
+            for s in active
+        }
         self.div: dict[str, dict[str, list[float]]] = {
-            s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []} for s in active}
+            s: {"translation_cm": [], "rotation_deg": [], "joints_deg": []} for s in active
+        }
         self.tasks: dict[str, list[GraspTask]] = {s: [] for s in active}
         # The sampling settings of the run: the first scored query's.
         self.sampling = log.rows[0]["sampling"] if log is not None and log.rows else None
@@ -293,14 +325,23 @@ class _Rows:
         self.absorb(row, obj_id)
 
 
-def _score_queries(gen: Any, ds: Any, qs: list[Query], cfg: EvalConfig, settle_cfg: Any, active: tuple[str, ...],
-                   rows: _Rows, progress: Callable[[int, int], None] | None, pool: Any | None) -> dict[str, Any]:
+def _score_queries(
+    gen: Any,
+    ds: Any,
+    qs: list[Query],
+    cfg: EvalConfig,
+    settle_cfg: Any,
+    active: tuple[str, ...],
+    rows: _Rows,
+    progress: Callable[[int, int], None] | None,
+    pool: Any | None,
+) -> dict[str, Any]:
     """Score every query into `rows` (taking the logged rows of a stopped run as they are); returns the objects
     by obj_id (their distance fields released: the simulation needs only the meshes)."""
     log = rows.log
     assets: dict[str, Any] = {}
     prev = None
-    jobs: list[tuple[int, Any, tuple[Any, ...]]] = []   # queries still to score: (k, obj_id, score_query's args)
+    jobs: list[tuple[int, Any, tuple[Any, ...]]] = []  # queries still to score: (k, obj_id, score_query's args)
     for k, (first, text, idx) in enumerate(qs):
         rec = ds.records[first]
         obj = ds.object(rec.obj_id)
@@ -316,8 +357,17 @@ def _score_queries(gen: Any, ds: Any, qs: list[Query], cfg: EvalConfig, settle_c
             continue
         # What the model sees: the object, or one seeded camera's view of it (success is still the whole object's).
         seen = obj if cfg.observation == "full" else _single_view(obj, gen, cfg.seed, k)
-        args = (obj, seen, k, text, [ds.records[i].dex_grasp for i in idx], query_intent(ds, first), cfg,
-                settle_cfg, active)
+        args = (
+            obj,
+            seen,
+            k,
+            text,
+            [ds.records[i].dex_grasp for i in idx],
+            query_intent(ds, first),
+            cfg,
+            settle_cfg,
+            active,
+        )
         if pool is not None:
             jobs.append((k, rec.obj_id, args))
             continue
@@ -332,8 +382,14 @@ def _score_queries(gen: Any, ds: Any, qs: list[Query], cfg: EvalConfig, settle_c
     return assets
 
 
-def _score_on_pool(gen: Any, jobs: list[tuple[int, Any, tuple[Any, ...]]], rows: _Rows, pool: Any,
-                   progress: Callable[[int, int], None] | None, total: int) -> None:
+def _score_on_pool(
+    gen: Any,
+    jobs: list[tuple[int, Any, tuple[Any, ...]]],
+    rows: _Rows,
+    pool: Any,
+    progress: Callable[[int, int], None] | None,
+    total: int,
+) -> None:
     """Score the queries of `jobs` as the pool's tasks into `rows`."""
     # Rows arrive in any order; the log and the sums take them in query order, as a local run does.
     gen_ref = pool.put(gen)
@@ -362,16 +418,22 @@ class _Table1Targets:
 
     def distances(self, tasks: list[GraspTask], assets: dict[str, Any]) -> dict[str, Any]:
         """FID and P-FID of the grasps of `tasks` (None when there are fewer than two on either side)."""
-        if len(self.target_idx) >= 2 and len(tasks) >= 2:   # a covariance needs two feature vectors
+        if len(self.target_idx) >= 2 and len(tasks) >= 2:  # a covariance needs two feature vectors
             poses = torch.tensor([t.pose for t in tasks], dtype=self.hand.dtype)
-            return self.table1.distances(poses, [assets[t.obj_id] for t in tasks], self.target_poses,
-                                        self.target_objs)
+            return self.table1.distances(poses, [assets[t.obj_id] for t in tasks], self.target_poses, self.target_objs)
         return {"fid_dexgys": None, "pfid_dexgys": None}
 
 
-def _stage_scores(hand: Any, assets: dict[str, Any], cfg: EvalConfig, active: tuple[str, ...], rows: _Rows,
-                  features: _Table1Targets | None, sim_progress: Callable[[int, int], None] | None, pool: Any | None
-                  ) -> tuple[dict[str, dict[str, float | None]], dict[str, dict[str, dict[str, float]]]]:
+def _stage_scores(
+    hand: Any,
+    assets: dict[str, Any],
+    cfg: EvalConfig,
+    active: tuple[str, ...],
+    rows: _Rows,
+    features: _Table1Targets | None,
+    sim_progress: Callable[[int, int], None] | None,
+    pool: Any | None,
+) -> tuple[dict[str, dict[str, float | None]], dict[str, dict[str, dict[str, float]]]]:
     """(every stage's row of scores, the fractions of failing grasps by stage, protocol and reason)."""
     stages: dict[str, dict[str, float | None]] = {}
     protocols = list(dict.fromkeys(cfg.protocols))
@@ -391,8 +453,16 @@ def _stage_scores(hand: Any, assets: dict[str, Any], cfg: EvalConfig, active: tu
         row.update({f"div_{m}": float(np.mean(v)) for m, v in rows.div[stage].items()})
         if cfg.simulate:
             for protocol in protocols:
-                sims = evaluate_tasks(hand.name, rows.tasks[stage], assets, protocol=protocol, workers=cfg.workers,
-                                      metrics=False, progress=sim_step, pool=pool)
+                sims = evaluate_tasks(
+                    hand.name,
+                    rows.tasks[stage],
+                    assets,
+                    protocol=protocol,
+                    workers=cfg.workers,
+                    metrics=False,
+                    progress=sim_step,
+                    pool=pool,
+                )
                 row[f"success_{protocol}"] = float(np.mean([bool(r["success"]) for r in sims]))
                 if protocol == protocols[0]:
                     # The deepest hand-into-object contact MuJoCo finds at the grasp (not bounded by a part's
@@ -407,13 +477,20 @@ def _stage_scores(hand: Any, assets: dict[str, Any], cfg: EvalConfig, active: tu
     return stages, failures
 
 
-def _swap_scores(gen: Any, ds: Any, qs: list[Query], all_qs: list[Query], cfg: EvalConfig, refine: bool
-                 ) -> dict[str, Any]:
+def _swap_scores(
+    gen: Any, ds: Any, qs: list[Query], all_qs: list[Query], cfg: EvalConfig, refine: bool
+) -> dict[str, Any]:
     """The swap test (dexgys.inference.intent_eval) on `swap_queries` of the scored queries."""
     hand = gen.hand
     pairs = subsample(qs, cfg.swap_queries)
-    kw = {"sampler": cfg.sampler, "steps": cfg.steps, "eta": cfg.eta, "refine_step": cfg.refine_step,
-          "guidance_scale": cfg.guidance_scale, **({} if refine else {"refine": False})}
+    kw = {
+        "sampler": cfg.sampler,
+        "steps": cfg.steps,
+        "eta": cfg.eta,
+        "refine_step": cfg.refine_step,
+        "guidance_scale": cfg.guidance_scale,
+        **({} if refine else {"refine": False}),
+    }
 
     def chamfer(poses: Tensor, targets: Tensor) -> Tensor:
         a, b = hand.surface_points(poses, n=cfg.hand_points), hand.surface_points(targets, n=cfg.hand_points)
@@ -432,19 +509,40 @@ def _swap_scores(gen: Any, ds: Any, qs: list[Query], all_qs: list[Query], cfg: E
     return swap
 
 
-def score_query(gen: Any, obj: Any, seen: Any, k: int, text: str, targets: list[list[float]], intent: Any,
-                cfg: EvalConfig, settle_cfg: Any, active: tuple[str, ...]) -> tuple[dict[str, Any], dict[str, Any]]:
+def score_query(
+    gen: Any,
+    obj: Any,
+    seen: Any,
+    k: int,
+    text: str,
+    targets: list[list[float]],
+    intent: Any,
+    cfg: EvalConfig,
+    settle_cfg: Any,
+    active: tuple[str, ...],
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """One query's row (per-grasp metrics, diversity and poses of every active stage) and its sampling settings.
 
     `seen` is what the model is given (`obj`, or a single-view cloud of it); the metrics use `obj`.
     """
     hand = gen.hand
     select = cfg.candidates is not None
-    res = gen.generate(seen, text, n=cfg.candidates if select else cfg.n, seed=cfg.seed + k,
-                       sampler=cfg.sampler, steps=cfg.steps, eta=cfg.eta, refine_step=cfg.refine_step,
-                       settle=cfg.settle, settle_config=settle_cfg, relax=cfg.relax and not select,
-                       relax_rounds=cfg.relax_rounds, guidance_scale=cfg.guidance_scale,
-                       refine=gen.qgc is not None)
+    res = gen.generate(
+        seen,
+        text,
+        n=cfg.candidates if select else cfg.n,
+        seed=cfg.seed + k,
+        sampler=cfg.sampler,
+        steps=cfg.steps,
+        eta=cfg.eta,
+        refine_step=cfg.refine_step,
+        settle=cfg.settle,
+        settle_config=settle_cfg,
+        relax=cfg.relax and not select,
+        relax_rounds=cfg.relax_rounds,
+        guidance_scale=cfg.guidance_scale,
+        refine=gen.qgc is not None,
+    )
     # What the model's defaults resolved to (cfg keeps None for "the model's"): the record of the run.
     sampling = {key: res.extra[key] for key in ("sampler", "steps", "eta", "refine_step", "guidance_scale")}
     if select:
@@ -452,7 +550,7 @@ def score_query(gen: Any, obj: Any, seen: Any, k: int, text: str, targets: list[
     else:
         # Each stage's grasps are the input of the next one; the last active stage's are res.poses.
         chain = (res.coarse, res.unsettled, res.unrelaxed)
-        stage_poses = (*chain[:len(active) - 1], res.poses)
+        stage_poses = (*chain[: len(active) - 1], res.poses)
     row: dict[str, Any] = {"query": k, "per": {}, "div": {}, "poses": {}}
     with torch.no_grad():
         target = torch.tensor(targets, dtype=hand.dtype)
@@ -469,8 +567,13 @@ def score_query(gen: Any, obj: Any, seen: Any, k: int, text: str, targets: list[
             con = _nearest_target(maps, t_maps, lambda a, b: contact_distance(a, b, reduction="mean"))
             pen = max_penetration(hand, poses, obj)
             q1 = grasp_q1(hand, poses, obj, penetration=pen)
-            row["per"][stage] = {"cd_cm2": cd.tolist(), "con": con.tolist(), "pen_cm": (pen * 100).tolist(),
-                                 "q1": q1.tolist(), **intent_scores(hand, poses, obj, intent)}
+            row["per"][stage] = {
+                "cd_cm2": cd.tolist(),
+                "con": con.tolist(),
+                "pen_cm": (pen * 100).tolist(),
+                "q1": q1.tolist(),
+                **intent_scores(hand, poses, obj, intent),
+            }
             d = diversity_std(poses)
             row["div"][stage] = {key: float(d[key]) for key in ("translation_cm", "rotation_deg", "joints_deg")}
             row["poses"][stage] = [[float(v) for v in p] for p in poses]
@@ -500,12 +603,22 @@ def compare(result: dict[str, Any], stage: str = "idgc+qgc", base: str = "idgc")
 def format_table(result: dict[str, Any]) -> str:
     """The rows (IDGC, IDGC + QGC[, + settling[, + sim relaxation]]) as a Markdown table, and the relative changes."""
     sims = [(f"success_{p}", f"Success ({p})", "{:.1%}") for p in dict.fromkeys(result["config"]["protocols"])]
-    cols = [("fid_dexgys", "FID (dexgys CNN)", "{:.3f}"), ("pfid_dexgys", "P-FID (dexgys PointNet)", "{:.3f}"),
-            ("cd_cm2", "CD (cm^2)", "{:.3f}"), ("con", "Con.", "{:.4f}"), *sims, ("q1", "Q1", "{:.3f}"),
-            ("pen_cm", "Pen. (cm)", "{:.3f}"), ("depth_cm", "Depth (cm)", "{:.3f}"),
-            ("div_translation_cm", "dt (cm)", "{:.2f}"), ("div_rotation_deg", "dr (deg)", "{:.2f}"),
-            ("div_joints_deg", "dq (deg)", "{:.2f}"), ("named_share", "Named (%)", "{:.1%}"),
-            ("named_all", "All named (%)", "{:.1%}"), ("approach_ok", "Approach (%)", "{:.1%}")]
+    cols = [
+        ("fid_dexgys", "FID (dexgys CNN)", "{:.3f}"),
+        ("pfid_dexgys", "P-FID (dexgys PointNet)", "{:.3f}"),
+        ("cd_cm2", "CD (cm^2)", "{:.3f}"),
+        ("con", "Con.", "{:.4f}"),
+        *sims,
+        ("q1", "Q1", "{:.3f}"),
+        ("pen_cm", "Pen. (cm)", "{:.3f}"),
+        ("depth_cm", "Depth (cm)", "{:.3f}"),
+        ("div_translation_cm", "dt (cm)", "{:.2f}"),
+        ("div_rotation_deg", "dr (deg)", "{:.2f}"),
+        ("div_joints_deg", "dq (deg)", "{:.2f}"),
+        ("named_share", "Named (%)", "{:.1%}"),
+        ("named_all", "All named (%)", "{:.1%}"),
+        ("approach_ok", "Approach (%)", "{:.1%}"),
+    ]
     cols = [c for c in cols if c[0] in result["stages"]["idgc"]]
     lines = ["| model | " + " | ".join(c[1] for c in cols) + " |", "| --- |" + " --- |" * len(cols)]
     present = [s for s in STAGE_NAMES if s in result["stages"]]
@@ -520,8 +633,10 @@ def format_table(result: dict[str, Any]) -> str:
         ddim = samp["sampler"] == "ddim"
         how = f", DDIM-{samp['steps']} eta {samp['eta']:g}" if ddim else f", {samp['sampler'].upper()}"
     if result["config"].get("observation", "full") == "partial":
-        lines.append("observation: partial (the model saw one seeded random camera's view of each object; success "
-                     "simulated on the whole object)")
+        lines.append(
+            "observation: partial (the model saw one seeded random camera's view of each object; success "
+            "simulated on the whole object)"
+        )
     head = f"{result['queries']} queries x {result['config']['n']} grasps ({result['split']} split{how})"
     if "idgc+qgc" in result["stages"]:
         c = compare(result)
@@ -532,17 +647,21 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(f"settling vs QGC: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
     if SELECTED in result["stages"]:
         c = compare(result, SELECTED, SETTLED)
-        lines.append(f"selection ({result['config']['candidates']} candidates) vs settling: "
-                     f"penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
+        lines.append(
+            f"selection ({result['config']['candidates']} candidates) vs settling: "
+            f"penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}"
+        )
     for relaxed, before, name in ((RELAXED, SETTLED, "settling"), (SELECTED_RELAXED, SELECTED, "selection")):
         if relaxed in result["stages"]:
             c = compare(result, relaxed, before)
             lines.append(f"sim relaxation vs {name}: penetration {c['pen_change']:+.1%}, CD {c['cd_change']:+.1%}")
     swap = result.get("swap")
     if swap and swap.get("pairs"):
-        lines.append(f"swap test ({swap['pairs']} pairs, IDGC + QGC): own sentence nearer its targets "
-                     f"{swap['own_nearer_cd']:.1%} by CD, {swap['own_nearer_con']:.1%} by Con.; the two sentences' "
-                     f"grasps {swap['set_translation_cm']:.2f} cm / {swap['set_rotation_deg']:.1f} deg apart")
+        lines.append(
+            f"swap test ({swap['pairs']} pairs, IDGC + QGC): own sentence nearer its targets "
+            f"{swap['own_nearer_cd']:.1%} by CD, {swap['own_nearer_con']:.1%} by Con.; the two sentences' "
+            f"grasps {swap['set_translation_cm']:.2f} cm / {swap['set_rotation_deg']:.1f} deg apart"
+        )
     for stage in present:
         for protocol, reasons in result.get("failures", {}).get(stage, {}).items():
             why = ", ".join(f"{k} {v:.1%}" for k, v in reasons.items()) or "none"

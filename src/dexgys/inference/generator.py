@@ -1,12 +1,12 @@
 """Generator: grasps from an object and a sentence with a trained DexGYSGrasp (IDGC, then QGC refinement).
 
-    from dexgys import Generator
-    gen = Generator.from_pretrained("path/to/model")            # a folder made by `dexgys export`
-    res = gen.generate("mug", "To use the mug, hold its handle with the thumb and index finger.", n=8)
-    res.poses          # [8, 6 + J] dex_grasp (t m, axis-angle rad, q rad), the object's frame
-    res.to_records()   # DexGYSNet records, ready for `dexgys evaluate-grasps`
-    gen.generate("mug", "...", settle=True)   # then put the fingers onto the surface (dexgys.inference.contact)
-    gen.generate("mug", "...", settle=True, relax=True)  # and let MuJoCo close the hand (dexgys.sim.relax)
+from dexgys import Generator
+gen = Generator.from_pretrained("path/to/model")            # a folder made by `dexgys export`
+res = gen.generate("mug", "To use the mug, hold its handle with the thumb and index finger.", n=8)
+res.poses          # [8, 6 + J] dex_grasp (t m, axis-angle rad, q rad), the object's frame
+res.to_records()   # DexGYSNet records, ready for `dexgys evaluate-grasps`
+gen.generate("mug", "...", settle=True)   # then put the fingers onto the surface (dexgys.inference.contact)
+gen.generate("mug", "...", settle=True, relax=True)  # and let MuJoCo close the hand (dexgys.sim.relax)
 """
 
 from __future__ import annotations
@@ -97,9 +97,11 @@ def check_memory(grasps: int, what: str = "grasps") -> None:
     if have is None or need <= MEMORY_SHARE * have:
         return
     fit = max(0, int((MEMORY_SHARE * have - BASE_BYTES) // BYTES_PER_GRASP))
-    raise InferenceError(f"{grasps} {what} at once need about {need / 2**30:.1f} GiB of memory; "
-                         f"{have / 2**30:.1f} GiB is available: ask for at most {fit} (or run several times with "
-                         "other seeds)")
+    raise InferenceError(
+        f"{grasps} {what} at once need about {need / 2**30:.1f} GiB of memory; "
+        f"{have / 2**30:.1f} GiB is available: ask for at most {fit} (or run several times with "
+        "other seeds)"
+    )
 
 
 def check_device(device: Any) -> torch.device:
@@ -145,29 +147,48 @@ def _check_scale(obj: Any, scale: Any) -> None:
     """InferenceError unless `scale` is None, or a finite number > 0 with a mesh file as the object."""
     if scale is None:
         return
-    if isinstance(scale, bool) or not isinstance(scale, numbers.Real) or not (math.isfinite(scale) and cast(float, scale) > 0):
+    if (
+        isinstance(scale, bool)
+        or not isinstance(scale, numbers.Real)
+        or not (math.isfinite(scale) and cast(float, scale) > 0)
+    ):
         raise InferenceError(f"scale must be a finite number > 0, got {scale!r}")
     if not (isinstance(obj, (str, Path)) and Path(str(obj)).exists()):
-        raise InferenceError("scale applies to a mesh file; the object is "
-                             f"{obj if isinstance(obj, (str, Path)) else type(obj).__name__!r}, "
-                             "which is used as it is (load it yourself to rescale it)")
+        raise InferenceError(
+            "scale applies to a mesh file; the object is "
+            f"{obj if isinstance(obj, (str, Path)) else type(obj).__name__!r}, "
+            "which is used as it is (load it yourself to rescale it)"
+        )
 
 
 def _check_mesh_uses(asset: Any, settle: bool, relax: bool, relax_rounds: Any) -> None:
     """InferenceError when settling or relaxing lacks the object's mesh, or relax_rounds is not an integer >= 0."""
     if settle and asset is None:
-        raise InferenceError("settle needs the object's mesh (its surface and convex pieces): pass a mesh "
-                             "file, a category name or an ObjectAsset instead of bare points")
+        raise InferenceError(
+            "settle needs the object's mesh (its surface and convex pieces): pass a mesh "
+            "file, a category name or an ObjectAsset instead of bare points"
+        )
     if relax and asset is None:
-        raise InferenceError("relax needs the object's mesh (it is simulated): pass a mesh file, a category "
-                             "name or an ObjectAsset instead of bare points")
+        raise InferenceError(
+            "relax needs the object's mesh (it is simulated): pass a mesh file, a category "
+            "name or an ObjectAsset instead of bare points"
+        )
     bad_rounds = isinstance(relax_rounds, bool) or not isinstance(relax_rounds, int) or relax_rounds < 0
     if relax and relax_rounds is not None and bad_rounds:
         raise InferenceError(f"relax_rounds must be an integer >= 0, got {relax_rounds!r}")
 
 
-def _settle(settler: Any, coarse: Tensor, poses: Tensor, asset: Any, seed: int, batch_size: int,
-            candidates: int | None, sentences: int, n: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+def _settle(
+    settler: Any,
+    coarse: Tensor,
+    poses: Tensor,
+    asset: Any,
+    seed: int,
+    batch_size: int,
+    candidates: int | None,
+    sentences: int,
+    n: int,
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """(coarse, settled poses, poses before settling, settling energy); with candidates, the n lowest-energy
     grasps of every sentence, lowest first."""
     unsettled = poses.float().cpu()
@@ -209,8 +230,13 @@ class GraspResult:
     def __len__(self) -> int:
         return len(self.poses)
 
-    def to_records(self, cate_id: str | None = None, obj_id: str | None = None, action_id: str = "0001",
-                   guidance: str | Sequence[str] | None = None) -> list[dict[str, Any]]:
+    def to_records(
+        self,
+        cate_id: str | None = None,
+        obj_id: str | None = None,
+        action_id: str = "0001",
+        guidance: str | Sequence[str] | None = None,
+    ) -> list[dict[str, Any]]:
         """DexGYSNet record dicts (validated); ids default to the object's, guidance to the sentences used."""
         if (cate_id is None or obj_id is None) and self.object is None:
             raise InferenceError("the grasps were made for a bare point cloud: pass cate_id and obj_id")
@@ -226,8 +252,13 @@ class GraspResult:
             raise InferenceError(f"{len(texts)} guidance sentences for {len(self)} grasps")
         out = []
         for i, (pose, text) in enumerate(zip(self.poses, texts)):
-            raw = {"cate_id": cate_id, "obj_id": obj_id, "action_id": action_id, "guidance": text,
-                   "dex_grasp": [float(x) for x in pose.tolist()]}
+            raw = {
+                "cate_id": cate_id,
+                "obj_id": obj_id,
+                "action_id": action_id,
+                "guidance": text,
+                "dex_grasp": [float(x) for x in pose.tolist()],
+            }
             out.append(validate_record(raw, i, dof=len(self.joint_names)).to_dict())
         return out
 
@@ -246,8 +277,9 @@ class GraspResult:
 class Generator:
     """A trained IDGC (and optional QGC) on one device, with the settings it was exported with."""
 
-    def __init__(self, idgc: nn.Module, qgc: nn.Module | None, meta: dict[str, Any],
-                 device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self, idgc: nn.Module, qgc: nn.Module | None, meta: dict[str, Any], device: str | torch.device = "cpu"
+    ) -> None:
         self.device = torch.device(device)
         # Any registered kind (IDGC or a baseline; QGC): they share `sample` and `hand`, not a typed base class.
         self.idgc: Any = idgc.to(self.device).eval()
@@ -273,14 +305,17 @@ class Generator:
                     f"no pretrained model is shipped yet ({folder} has no {MODEL_FILE}). Train and export one: "
                     "`dexgys train all --data DATA --config cpu_small --out RUN` then "
                     "`dexgys export RUN --out MODEL_DIR`, and load it with Generator.from_pretrained(MODEL_DIR) "
-                    "(CLI: --model MODEL_DIR)")
+                    "(CLI: --model MODEL_DIR)"
+                )
             raise InferenceError(f"{folder}: no {MODEL_FILE}; not a model folder (make one with `dexgys export`)")
         dev = check_device(device)
         doc, states = read_model_folder(folder)
         meta_file = folder / MODEL_FILE
         if doc["hand"] not in available_hands():
-            raise InferenceError(f"{meta_file}: field 'hand' is {doc['hand']!r}, not a hand dexgys knows "
-                                 f"({', '.join(available_hands())})")
+            raise InferenceError(
+                f"{meta_file}: field 'hand' is {doc['hand']!r}, not a hand dexgys knows "
+                f"({', '.join(available_hands())})"
+            )
         hand = load_hand(doc["hand"], device=dev)
 
         def build(stage: str) -> nn.Module:
@@ -293,17 +328,20 @@ class Generator:
             try:
                 model = cls.from_config_dict(info["config"], hand)
             except Exception as exc:  # a config field of the wrong type or value, or a missing one
-                raise InferenceError(f"{meta_file}: the {stage} config cannot build a model ({type(exc).__name__}: "
-                                     f"{exc})") from None
+                raise InferenceError(
+                    f"{meta_file}: the {stage} config cannot build a model ({type(exc).__name__}: {exc})"
+                ) from None
             state = states[stage]
             assert state is not None  # read_model_folder reads the weights of every stage model.json lists
             try:
                 load_trainable_state_dict(model, state, str(weights))
             except RuntimeError as exc:  # load_state_dict: tensors whose shapes the config does not give
                 first = next((ln.strip() for ln in str(exc).splitlines() if "size mismatch" in ln), str(exc)[:200])
-                raise InferenceError(f"{weights}: the weights do not fit the {stage} model that {MODEL_FILE} "
-                                     f"describes (hand {doc['hand']!r}, width {info['config'].get('width')!r}): "
-                                     f"{first}; the folder mixes two models, export it again") from None
+                raise InferenceError(
+                    f"{weights}: the weights do not fit the {stage} model that {MODEL_FILE} "
+                    f"describes (hand {doc['hand']!r}, width {info['config'].get('width')!r}): "
+                    f"{first}; the folder mixes two models, export it again"
+                ) from None
             return model
 
         idgc = build("idgc")
@@ -322,10 +360,14 @@ class Generator:
         if (run_dir / "qgc").is_dir():
             qgc, _ = load_stage_model(pick_checkpoint(run_dir / "qgc", which), dev)
         data = ck["meta"].get("train_config", {}).get("data", {})
-        meta = {"hand": ck["meta"].get("hand"), "n_points": data.get("n_points", 4096),
-                **({"kind": ck["meta"]["kind"]} if ck["meta"].get("kind") else {}),
-                "sampler": dict(DEFAULT_SAMPLER), "source": str(run_dir),
-                "training": {"split": ck["meta"].get("split", {})}}
+        meta = {
+            "hand": ck["meta"].get("hand"),
+            "n_points": data.get("n_points", 4096),
+            **({"kind": ck["meta"]["kind"]} if ck["meta"].get("kind") else {}),
+            "sampler": dict(DEFAULT_SAMPLER),
+            "source": str(run_dir),
+            "training": {"split": ck["meta"].get("split", {})},
+        }
         return cls(idgc, qgc, meta, dev)
 
     @property
@@ -347,8 +389,9 @@ class Generator:
         return [str(o) for o in split.get("val_objects", [])]
 
     # ----- inputs ----------------------------------------------------------------------------------------------
-    def object_points(self, obj: Any, seed: int = 0, n_points: int | None = None, scale: float | None = None
-                      ) -> tuple[Any, Tensor, Tensor]:
+    def object_points(
+        self, obj: Any, seed: int = 0, n_points: int | None = None, scale: float | None = None
+    ) -> tuple[Any, Tensor, Tensor]:
         """(asset or None, points [N, 3] float32 around the origin, offset [3] added back to the grasps).
 
         `obj`: an ObjectAsset; a mesh file (metres unless `scale`); a category name (make_object(category, seed));
@@ -358,8 +401,9 @@ class Generator:
 
         n = n_points or self.n_points
         if isinstance(obj, (np.ndarray, Tensor)):
-            pts = torch.as_tensor(np.asarray(obj.detach().cpu() if isinstance(obj, Tensor) else obj),
-                                  dtype=torch.float32)
+            pts = torch.as_tensor(
+                np.asarray(obj.detach().cpu() if isinstance(obj, Tensor) else obj), dtype=torch.float32
+            )
             if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 16:
                 raise InferenceError(f"a point cloud must be [N, 3] with N >= 16, got {tuple(pts.shape)}")
             if not torch.isfinite(pts).all():
@@ -381,23 +425,42 @@ class Generator:
                 try:
                     asset = load_object(key)
                 except ObjectError:
-                    raise InferenceError(f"{key!r} is neither a mesh file, a category ({', '.join(categories())}) "
-                                         "nor a procedural object id") from None
+                    raise InferenceError(
+                        f"{key!r} is neither a mesh file, a category ({', '.join(categories())}) "
+                        "nor a procedural object id"
+                    ) from None
         else:
-            raise InferenceError(f"cannot make an object of {type(obj).__name__}; pass a mesh path, an "
-                                 "ObjectAsset, a category name or points [N, 3]")
+            raise InferenceError(
+                f"cannot make an object of {type(obj).__name__}; pass a mesh path, an "
+                "ObjectAsset, a category name or points [N, 3]"
+            )
         sampled, _, _ = asset.sample_points(n, seed)
         return asset, torch.as_tensor(np.asarray(sampled), dtype=torch.float32), torch.zeros(3)
 
     # ----- generation ------------------------------------------------------------------------------------------
     @torch.no_grad()
-    def generate(self, object: Any, text: str | Sequence[str], n: int = 8, seed: int = 0, sampler: str = "ddim",
-                 steps: int | None = None, refine: bool = True, n_points: int | None = None,
-                 scale: float | None = None, batch_size: int = 64, refine_step: float | None = None,
-                 settle: bool = False, settle_config: Any = None, relax: bool = False,
-                 relax_rounds: int | None = None, eta: float | None = None,
-                 candidates: int | None = None, guidance_scale: float | None = None,
-                 couple: bool = True) -> GraspResult:
+    def generate(
+        self,
+        object: Any,
+        text: str | Sequence[str],
+        n: int = 8,
+        seed: int = 0,
+        sampler: str = "ddim",
+        steps: int | None = None,
+        refine: bool = True,
+        n_points: int | None = None,
+        scale: float | None = None,
+        batch_size: int = 64,
+        refine_step: float | None = None,
+        settle: bool = False,
+        settle_config: Any = None,
+        relax: bool = False,
+        relax_rounds: int | None = None,
+        eta: float | None = None,
+        candidates: int | None = None,
+        guidance_scale: float | None = None,
+        couple: bool = True,
+    ) -> GraspResult:
         """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
 
         `steps` and `eta` (DDIM's noise, 0: deterministic given the seed) default to the model's for its sampler.
@@ -430,31 +493,57 @@ class Generator:
         guidance_scale = self._guidance_scale(guidance_scale)
         settler = self._settler(settle_config) if settle else None
         pts = pts.to(self.device)
-        coarse, poses = self._sample(pts, sentences, drawn, seed, sampler, steps, float(eta), float(guidance_scale),
-                                     refine_step if refine else None, batch_size)
+        coarse, poses = self._sample(
+            pts,
+            sentences,
+            drawn,
+            seed,
+            sampler,
+            steps,
+            float(eta),
+            float(guidance_scale),
+            refine_step if refine else None,
+            batch_size,
+        )
         offset = offset.to(poses)
         coarse, poses, coupling_error = self._fit_hand(coarse, poses, offset, couple)
         unsettled, energy = None, None
         if settler is not None:
-            coarse, poses, unsettled, energy = _settle(settler, coarse, poses, asset, int(seed), batch_size,
-                                                       candidates, len(sentences), n)
+            coarse, poses, unsettled, energy = _settle(
+                settler, coarse, poses, asset, int(seed), batch_size, candidates, len(sentences), n
+            )
         unrelaxed, relaxed = None, None
         if relax:
             poses, unrelaxed, relaxed = self._relax(poses, asset, relax_rounds)
-        extra = {"seed": seed, "sampler": sampler, "candidates": candidates,
-                 "steps": self.diffusion_steps if sampler == "ddpm" else steps,  # that ran
-                 "eta": float(eta) if sampler == "ddim" else None,
-                 "refine_step": float(refine_step) if refine else None,
-                 "guidance_scale": float(guidance_scale),
-                 "couple": bool(couple), "coupling_error_before": coupling_error,
-                 "settle": asdict(settler.config) if settler is not None else None,
-                 "relax": relaxed}
-        return GraspResult(poses=poses.float().cpu(), coarse=coarse.float().cpu(),
-                           guidance=[s for s in sentences for _ in range(n)],
-                           joint_names=list(self.hand.joint_names), joint_values=self._joint_values(poses),
-                           hand_points=self._hand_points(poses, batch_size), points=(pts.cpu() + offset.cpu()),
-                           object=asset, hand_name=self.hand.name, refined=refine,
-                           unsettled=unsettled, unrelaxed=unrelaxed, settle_energy=energy, extra=extra)
+        extra = {
+            "seed": seed,
+            "sampler": sampler,
+            "candidates": candidates,
+            "steps": self.diffusion_steps if sampler == "ddpm" else steps,  # that ran
+            "eta": float(eta) if sampler == "ddim" else None,
+            "refine_step": float(refine_step) if refine else None,
+            "guidance_scale": float(guidance_scale),
+            "couple": bool(couple),
+            "coupling_error_before": coupling_error,
+            "settle": asdict(settler.config) if settler is not None else None,
+            "relax": relaxed,
+        }
+        return GraspResult(
+            poses=poses.float().cpu(),
+            coarse=coarse.float().cpu(),
+            guidance=[s for s in sentences for _ in range(n)],
+            joint_names=list(self.hand.joint_names),
+            joint_values=self._joint_values(poses),
+            hand_points=self._hand_points(poses, batch_size),
+            points=(pts.cpu() + offset.cpu()),
+            object=asset,
+            hand_name=self.hand.name,
+            refined=refine,
+            unsettled=unsettled,
+            unrelaxed=unrelaxed,
+            settle_energy=energy,
+            extra=extra,
+        )
 
     # ----- the pieces of `generate` ----------------------------------------------------------------------------
     def _sentences(self, text: str | Sequence[str]) -> list[str]:
@@ -472,8 +561,10 @@ class Generator:
             raise InferenceError("this model has no QGC (refinement); pass refine=False (CLI --no-refine)")
         refine_step = self.refine_step if refine_step is None else refine_step
         if not is_valid_step(refine_step) or not refine_step <= MAX_REFINE_STEP:
-            raise InferenceError(f"refine_step must be a finite number >= 0 and <= {MAX_REFINE_STEP:g} (1: the "
-                                 f"trained refinement), got {refine_step!r}")
+            raise InferenceError(
+                f"refine_step must be a finite number >= 0 and <= {MAX_REFINE_STEP:g} (1: the "
+                f"trained refinement), got {refine_step!r}"
+            )
         return refine_step
 
     def _sampler_settings(self, sampler: str, steps: int | None, eta: float | None) -> tuple[int | None, float]:
@@ -482,8 +573,9 @@ class Generator:
             raise InferenceError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
         total_steps = self.diffusion_steps
         if steps is not None and (not _is_int(steps) or not 1 <= steps <= total_steps):
-            raise InferenceError(f"steps must be an integer in [1, {total_steps}] (the model's diffusion steps), "
-                                 f"got {steps!r}")
+            raise InferenceError(
+                f"steps must be an integer in [1, {total_steps}] (the model's diffusion steps), got {steps!r}"
+            )
         own = sampler == self.sampler_defaults.get("sampler")
         if steps is None:
             steps = self.sampler_defaults.get("steps") if own else None
@@ -499,29 +591,47 @@ class Generator:
         """The classifier-free guidance scale to use (None: the model's default), checked to lie in [0, 20]."""
         if guidance_scale is None:
             guidance_scale = float(self.sampler_defaults.get("guidance_scale", 1.0))
-        if isinstance(guidance_scale, bool) or not isinstance(guidance_scale, numbers.Real) or not (
-                math.isfinite(guidance_scale) and 0.0 <= guidance_scale <= 20.0):
+        if (
+            isinstance(guidance_scale, bool)
+            or not isinstance(guidance_scale, numbers.Real)
+            or not (math.isfinite(guidance_scale) and 0.0 <= guidance_scale <= 20.0)
+        ):
             raise InferenceError(f"guidance_scale must be a number in [0, 20], got {guidance_scale!r}")
         return guidance_scale
 
-    def _sample(self, pts: Tensor, sentences: list[str], drawn: int, seed: int, sampler: str, steps: int | None,
-                eta: float, guidance_scale: float, refine_step: float | None, batch_size: int
-                ) -> tuple[Tensor, Tensor]:
+    def _sample(
+        self,
+        pts: Tensor,
+        sentences: list[str],
+        drawn: int,
+        seed: int,
+        sampler: str,
+        steps: int | None,
+        eta: float,
+        guidance_scale: float,
+        refine_step: float | None,
+        batch_size: int,
+    ) -> tuple[Tensor, Tensor]:
         """(IDGC's coarse grasps, the grasps after QGC's refinement, or the coarse ones with refine_step None),
         [len(sentences) * drawn, 6 + J] each, around the origin."""
         cloud = pts[None].expand(len(sentences), -1, -1)
         # A CPU generator: the diffusion draws its noise there, so a seed gives the same grasps on any device.
         g = torch.Generator().manual_seed(int(seed))
-        coarse = self.idgc.sample(cloud, sentences, n=drawn, sampler=sampler, steps=steps,
-                                 eta=eta, generator=g, guidance_scale=guidance_scale)
+        coarse = self.idgc.sample(
+            cloud, sentences, n=drawn, sampler=sampler, steps=steps, eta=eta, generator=g, guidance_scale=guidance_scale
+        )
         coarse = coarse.reshape(len(sentences) * drawn, -1)
         if refine_step is None:
             return coarse, coarse
         assert self.qgc is not None
         # Every grasp is of the same object: its tokens are encoded once, not once per grasp.
         obj_tokens = self.qgc.encode_object(pts[None])
-        poses = torch.cat([self.qgc(c, pts[None].expand(len(c), -1, -1), step=float(refine_step),
-                                    object_tokens=obj_tokens) for c in coarse.split(batch_size)])
+        poses = torch.cat(
+            [
+                self.qgc(c, pts[None].expand(len(c), -1, -1), step=float(refine_step), object_tokens=obj_tokens)
+                for c in coarse.split(batch_size)
+            ]
+        )
         return coarse, poses
 
     def _fit_hand(self, coarse: Tensor, poses: Tensor, offset: Tensor, couple: bool) -> tuple[Tensor, Tensor, float]:
@@ -567,8 +677,10 @@ class Generator:
         if not any(c.isalpha() for c in sentence):
             raise InferenceError(f"text {sentence[:40]!r} has no words (no letter at all)")
         if len(sentence) > MAX_TEXT_CHARS:
-            raise InferenceError(f"text has {len(sentence)} characters, over the {MAX_TEXT_CHARS} a guidance "
-                                 "sentence may have (the model reads about 30 words): shorten it")
+            raise InferenceError(
+                f"text has {len(sentence)} characters, over the {MAX_TEXT_CHARS} a guidance "
+                "sentence may have (the model reads about 30 words): shorten it"
+            )
         enc = getattr(self.idgc, "text_encoder", None)
         limit = getattr(enc, "max_tokens", None)
         if enc is None or limit is None:
@@ -576,8 +688,10 @@ class Generator:
         tokens = len(enc.backbone.tokenizer(sentence, add_special_tokens=True)["input_ids"])
         if tokens <= limit:
             return
-        message = (f"text has {tokens} tokens; this model reads at most {limit} (special tokens included), the "
-                   f"rest is cut off ({sentence[:40]!r}...)")
+        message = (
+            f"text has {tokens} tokens; this model reads at most {limit} (special tokens included), the "
+            f"rest is cut off ({sentence[:40]!r}...)"
+        )
         if strict:
             raise InferenceError(message + ": shorten it")
         if not self._warned_long_text:  # once per generator: an evaluation over a dataset would repeat it

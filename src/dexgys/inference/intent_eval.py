@@ -58,8 +58,9 @@ def intent_scores(hand: Any, poses: Tensor, obj: Any, intent: QueryIntent) -> di
     return out
 
 
-def partner(ds: Any, qs: Sequence[tuple[int, str, list[int]]], k: int,
-            among: Sequence[tuple[int, str, list[int]]] | None = None) -> int | None:
+def partner(
+    ds: Any, qs: Sequence[tuple[int, str, list[int]]], k: int, among: Sequence[tuple[int, str, list[int]]] | None = None
+) -> int | None:
     """Index into `among` (default `qs`) of another query of qs[k]'s object whose sentence names the most
     different contacts."""
     among = qs if among is None else among
@@ -78,11 +79,18 @@ def partner(ds: Any, qs: Sequence[tuple[int, str, list[int]]], k: int,
     return best
 
 
-def swap_test(gen: Any, ds: Any, qs: Sequence[tuple[int, str, list[int]]], n: int, seed: int,
-              generate_kw: dict[str, Any], chamfer: Callable[[Tensor, Tensor], Tensor],
-              contact_gap: Callable[[Tensor, Tensor, Any], Tensor],
-              progress: Callable[[int, int], None] | None = None,
-              among: Sequence[tuple[int, str, list[int]]] | None = None) -> dict[str, Any]:
+def swap_test(
+    gen: Any,
+    ds: Any,
+    qs: Sequence[tuple[int, str, list[int]]],
+    n: int,
+    seed: int,
+    generate_kw: dict[str, Any],
+    chamfer: Callable[[Tensor, Tensor], Tensor],
+    contact_gap: Callable[[Tensor, Tensor, Any], Tensor],
+    progress: Callable[[int, int], None] | None = None,
+    among: Sequence[tuple[int, str, list[int]]] | None = None,
+) -> dict[str, Any]:
     """Own sentence against a partner sentence of the same object, same seed: which grasps are nearer the targets.
 
     Partners are looked for among `among` (default `qs`): an evaluation of a subsample of the queries passes
@@ -110,8 +118,17 @@ def swap_test(gen: Any, ds: Any, qs: Sequence[tuple[int, str, list[int]]], n: in
         b = gen.generate(obj, other, n=n, seed=seed + k, **generate_kw).poses.to(hand.dtype)
         cd_a, cd_b = float(chamfer(a, targets).mean()), float(chamfer(b, targets).mean())
         con_a, con_b = float(contact_gap(a, targets, obj).mean()), float(contact_gap(b, targets, obj).mean())
-        rows.append({"query": k, "partner": other, "cd_own": cd_a, "cd_other": cd_b, "con_own": con_a,
-                     "con_other": con_b, **set_distance(a, b)})
+        rows.append(
+            {
+                "query": k,
+                "partner": other,
+                "cd_own": cd_a,
+                "cd_other": cd_b,
+                "con_own": con_a,
+                "con_other": con_b,
+                **set_distance(a, b),
+            }
+        )
     if not rows:
         return {"pairs": 0}
     return {

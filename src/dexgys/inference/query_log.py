@@ -77,8 +77,10 @@ class QueryLog:
             raise QueryLogError(f"{self.path}: not a query log of `dexgys evaluate-model` (no {FORMAT!r} header)")
         diff = _first_difference(head.get("key"), self.key)
         if diff is not None:
-            raise QueryLogError(f"{self.path}: written by another run (it differs in {diff!r}); remove it to "
-                                "start afresh, or rerun with the settings it was written with")
+            raise QueryLogError(
+                f"{self.path}: written by another run (it differs in {diff!r}); remove it to "
+                "start afresh, or rerun with the settings it was written with"
+            )
         for n, line in enumerate(lines[1:], start=2):
             try:
                 row = json.loads(line)

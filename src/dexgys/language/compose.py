@@ -282,8 +282,9 @@ class _Writer:
             if self.grasp_mode == "adverb":
                 self.grasp_target = None
         if self.grasp_target is not None:
-            self.grasp_target.role = "press" if grasp == "index_press" else (
-                "grasp" if self.grasp_mode == "verb" else "plain")
+            self.grasp_target.role = (
+                "press" if grasp == "index_press" else ("grasp" if self.grasp_mode == "verb" else "plain")
+            )
 
         # Fingertips: on some named groups whose every finger touches with its tip, or on the whole sentence.
         self.tips_sentence = False
@@ -313,8 +314,14 @@ class _Writer:
         if complete and len(self.mentions) >= 2:
             last = self.mentions[-1]
             rest = tuple(x for m in self.mentions[:-1] for x in m.digits)
-            if (not last.tips and not last.only and "palm" not in last.fingers and len(last.fingers) >= 2
-                    and last.fingers == complement(rest) and self.coin(0.5)):
+            if (
+                not last.tips
+                and not last.only
+                and "palm" not in last.fingers
+                and len(last.fingers) >= 2
+                and last.fingers == complement(rest)
+                and self.coin(0.5)
+            ):
                 last.other = True
 
         self.approach = f.approach if f.approach and self.coin(o.p_approach * scale) else None
@@ -350,8 +357,9 @@ class _Writer:
             x = digits[0]
             if x == "thumb":
                 return self.pick(("your thumb tip", "the tip of your thumb")), True
-            return self.pick((f"your {self.pick(GEN_HEADS[x])} fingertip",
-                              f"the tip of your {self._finger_word(x)}")), True
+            return self.pick(
+                (f"your {self.pick(GEN_HEADS[x])} fingertip", f"the tip of your {self._finger_word(x)}")
+            ), True
         if self.coin(0.5):
             return f"the tips of your {self._list(digits, False)}", False
         heads = (["thumb"] if "thumb" in digits else []) + [self.pick(GEN_HEADS[x]) for x in digits if x != "thumb"]
@@ -360,8 +368,9 @@ class _Writer:
     def group(self, m: _Mention) -> tuple[str, bool]:
         """The words for a mention's fingers, and whether they take a singular verb."""
         if m.other:
-            return self.pick(("your other fingers", "the rest of your fingers", "your remaining fingers",
-                              "the other fingers")), False
+            return self.pick(
+                ("your other fingers", "the rest of your fingers", "your remaining fingers", "the other fingers")
+            ), False
         digits, palm = m.digits, "palm" in m.fingers
         if m.tips:
             return self._tip_group(digits)
@@ -473,7 +482,8 @@ class _Writer:
         if t == "hook":
             kind = ph.part_kind(m.part, m.word)
             preps = ("around", "over", "under") + (
-                ("through",) if kind == "long" and self.f.category in ph.LOOP_HANDLES else ())
+                ("through",) if kind == "long" and self.f.category in ph.LOOP_HANDLES else ()
+            )
             if mood == "subj":
                 return f"{g} {'hooks' if singular else 'hook'} {self.pick(preps)} {p}"
             if mood == "wp":
@@ -532,9 +542,15 @@ class _Writer:
         if self.count is not None and self.count_mode == "adverb":
             n = self.count
             # "with just five fingers" reads oddly: only small counts are "only" or "just".
-            out["count"] = list(ph.ONE_FINGER_ADVERBS) if n == 1 else [
-                a.format(n=NUMBER_WORDS[n]) for a in ph.COUNT_ADVERBS
-                if n <= 3 or not any(w in a.split() for w in ph.ONLY_WORDS)]
+            out["count"] = (
+                list(ph.ONE_FINGER_ADVERBS)
+                if n == 1
+                else [
+                    a.format(n=NUMBER_WORDS[n])
+                    for a in ph.COUNT_ADVERBS
+                    if n <= 3 or not any(w in a.split() for w in ph.ONLY_WORDS)
+                ]
+            )
         if self.tips_sentence:
             out["tips"] = list(ph.TIP_ADVERBS)
         return out
@@ -579,8 +595,7 @@ class _Writer:
         self.used_joins.update(w for w in ("while", "then") if w in j.split())
         return j
 
-    def _body(self, mentions: list[_Mention], ger: bool, first_done: bool = False,
-              prev_mood: str = "imp") -> str:
+    def _body(self, mentions: list[_Mention], ger: bool, first_done: bool = False, prev_mood: str = "imp") -> str:
         """Contact clauses joined; the first is imperative (or gerund), the others in their moods."""
         out = ""
         for k, m in enumerate(mentions):
@@ -649,8 +664,7 @@ class _Writer:
         text = text[0].upper() + text[1:]
         self._record_stated()
         mentions = tuple((m.part, m.fingers) for m in self.mentions)
-        return GroundedGuidance(text, brief_instruction(self.f.action_id, self.f.category), mentions,
-                                dict(self.stated))
+        return GroundedGuidance(text, brief_instruction(self.f.action_id, self.f.category), mentions, dict(self.stated))
 
     def _record_stated(self) -> None:
         if self.approach:
@@ -671,8 +685,14 @@ class _Writer:
         """Writes the sentence in one frame; optional phrases go before the body, after it or inside it."""
         lay = self._layout(frame)
         self._place_adverbials(frame, adv, lay)
-        writers = {"lead": self._lead_frame, "tail": self._tail_frame, "need": self._need_frame,
-                   "gerund": self._gerund_frame, "with": self._with_frame, "by": self._by_frame}
+        writers = {
+            "lead": self._lead_frame,
+            "tail": self._tail_frame,
+            "need": self._need_frame,
+            "gerund": self._gerund_frame,
+            "with": self._with_frame,
+            "by": self._by_frame,
+        }
         return writers[frame](lay)
 
     def _layout(self, frame: str) -> _Layout:

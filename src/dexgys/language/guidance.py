@@ -55,7 +55,7 @@ def _finger_group(fingers: list[str], all_fingers: list[str], rng: np.random.Gen
         return f"your {words[0]}"
     # "your middle, ring and little fingers": a shared plural noun reads better than repeating "finger".
     lead = ["thumb"] if words[0] == "thumb" else []
-    rest = words[len(lead):]
+    rest = words[len(lead) :]
     if len(rest) >= 2 and all(w.endswith(" finger") for w in rest):
         heads = lead + [w.removesuffix(" finger") for w in rest]
         return "your " + ", ".join(heads[:-1]) + " and " + heads[-1] + " fingers"
@@ -68,9 +68,7 @@ _NUMBERS = {4: "four", 5: "five"}
 def _verbs(part_word: str, fingers: list[str], intent: str) -> list[tuple[str, str]]:
     """(imperative, gerund) verbs fitting a part and the fingers on it."""
     if any(k in part_word for k in _PRESS_PARTS) and len(fingers) <= 2:
-        return [("press", "pressing"), ("push", "pushing")] + (
-            [("pull", "pulling")] if "trigger" in part_word else []
-        )
+        return [("press", "pressing"), ("push", "pushing")] + ([("pull", "pulling")] if "trigger" in part_word else [])
     if any(k in part_word for k in _SUPPORT_PARTS):
         return [("support", "supporting"), ("hold", "holding")]
     if set(fingers) <= {"thumb", "index"} and len(fingers) == 2:
@@ -80,8 +78,9 @@ def _verbs(part_word: str, fingers: list[str], intent: str) -> list[tuple[str, s
     return [("hold", "holding"), ("grip", "gripping"), ("grasp", "grasping"), ("wrap around", "wrapping around")]
 
 
-def _clause(part_word: str, fingers: list[str], all_fingers: list[str], intent: str, rng: np.random.Generator,
-            gerund: bool) -> str:
+def _clause(
+    part_word: str, fingers: list[str], all_fingers: list[str], intent: str, rng: np.random.Generator, gerund: bool
+) -> str:
     verbs = [v for v in _verbs(part_word, fingers, intent) if v[0] != intent] or _verbs(part_word, fingers, intent)
     imp, ger = verbs[int(rng.integers(len(verbs)))]
     group = _finger_group(fingers, all_fingers, rng)
@@ -127,9 +126,15 @@ def record_seed(*keys: object) -> int:
     return int.from_bytes(h[:8], "little") >> 1
 
 
-def offline_guidance(brief: str, by_part: dict[str, list[str]], all_fingers: list[str],
-                     part_words: dict[str, str] | None = None, seed: int = 0,
-                     min_words: int = 10, max_words: int = 25) -> Guidance:
+def offline_guidance(
+    brief: str,
+    by_part: dict[str, list[str]],
+    all_fingers: list[str],
+    part_words: dict[str, str] | None = None,
+    seed: int = 0,
+    min_words: int = 10,
+    max_words: int = 25,
+) -> Guidance:
     """A natural sentence starting with `brief` that names exactly the fingers and parts of `by_part`."""
     if not brief:
         raise GuidanceError("empty brief instruction")

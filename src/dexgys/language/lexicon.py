@@ -38,8 +38,15 @@ FINGER_WORDS = {
     "palm": ("palm",),
 }
 # Heads that share a plural noun ("your index and middle fingers"); the generator writes the first of each.
-FINGER_HEADS = {"index": "index", "pointer": "index", "first": "index", "middle": "middle", "ring": "ring",
-                "little": "little", "small": "little"}
+FINGER_HEADS = {
+    "index": "index",
+    "pointer": "index",
+    "first": "index",
+    "middle": "middle",
+    "ring": "ring",
+    "little": "little",
+    "small": "little",
+}
 GEN_HEADS = {"index": ("index", "pointer"), "middle": ("middle",), "ring": ("ring",), "little": ("little",)}
 NUMBER_WORDS = {1: "one", 2: "two", 3: "three", 4: "four", 5: "five"}
 FOUR_FINGERS = ("index", "middle", "ring", "little")  # "your four fingers": everything but the thumb
@@ -73,8 +80,22 @@ CATEGORY_NOUNS: dict[str, tuple[tuple[str, bool], ...]] = {
     "headphones": (("headphones", True), ("pair of headphones", False), ("headset", False)),
 }
 # Nouns only the parser knows (people's words for the objects), masked so they are not read as parts.
-EXTRA_NOUNS = ("glass", "sprayer", "pincers", "tea pot", "pot", "pan", "object", "item", "thing", "tool",
-               "soap dispenser", "dispenser", "spray can", "pair")
+EXTRA_NOUNS = (
+    "glass",
+    "sprayer",
+    "pincers",
+    "tea pot",
+    "pot",
+    "pan",
+    "object",
+    "item",
+    "thing",
+    "tool",
+    "soap dispenser",
+    "dispenser",
+    "spray can",
+    "pair",
+)
 
 
 def category_nouns(category: str) -> tuple[tuple[str, bool], ...]:
@@ -93,20 +114,47 @@ def category_parts() -> dict[str, dict[str, str]]:
 # ---------------------------------------------------------------------------------------------- parts
 # Synonyms the generator may write (besides the part's own wording), per part name.
 GEN_PART_SYNONYMS: dict[str, tuple[str, ...]] = {
-    "cap": ("lid",), "rim": ("lip",), "base": ("foot",), "pump_head": ("pump",), "nozzle": ("spout",),
-    "head": ("head",), "jaw": ("jaws",), "pivot": ("hinge",), "battery": ("battery pack",),
-    "dpad": ("directional pad",), "joystick": ("thumbstick",), "tail_cap": ("end cap",),
-    "headband": ("band",), "ear_cup": ("earcup",), "cushion": ("ear pad",),
+    "cap": ("lid",),
+    "rim": ("lip",),
+    "base": ("foot",),
+    "pump_head": ("pump",),
+    "nozzle": ("spout",),
+    "head": ("head",),
+    "jaw": ("jaws",),
+    "pivot": ("hinge",),
+    "battery": ("battery pack",),
+    "dpad": ("directional pad",),
+    "joystick": ("thumbstick",),
+    "tail_cap": ("end cap",),
+    "headband": ("band",),
+    "ear_cup": ("earcup",),
+    "cushion": ("ear pad",),
 }
 # Further synonyms only the parser reads.
 PARSE_PART_SYNONYMS: dict[str, tuple[str, ...]] = {
-    "handle": ("grip", "handgrip"), "body": ("main body",), "lid": ("cap", "cover"), "rim": ("brim",),
-    "base": ("bottom", "foot"), "collar": ("neck",), "neck": ("collar",), "pump_head": ("head", "pump top"),
-    "nozzle": ("spout",), "spout": ("nozzle",), "head": ("spray head", "sprayer head"), "grip": ("handle",),
-    "button": ("switch", "power button"), "dpad": ("dpad", "d pad", "cross pad"), "joystick": ("stick", "analog stick"),
-    "tail_cap": ("tail", "cap", "back cap"), "headband": ("head band", "band", "strap"),
-    "ear_cup": ("ear piece", "earpiece"), "cushion": ("pad", "padding", "ear cushion"),
-    "pivot": ("hinge",), "battery": ("battery pack",), "blade": ("cutting edge",), "trigger": ("trigger button",),
+    "handle": ("grip", "handgrip"),
+    "body": ("main body",),
+    "lid": ("cap", "cover"),
+    "rim": ("brim",),
+    "base": ("bottom", "foot"),
+    "collar": ("neck",),
+    "neck": ("collar",),
+    "pump_head": ("head", "pump top"),
+    "nozzle": ("spout",),
+    "spout": ("nozzle",),
+    "head": ("spray head", "sprayer head"),
+    "grip": ("handle",),
+    "button": ("switch", "power button"),
+    "dpad": ("dpad", "d pad", "cross pad"),
+    "joystick": ("stick", "analog stick"),
+    "tail_cap": ("tail", "cap", "back cap"),
+    "headband": ("head band", "band", "strap"),
+    "ear_cup": ("ear piece", "earpiece"),
+    "cushion": ("pad", "padding", "ear cushion"),
+    "pivot": ("hinge",),
+    "battery": ("battery pack",),
+    "blade": ("cutting edge",),
+    "trigger": ("trigger button",),
 }
 # Part words that are also common verbs or grasp nouns ("grip the ...", "a power grip"): a part only after a
 # determiner ("the grip", "its grip").
@@ -129,8 +177,9 @@ def _plural(phrase: str) -> str:
 DETERMINER_ONLY = frozenset(_VERB_LIKE) | frozenset(_plural(w) for w in _VERB_LIKE) | {"feet"}
 
 
-def part_phrases(part_names: tuple[str, ...], labels: dict[str, str] | None = None,
-                 generated_only: bool = False) -> dict[str, str]:
+def part_phrases(
+    part_names: tuple[str, ...], labels: dict[str, str] | None = None, generated_only: bool = False
+) -> dict[str, str]:
     """Phrase -> part for an object's parts: own wordings first, then synonyms that name no other part.
 
     A synonym two parts share is dropped (it would be ambiguous); each phrase also matches its plural.
@@ -168,34 +217,118 @@ def part_wordings(part: str, part_names: tuple[str, ...], labels: dict[str, str]
 # What the parser reads as an approach direction (the palm facing down means the hand comes from above).
 APPROACH_PHRASES: dict[str, str] = {}
 for _d, _words in {
-    "above": ("from above", "from the top", "from overhead", "overhead", "from on top", "top-down", "top down",
-              "down onto", "down on top of", "from up top", "from directly above", "palm facing down",
-              "palm facing downward", "palm facing downwards", "palm down", "palm-down", "palm pointing down",
-              "palm turned down", "palms facing down", "palm facing the table"),
-    "below": ("from below", "from underneath", "from beneath", "from the bottom", "from under", "bottom-up",
-              "from directly below", "palm facing up", "palm facing upward", "palm facing upwards", "palm up",
-              "palm-up", "palm turned up", "palm pointing up", "palms facing up", "up from under"),
-    "side": ("from the side", "from one side", "from its side", "from either side", "from a side", "sideways",
-             "side-on", "from the left", "from the right", "from the left side", "from the right side",
-             "from the front", "from the back", "palm facing sideways", "from the sides"),
+    "above": (
+        "from above",
+        "from the top",
+        "from overhead",
+        "overhead",
+        "from on top",
+        "top-down",
+        "top down",
+        "down onto",
+        "down on top of",
+        "from up top",
+        "from directly above",
+        "palm facing down",
+        "palm facing downward",
+        "palm facing downwards",
+        "palm down",
+        "palm-down",
+        "palm pointing down",
+        "palm turned down",
+        "palms facing down",
+        "palm facing the table",
+    ),
+    "below": (
+        "from below",
+        "from underneath",
+        "from beneath",
+        "from the bottom",
+        "from under",
+        "bottom-up",
+        "from directly below",
+        "palm facing up",
+        "palm facing upward",
+        "palm facing upwards",
+        "palm up",
+        "palm-up",
+        "palm turned up",
+        "palm pointing up",
+        "palms facing up",
+        "up from under",
+    ),
+    "side": (
+        "from the side",
+        "from one side",
+        "from its side",
+        "from either side",
+        "from a side",
+        "sideways",
+        "side-on",
+        "from the left",
+        "from the right",
+        "from the left side",
+        "from the right side",
+        "from the front",
+        "from the back",
+        "palm facing sideways",
+        "from the sides",
+    ),
 }.items():
     for _w in _words:
         APPROACH_PHRASES[_w] = _d
 
 # ---------------------------------------------------------------------------------------------- negation
 # Markers after which the named parts are to be kept free ("without touching the blade").
-NEGATION_MARKERS = ("away from", "without", "without touching", "without contacting", "avoid", "avoids",
-                    "avoiding", "avoid touching", "not", "don't", "dont", "do not", "never", "clear of",
-                    "rather than", "instead of", "off", "off of")
+NEGATION_MARKERS = (
+    "away from",
+    "without",
+    "without touching",
+    "without contacting",
+    "avoid",
+    "avoids",
+    "avoiding",
+    "avoid touching",
+    "not",
+    "don't",
+    "dont",
+    "do not",
+    "never",
+    "clear of",
+    "rather than",
+    "instead of",
+    "off",
+    "off of",
+)
 # Markers that also negate a finger group just before them ("keep your thumb away from the spout").
 BACKWARD_MARKERS = frozenset({"away from", "off", "off of", "clear of"})
 # Verbs that turn not/don't/never into a finger's negation ("your thumb should not touch the spout").
 NEGATED_VERBS = frozenset({"touch", "touches", "touching", "contact", "go", "rest", "come", "be", "grab", "hold"})
 
 # ---------------------------------------------------------------------------------------------- grasp cues
-PRESS_VERBS = frozenset({"press", "presses", "pressing", "pressed", "push", "pushes", "pushing", "pull", "pulls",
-                         "pulling", "squeeze", "squeezes", "squeezing", "depress", "depresses", "depressing",
-                         "click", "clicks", "clicking"})
+PRESS_VERBS = frozenset(
+    {
+        "press",
+        "presses",
+        "pressing",
+        "pressed",
+        "push",
+        "pushes",
+        "pushing",
+        "pull",
+        "pulls",
+        "pulling",
+        "squeeze",
+        "squeezes",
+        "squeezing",
+        "depress",
+        "depresses",
+        "depressing",
+        "click",
+        "clicks",
+        "clicking",
+    }
+)
 
 
 def reads_as_press(fingers: tuple[str, ...]) -> bool:
@@ -206,8 +339,13 @@ def reads_as_press(fingers: tuple[str, ...]) -> bool:
 # Grasp-type cue words, in the order the parser prefers them when a sentence has several (an index press
 # inside a wrap is a press; a pinch against the side of the index finger is a lateral pinch).
 GRASP_CUES: tuple[tuple[str, re.Pattern[str]], ...] = (
-    ("lateral_pinch", re.compile(r"\b(lateral|key|side) (pinch|grip|grasp)\b|\bside of (your|the) "
-                                 r"(index finger|forefinger|pointer finger|first finger|index)\b")),
+    (
+        "lateral_pinch",
+        re.compile(
+            r"\b(lateral|key|side) (pinch|grip|grasp)\b|\bside of (your|the) "
+            r"(index finger|forefinger|pointer finger|first finger|index)\b"
+        ),
+    ),
     ("hook", re.compile(r"\bhook(s|ed|ing)?\b|\bhang(s|ing)?\b")),
     ("tripod", re.compile(r"\btripod\b|\bpen(cil)?\b|\bpen-like\b")),
     ("precision_pinch", re.compile(r"\bpinch(es|ed|ing)?\b|\bprecision (grip|grasp)\b")),

@@ -85,11 +85,13 @@ class LLMClient:
         if hit is not None:
             return hit
         url = self.base_url.rstrip("/") + "/chat/completions"
-        body = json.dumps({
-            "model": self.model,
-            "temperature": self.temperature,
-            "messages": [{"role": "system", "content": system}, {"role": "user", "content": user}],
-        }).encode()
+        body = json.dumps(
+            {
+                "model": self.model,
+                "temperature": self.temperature,
+                "messages": [{"role": "system", "content": system}, {"role": "user", "content": user}],
+            }
+        ).encode()
         headers = {"Content-Type": "application/json"}
         if self.api_key:
             headers["Authorization"] = f"Bearer {self.api_key}"
@@ -107,7 +109,9 @@ class LLMClient:
             except urllib.error.HTTPError as exc:
                 last = exc
                 if exc.code < 500 and exc.code != 429:  # client errors will not heal by retrying
-                    raise GuidanceError(f"LLM endpoint {url} refused the request: HTTP {exc.code} {exc.reason}") from None
+                    raise GuidanceError(
+                        f"LLM endpoint {url} refused the request: HTTP {exc.code} {exc.reason}"
+                    ) from None
             except (urllib.error.URLError, TimeoutError, ConnectionError, OSError) as exc:
                 last = exc
             except (ValueError, KeyError, IndexError, TypeError) as exc:

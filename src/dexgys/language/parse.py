@@ -67,11 +67,26 @@ _FIVE = DIGITS
 _FINGER_PHRASES: dict[tuple[str, ...], tuple[tuple[str, ...], bool, bool]] = {}
 for _words, _value in {
     ("whole hand", "entire hand", "full hand"): (("palm", *_FIVE), False, False),
-    ("all five fingers", "all your fingers", "all of your fingers", "all fingers", "every finger", "all five digits",
-     "all the fingers"): (_FIVE, False, False),
+    (
+        "all five fingers",
+        "all your fingers",
+        "all of your fingers",
+        "all fingers",
+        "every finger",
+        "all five digits",
+        "all the fingers",
+    ): (_FIVE, False, False),
     ("all four fingers",): (FOUR_FINGERS, False, False),
-    ("other fingers", "remaining fingers", "rest of your fingers", "rest of the fingers", "other three fingers",
-     "other two fingers", "other four fingers", "others"): ((), False, True),
+    (
+        "other fingers",
+        "remaining fingers",
+        "rest of your fingers",
+        "rest of the fingers",
+        "other three fingers",
+        "other two fingers",
+        "other four fingers",
+        "others",
+    ): ((), False, True),
     ("thumb", "thumbs"): (("thumb",), False, False),
     ("thumb tip", "thumbtip", "thumb's tip"): (("thumb",), True, False),
     ("palm", "palms"): (("palm",), False, False),
@@ -90,33 +105,187 @@ _CONNECTORS = frozenset({",", "and", "or", "&", "plus", "your", "the", "both", "
 _BARE_HEADS = frozenset({"index", "middle", "ring", "little", "pointer"})
 
 _PUNCT = frozenset({".", ",", ";", ":", "!", "?"})
-_BOUND_WORDS = frozenset({"while", "whilst", "then", "as", "but", "so", "whereas", "before", "after", "once",
-                          "when", "if"})
-_PREPS = frozenset({"on", "onto", "against", "at", "around", "round", "through", "along", "over", "under",
-                    "underneath", "beneath", "below", "across", "inside", "into", "in", "behind", "beside", "near",
-                    "by", "about", "upon", "alongside", "atop", "of"})
-_RIGHT_FILLER = frozenset({"firmly", "gently", "lightly", "tightly", "securely", "loosely", "together", "flat",
-                           "both", "all", "should", "must", "can", "will", "go", "goes", "rest", "rests", "sit",
-                           "sits", "stay", "stays", "be", "is", "are", "placed", "resting", "sitting", "positioned",
-                           "hooked", "wrapped", "curled", "curl", "curls", "lie", "lies", "lying", "pressed", "also",
-                           "just", "only", "to", "down", "up", "remain", "remains", "wrap", "wraps", "hook", "hooks",
-                           "come", "comes", "firm", "directly", "right"})
-_DIRECT_VERBS = frozenset({"touch", "touches", "touching", "hold", "holds", "holding", "grip", "grips", "gripping",
-                           "grasp", "grasps", "grasping", "support", "supports", "supporting", "steady", "steadies",
-                           "steadying", "pinch", "pinches", "pinching", "contact", "contacts", "contacting",
-                           "cradle", "cradles", "clasp", "clasps", "grab", "grabs", "secure", "secures", "take",
-                           "takes", "tap", "taps"}) | PRESS_VERBS
-_LEFT_FILLER = frozenset({"your", "the", "of", "tips", "tip", "only", "just", "both", "all", "firmly", "gently",
-                          "lightly", "tightly", "securely", "my"})
+_BOUND_WORDS = frozenset(
+    {"while", "whilst", "then", "as", "but", "so", "whereas", "before", "after", "once", "when", "if"}
+)
+_PREPS = frozenset(
+    {
+        "on",
+        "onto",
+        "against",
+        "at",
+        "around",
+        "round",
+        "through",
+        "along",
+        "over",
+        "under",
+        "underneath",
+        "beneath",
+        "below",
+        "across",
+        "inside",
+        "into",
+        "in",
+        "behind",
+        "beside",
+        "near",
+        "by",
+        "about",
+        "upon",
+        "alongside",
+        "atop",
+        "of",
+    }
+)
+_RIGHT_FILLER = frozenset(
+    {
+        "firmly",
+        "gently",
+        "lightly",
+        "tightly",
+        "securely",
+        "loosely",
+        "together",
+        "flat",
+        "both",
+        "all",
+        "should",
+        "must",
+        "can",
+        "will",
+        "go",
+        "goes",
+        "rest",
+        "rests",
+        "sit",
+        "sits",
+        "stay",
+        "stays",
+        "be",
+        "is",
+        "are",
+        "placed",
+        "resting",
+        "sitting",
+        "positioned",
+        "hooked",
+        "wrapped",
+        "curled",
+        "curl",
+        "curls",
+        "lie",
+        "lies",
+        "lying",
+        "pressed",
+        "also",
+        "just",
+        "only",
+        "to",
+        "down",
+        "up",
+        "remain",
+        "remains",
+        "wrap",
+        "wraps",
+        "hook",
+        "hooks",
+        "come",
+        "comes",
+        "firm",
+        "directly",
+        "right",
+    }
+)
+_DIRECT_VERBS = (
+    frozenset(
+        {
+            "touch",
+            "touches",
+            "touching",
+            "hold",
+            "holds",
+            "holding",
+            "grip",
+            "grips",
+            "gripping",
+            "grasp",
+            "grasps",
+            "grasping",
+            "support",
+            "supports",
+            "supporting",
+            "steady",
+            "steadies",
+            "steadying",
+            "pinch",
+            "pinches",
+            "pinching",
+            "contact",
+            "contacts",
+            "contacting",
+            "cradle",
+            "cradles",
+            "clasp",
+            "clasps",
+            "grab",
+            "grabs",
+            "secure",
+            "secures",
+            "take",
+            "takes",
+            "tap",
+            "taps",
+        }
+    )
+    | PRESS_VERBS
+)
+_LEFT_FILLER = frozenset(
+    {
+        "your",
+        "the",
+        "of",
+        "tips",
+        "tip",
+        "only",
+        "just",
+        "both",
+        "all",
+        "firmly",
+        "gently",
+        "lightly",
+        "tightly",
+        "securely",
+        "my",
+    }
+)
 _LEFT_MARKERS = frozenset({"with", "using", "between", "from", "via", "in", "by"})
 _NEG_SKIP_FREE = frozenset({"the", "its", "their", "any", "either", "of", "your"})
 _NEG_LIST = frozenset({"and", "or", "nor", "the", "its", "their", "either", "any", ","})
-_BACK_SKIP = frozenset({"keep", "keeping", "kept", "stay", "staying", "should", "must", "always", "well", "far",
-                        "safely", "is", "are", "be", "remain", "remains", "remaining"})
+_BACK_SKIP = frozenset(
+    {
+        "keep",
+        "keeping",
+        "kept",
+        "stay",
+        "staying",
+        "should",
+        "must",
+        "always",
+        "well",
+        "far",
+        "safely",
+        "is",
+        "are",
+        "be",
+        "remain",
+        "remains",
+        "remaining",
+    }
+)
 _NOT_MARKERS = frozenset({"not", "don't", "dont", "do not", "never"})
 _ONLY_WORDS = frozenset({"only", "just", "solely"})
-_NUMBERS = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "single": 1, "1": 1, "2": 2, "3": 3, "4": 4,
-            "5": 5}
+_NUMBERS = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "single": 1, "1": 1, "2": 2, "3": 3, "4": 4, "5": 5}
 _COUNT_BLOCKERS = frozenset({"all", "your", "the", "other", "remaining", "these", "those", "my", "his", "her"})
 _HYPHEN_COUNT = re.compile(r"^(one|two|three|four|five|[1-5])-finger(s|ed)?$")
 
@@ -149,7 +318,7 @@ class _Atom:
 def _phrase_at(tokens: list[str], i: int, table: Mapping[tuple[str, ...], object], longest: int):
     """The longest phrase of `table` starting at token i, as (length, value), or None."""
     for n in range(min(longest, len(tokens) - i), 0, -1):
-        key = tuple(tokens[i:i + n])
+        key = tuple(tokens[i : i + n])
         if key in table:
             return n, table[key]
     return None
@@ -161,7 +330,7 @@ def _finger_atom(tokens: list[str], i: int) -> _Atom | None:
     if hit:
         n, (fingers, tip, other) = hit
         return _Atom(i, i + n, fingers, "atom" if tip else None, other)
-    key = tuple(tokens[i:i + 2])
+    key = tuple(tokens[i : i + 2])
     if key in _COUNTED and i > 0 and tokens[i - 1] in _GROUP_LEADERS:
         return _Atom(i, i + 2, _COUNTED[key])
     if tokens[i] in FINGER_HEADS:
@@ -249,18 +418,17 @@ def _mark(tokens: list[str], phrases: Mapping[str, str]) -> list[_Item]:
     while i < n:
         hit = _phrase_at(tokens, i, approach, 5)
         if hit:
-            spans.append(_Item("APPROACH", i, i + hit[0], " ".join(tokens[i:i + hit[0]]), value=hit[1]))
-            claimed[i:i + hit[0]] = [True] * hit[0]
+            spans.append(_Item("APPROACH", i, i + hit[0], " ".join(tokens[i : i + hit[0]]), value=hit[1]))
+            claimed[i : i + hit[0]] = [True] * hit[0]
             i += hit[0]
         else:
             i += 1
     for a in _finger_atoms(tokens, claimed):
         kind = "TIPS" if a.tip == "generic" else "GROUP"
         tipped = a.fingers if a.tip in ("atom", "forward", "back") else ()
-        item = _Item(kind, a.start, a.end, " ".join(tokens[a.start:a.end]), a.fingers, tipped, a.other,
-                     value=a.tip)
+        item = _Item(kind, a.start, a.end, " ".join(tokens[a.start : a.end]), a.fingers, tipped, a.other, value=a.tip)
         spans.append(item)
-        claimed[a.start:a.end] = [True] * (a.end - a.start)
+        claimed[a.start : a.end] = [True] * (a.end - a.start)
     nouns = _noun_table(phrases)
     longest = max((len(k) for k in nouns), default=1)
     negs = {tuple(m.split()): m for m in NEGATION_MARKERS}
@@ -274,16 +442,16 @@ def _mark(tokens: list[str], phrases: Mapping[str, str]) -> list[_Item]:
             prev_cat = any(s.kind == "CAT" and s.end == i for s in spans)
             if not (i > 0 and (tokens[i - 1] in DETERMINERS or tokens[i - 1] == "'s" or prev_cat)):
                 hit = None  # "grip the handle", "a power grip": a verb or a grasp noun, not the part
-        if hit and not any(claimed[i:i + hit[0]]):
+        if hit and not any(claimed[i : i + hit[0]]):
             kind, part = hit[1]
-            spans.append(_Item(kind, i, i + hit[0], " ".join(tokens[i:i + hit[0]]), value=part))
-            claimed[i:i + hit[0]] = [True] * hit[0]
+            spans.append(_Item(kind, i, i + hit[0], " ".join(tokens[i : i + hit[0]]), value=part))
+            claimed[i : i + hit[0]] = [True] * hit[0]
             i += hit[0]
             continue
         neg = _phrase_at(tokens, i, negs, 3)
-        if neg and not any(claimed[i:i + neg[0]]):
-            spans.append(_Item("NEG", i, i + neg[0], " ".join(tokens[i:i + neg[0]]), value=neg[1]))
-            claimed[i:i + neg[0]] = [True] * neg[0]
+        if neg and not any(claimed[i : i + neg[0]]):
+            spans.append(_Item("NEG", i, i + neg[0], " ".join(tokens[i : i + neg[0]]), value=neg[1]))
+            claimed[i : i + neg[0]] = [True] * neg[0]
             i += neg[0]
             continue
         i += 1
@@ -300,10 +468,15 @@ def _merge_groups(items: list[_Item]) -> list[_Item]:
     out: list[_Item] = []
     last = -1  # index in `out` of the last group
     for it in items:
-        if it.kind == "GROUP" and not it.other and last >= 0 and not out[last].other and all(
-                o.kind in ("WORD", "BOUND") and o.text in _CONNECTORS for o in out[last + 1:]):
+        if (
+            it.kind == "GROUP"
+            and not it.other
+            and last >= 0
+            and not out[last].other
+            and all(o.kind in ("WORD", "BOUND") and o.text in _CONNECTORS for o in out[last + 1 :])
+        ):
             g = out[last]
-            del out[last + 1:]
+            del out[last + 1 :]
             tipped = set(g.tipped) | set(it.tipped)
             if g.value == "forward":  # "the tips of your thumb and index finger"
                 tipped |= set(it.fingers)
@@ -357,8 +530,9 @@ def _resolve_negation(items: list[_Item]) -> None:
         if j < len(items) and items[j].kind == "NEG":
             marker = items[j].value
             nxt = items[j + 1] if j + 1 < len(items) else None
-            if marker in BACKWARD_MARKERS or (marker in _NOT_MARKERS and nxt is not None and nxt.kind == "WORD"
-                                              and nxt.text in NEGATED_VERBS):
+            if marker in BACKWARD_MARKERS or (
+                marker in _NOT_MARKERS and nxt is not None and nxt.kind == "WORD" and nxt.text in NEGATED_VERBS
+            ):
                 it.negated = True
 
 
@@ -381,9 +555,17 @@ def _attach(items: list[_Item], lo: int, hi: int, gi: int) -> str | None:
     """The part a group at index gi of the clause items[lo:hi] is put on, or None."""
     # Strong right link: "your thumb (should rest) on the lid", "your index finger presses the trigger".
     j, steps = gi + 1, 0
-    while j < hi and items[j].kind == "WORD" and steps < 5 and (
-            items[j].text in _RIGHT_FILLER or items[j].text in _PREPS or items[j].text in _DIRECT_VERBS
-            or items[j].text in DETERMINERS):
+    while (
+        j < hi
+        and items[j].kind == "WORD"
+        and steps < 5
+        and (
+            items[j].text in _RIGHT_FILLER
+            or items[j].text in _PREPS
+            or items[j].text in _DIRECT_VERBS
+            or items[j].text in DETERMINERS
+        )
+    ):
         j, steps = j + 1, steps + 1
     if j < hi and steps and _is_target(items[j]):
         return items[j].value
@@ -430,16 +612,16 @@ def _count(items: list[_Item], tokens: list[str]) -> int | None:
     return None
 
 
-def _labels(part_names: Sequence[str], category: str | None,
-            part_words: Mapping[str, str] | None) -> dict[str, str]:
+def _labels(part_names: Sequence[str], category: str | None, part_words: Mapping[str, str] | None) -> dict[str, str]:
     if part_words is not None:
         return {str(k): str(v) for k, v in part_words.items()}
     known = category_parts().get(category or "", {})
     return {p: known[p] for p in part_names if p in known}
 
 
-def parse_guidance(text: str, part_names: Sequence[str], category: str | None = None,
-                   part_words: Mapping[str, str] | None = None) -> ParsedGuidance:
+def parse_guidance(
+    text: str, part_names: Sequence[str], category: str | None = None, part_words: Mapping[str, str] | None = None
+) -> ParsedGuidance:
     """The contacts, approach, grasp type, avoided parts, count and tips that an English sentence asks for."""
     tokens = tokenize(text)
     phrases = part_phrases(tuple(part_names), _labels(part_names, category, part_words))
@@ -462,9 +644,10 @@ def parse_guidance(text: str, part_names: Sequence[str], category: str | None = 
         lo, hi = clauses[c]
         if any(items[k].kind == "CAT" for k in range(lo, hi)):
             continue
-        before = [items[k].value for lo, hi in clauses[:c][::-1] for k in range(hi - 1, lo - 1, -1)
-                  if _is_target(items[k])]
-        after = [items[k].value for lo, hi in clauses[c + 1:] for k in range(lo, hi) if _is_target(items[k])]
+        before = [
+            items[k].value for lo, hi in clauses[:c][::-1] for k in range(hi - 1, lo - 1, -1) if _is_target(items[k])
+        ]
+        after = [items[k].value for lo, hi in clauses[c + 1 :] for k in range(lo, hi) if _is_target(items[k])]
         g.part = before[0] if before else (after[0] if after else None)
     groups = [g for g in items if g.kind == "GROUP" and not g.negated]
     explicit = [f for g in groups if not g.other for f in g.fingers]
@@ -482,11 +665,18 @@ def parse_guidance(text: str, part_names: Sequence[str], category: str | None = 
         tipped |= {f for f in fingers if f != "palm"}
     # A PART item always carries its part name; the None test only narrows the type.
     parts = tuple(dict.fromkeys(it.value for it in items if _is_target(it) and it.value is not None))
-    avoid = tuple(dict.fromkeys(it.value for it in items
-                                if it.kind == "PART" and it.avoided and it.value is not None))
+    avoid = tuple(dict.fromkeys(it.value for it in items if it.kind == "PART" and it.avoided and it.value is not None))
     approach = next((it.value for it in items if it.kind == "APPROACH"), None)
-    return ParsedGuidance(mentions, fingers, parts, avoid, approach, _grasp(items, clauses, tokens),
-                          _count(items, tokens), finger_order(tipped - {"palm"}))
+    return ParsedGuidance(
+        mentions,
+        fingers,
+        parts,
+        avoid,
+        approach,
+        _grasp(items, clauses, tokens),
+        _count(items, tokens),
+        finger_order(tipped - {"palm"}),
+    )
 
 
 def _grasp(items: list[_Item], clauses: list[tuple[int, int]], tokens: list[str]) -> str | None:

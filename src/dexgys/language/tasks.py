@@ -8,24 +8,39 @@ from __future__ import annotations
 
 # Per category, per OakInk intent id: "0001" use, "0002" hold, "0003" lift up, "0004" hand over.
 _USE: dict[str, tuple[tuple[str, str], ...]] = {
-    "mug": (("drink", "drink from {obj}"), ("sip", "take a sip from {obj}"),
-            ("coffee", "drink your coffee from {obj}")),
+    "mug": (
+        ("drink", "drink from {obj}"),
+        ("sip", "take a sip from {obj}"),
+        ("coffee", "drink your coffee from {obj}"),
+    ),
     "cup": (("drink", "drink from {obj}"), ("sip", "take a sip from {obj}")),
     "bottle": (("open", "open {obj}"), ("pour", "pour water from {obj}"), ("drink", "drink from {obj}")),
     "lotion_pump": (("dispense", "dispense some lotion from {obj}"), ("lotion", "get some lotion out of {obj}")),
-    "trigger_sprayer": (("spray", "spray some water with {obj}"), ("plants", "spray the plants with {obj}"),
-                        ("mist", "mist the plants with {obj}")),
-    "wineglass": (("drink", "drink wine from {obj}"), ("sip", "take a sip of wine from {obj}"),
-                  ("toast", "raise {obj} for a toast")),
+    "trigger_sprayer": (
+        ("spray", "spray some water with {obj}"),
+        ("plants", "spray the plants with {obj}"),
+        ("mist", "mist the plants with {obj}"),
+    ),
+    "wineglass": (
+        ("drink", "drink wine from {obj}"),
+        ("sip", "take a sip of wine from {obj}"),
+        ("toast", "raise {obj} for a toast"),
+    ),
     "bowl": (("eat", "eat soup from {obj}"), ("serve", "serve food in {obj}")),
     "teapot": (("pour", "pour tea from {obj}"), ("pour_cup", "pour a cup of tea with {obj}")),
     "fryingpan": (("cook", "cook with {obj}"), ("fry", "fry an egg in {obj}"), ("flip", "flip a pancake in {obj}")),
-    "knife": (("cut", "cut bread with {obj}"), ("slice", "slice vegetables with {obj}"),
-              ("chop", "chop an onion with {obj}")),
+    "knife": (
+        ("cut", "cut bread with {obj}"),
+        ("slice", "slice vegetables with {obj}"),
+        ("chop", "chop an onion with {obj}"),
+    ),
     "hammer": (("nail", "hammer a nail in with {obj}"), ("drive", "drive a nail with {obj}")),
     "screwdriver": (("turn", "turn a screw with {obj}"), ("tighten", "tighten a screw with {obj}")),
-    "pincer": (("remove", "remove a nail with {obj}"), ("wire", "cut a wire with {obj}"),
-               ("bend", "bend a wire with {obj}")),
+    "pincer": (
+        ("remove", "remove a nail with {obj}"),
+        ("wire", "cut a wire with {obj}"),
+        ("bend", "bend a wire with {obj}"),
+    ),
     "scissors": (("cut", "cut paper with {obj}"), ("trim", "trim a sheet of paper with {obj}")),
     "power_drill": (("drill", "drill a hole with {obj}"), ("screw", "drive in a screw with {obj}")),
     "game_controller": (("play", "play a game with {obj}"), ("video_game", "play a video game with {obj}")),
@@ -34,10 +49,17 @@ _USE: dict[str, tuple[tuple[str, str], ...]] = {
 }
 _HOLD = (("steady", "keep {obj} steady"), ("still", "hold {obj} still"))
 _UPRIGHT = ("mug", "cup", "bottle", "lotion_pump", "trigger_sprayer", "wineglass", "bowl", "teapot")
-_LIFT = (("pick_up", "pick {obj} up from the table"), ("lift_table", "lift {obj} from the table"),
-         ("carry", "carry {obj} to another place"))
-_HANDOVER = (("pass", "pass {obj} to someone"), ("give", "give {obj} to someone"), ("friend", "hand {obj} to a friend"),
-             ("offer", "offer {obj} to another person"))
+_LIFT = (
+    ("pick_up", "pick {obj} up from the table"),
+    ("lift_table", "lift {obj} from the table"),
+    ("carry", "carry {obj} to another place"),
+)
+_HANDOVER = (
+    ("pass", "pass {obj} to someone"),
+    ("give", "give {obj} to someone"),
+    ("friend", "hand {obj} to a friend"),
+    ("offer", "offer {obj} to another person"),
+)
 _SHARP = ("knife", "scissors", "screwdriver", "pincer")
 
 

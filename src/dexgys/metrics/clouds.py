@@ -35,8 +35,12 @@ def label_points(obj_pts: Tensor, hand_pts: Tensor) -> Tensor:
     if obj_pts.ndim == 2:
         obj_pts = obj_pts.expand(b, -1, -1)
     xyz = unit_sphere(torch.cat([obj_pts.to(hand_pts), hand_pts], dim=1))
-    flag = torch.cat([torch.zeros(obj_pts.shape[1], dtype=xyz.dtype, device=xyz.device),
-                      torch.ones(hand_pts.shape[1], dtype=xyz.dtype, device=xyz.device)])
+    flag = torch.cat(
+        [
+            torch.zeros(obj_pts.shape[1], dtype=xyz.dtype, device=xyz.device),
+            torch.ones(hand_pts.shape[1], dtype=xyz.dtype, device=xyz.device),
+        ]
+    )
     return torch.cat([xyz, flag.expand(b, -1)[..., None]], dim=-1)
 
 

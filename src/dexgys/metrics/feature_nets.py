@@ -36,9 +36,17 @@ class CloudPointNet(nn.Module):
     products on a CPU, and the inputs are already normalised (unit sphere, 0 / 1 flag).
     """
 
-    def __init__(self, n_categories: int, n_intents: int, widths: tuple[int, ...] = (32, 64, 128),
-                 feature_dim: int = FEATURE_DIM, in_channels: int = 4, hidden: int = 256,
-                 dropout: float = 0.3, n_joints: int = 0) -> None:
+    def __init__(
+        self,
+        n_categories: int,
+        n_intents: int,
+        widths: tuple[int, ...] = (32, 64, 128),
+        feature_dim: int = FEATURE_DIM,
+        in_channels: int = 4,
+        hidden: int = 256,
+        dropout: float = 0.3,
+        n_joints: int = 0,
+    ) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         c = in_channels
@@ -49,8 +57,9 @@ class CloudPointNet(nn.Module):
                 layers.append(nn.ReLU())
             c = w
         self.point_mlp = nn.Sequential(*layers)
-        self.global_mlp = nn.Sequential(nn.Linear(c, hidden, bias=False), nn.BatchNorm1d(hidden), nn.ReLU(),
-                                        nn.Linear(hidden, feature_dim))
+        self.global_mlp = nn.Sequential(
+            nn.Linear(c, hidden, bias=False), nn.BatchNorm1d(hidden), nn.ReLU(), nn.Linear(hidden, feature_dim)
+        )
         self.heads = _Heads(feature_dim, n_categories, n_intents, dropout, n_joints)
 
     def features(self, cloud: Tensor) -> Tensor:
@@ -67,9 +76,16 @@ class CloudPointNet(nn.Module):
 class RenderCNN(nn.Module):
     """CNN (strided 3 x 3 convolutions, global average pool, linear) on [B, C, R, R] renders; `features` as above."""
 
-    def __init__(self, n_categories: int, n_intents: int, widths: tuple[int, ...] = (32, 64, 128, 256),
-                 feature_dim: int = FEATURE_DIM, in_channels: int = 6, dropout: float = 0.3,
-                 n_joints: int = 0) -> None:
+    def __init__(
+        self,
+        n_categories: int,
+        n_intents: int,
+        widths: tuple[int, ...] = (32, 64, 128, 256),
+        feature_dim: int = FEATURE_DIM,
+        in_channels: int = 6,
+        dropout: float = 0.3,
+        n_joints: int = 0,
+    ) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         c = in_channels
@@ -130,18 +146,30 @@ class FeatureNets:
         return self
 
 
-def build_feature_nets(categories: list[str], intents: tuple[str, ...] = INTENTS,
-                       pointnet: dict[str, Any] | None = None, cnn: dict[str, Any] | None = None,
-                       **config: Any) -> FeatureNets:
+def build_feature_nets(
+    categories: list[str],
+    intents: tuple[str, ...] = INTENTS,
+    pointnet: dict[str, Any] | None = None,
+    cnn: dict[str, Any] | None = None,
+    **config: Any,
+) -> FeatureNets:
     """Freshly initialised networks for these label vocabularies (architecture overrides in `pointnet` / `cnn`)."""
     pn_kw, cnn_kw = dict(pointnet or {}), dict(cnn or {})
     for kw in (pn_kw, cnn_kw):
         if "widths" in kw:
             kw["widths"] = tuple(kw["widths"])
-    cfg = {"format": FORMAT, "version": 1, "categories": list(categories), "intents": list(intents),
-           "pointnet": pn_kw, "cnn": cnn_kw, **config}
-    return FeatureNets(CloudPointNet(len(categories), len(intents), **pn_kw),
-                       RenderCNN(len(categories), len(intents), **cnn_kw), cfg)
+    cfg = {
+        "format": FORMAT,
+        "version": 1,
+        "categories": list(categories),
+        "intents": list(intents),
+        "pointnet": pn_kw,
+        "cnn": cnn_kw,
+        **config,
+    }
+    return FeatureNets(
+        CloudPointNet(len(categories), len(intents), **pn_kw), RenderCNN(len(categories), len(intents), **cnn_kw), cfg
+    )
 
 
 def save_feature_nets(nets: FeatureNets, folder: str | Path) -> Path:
@@ -149,8 +177,10 @@ def save_feature_nets(nets: FeatureNets, folder: str | Path) -> Path:
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     for net, name in ((nets.pointnet, POINTNET_FILE), (nets.cnn, CNN_FILE)):
-        state = {k: v.detach().to(torch.float32).contiguous() if v.is_floating_point() else v.detach().contiguous()
-                 for k, v in net.state_dict().items()}
+        state = {
+            k: v.detach().to(torch.float32).contiguous() if v.is_floating_point() else v.detach().contiguous()
+            for k, v in net.state_dict().items()
+        }
         save_file(state, str(out / name), metadata={"format": FORMAT})
         # safetensors writes owner-only files; shipped package data must be readable by everyone.
         (out / name).chmod(0o644)
@@ -168,8 +198,9 @@ def _load(folder: str) -> FeatureNets:
     root = Path(folder)
     cfg_path = root / CONFIG_FILE
     if not cfg_path.is_file():
-        raise FileNotFoundError(f"no feature networks in {root} ({CONFIG_FILE} missing); train them with "
-                                "scripts/train_feature_nets.py")
+        raise FileNotFoundError(
+            f"no feature networks in {root} ({CONFIG_FILE} missing); train them with scripts/train_feature_nets.py"
+        )
     cfg = json.loads(cfg_path.read_text())
     if cfg.get("format") != FORMAT:
         raise ValueError(f"{cfg_path}: format {cfg.get('format')!r}, expected {FORMAT!r}")

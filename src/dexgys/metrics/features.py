@@ -68,14 +68,22 @@ def split_pairs(pairs: Sequence[tuple[Any, Any]]) -> tuple[Tensor, list[Any]]:
 class Table1Features:
     """Features and Frechet distances of grasp sets under the shipped dexgys PointNet and CNN (deterministic, CPU)."""
 
-    def __init__(self, hand: HandModel, nets: FeatureNets | None = None, batch_size: int = 128, seed: int = 0,
-                 allow_other_hand: bool = False) -> None:
+    def __init__(
+        self,
+        hand: HandModel,
+        nets: FeatureNets | None = None,
+        batch_size: int = 128,
+        seed: int = 0,
+        allow_other_hand: bool = False,
+    ) -> None:
         self.hand = hand
         self.nets = nets if nets is not None else load_feature_nets()
         trained_on = self.nets.config.get("hand", "shadow")
         if getattr(hand, "name", None) != trained_on and not allow_other_hand:
-            raise ValueError(f"the feature networks were trained on the {trained_on!r} hand, not "
-                             f"{getattr(hand, 'name', None)!r}; pass allow_other_hand=True to use them anyway")
+            raise ValueError(
+                f"the feature networks were trained on the {trained_on!r} hand, not "
+                f"{getattr(hand, 'name', None)!r}; pass allow_other_hand=True to use them anyway"
+            )
         self.batch_size = int(batch_size)
         self.seed = int(seed)
         self.cloud_points = int(self.nets.config.get("cloud_points", CLOUD_POINTS))
@@ -101,7 +109,7 @@ class Table1Features:
         # Stable order by each object's first appearance: every group is contiguous, results do not depend on ids.
         order = np.array(sorted(range(len(objs)), key=lambda i: (first[keys[i]], i)), dtype=np.int64)
         for s in range(0, len(order), self.batch_size):
-            idx = order[s:s + self.batch_size]
+            idx = order[s : s + self.batch_size]
             groups: list[tuple[Any, slice]] = []
             start = 0
             for j in range(1, len(idx) + 1):
@@ -112,8 +120,10 @@ class Table1Features:
 
     def _object_samples(self, cache: dict[int, tuple[Tensor, Tensor]], obj: Any, like: Tensor) -> tuple[Tensor, Tensor]:
         if id(obj) not in cache:
-            cache[id(obj)] = (object_points(obj, self.cloud_points, self.seed, like),
-                              object_points(obj, self.render_points, self.seed, like))
+            cache[id(obj)] = (
+                object_points(obj, self.cloud_points, self.seed, like),
+                object_points(obj, self.render_points, self.seed, like),
+            )
         return cache[id(obj)]
 
     def inputs(self, poses: Tensor | np.ndarray | Sequence[Any], objects: Any) -> tuple[Tensor, Tensor]:
@@ -130,24 +140,35 @@ class Table1Features:
         inv = torch.from_numpy(np.argsort(np.concatenate(order)))
         return torch.cat(clouds)[inv], torch.cat(renders)[inv]
 
-    def _chunk_inputs(self, pose: Tensor, groups: list[tuple[Any, slice]], cache: dict[int, tuple[Tensor, Tensor]],
-                      keys: Sequence[str]) -> dict[str, Tensor]:
+    def _chunk_inputs(
+        self,
+        pose: Tensor,
+        groups: list[tuple[Any, slice]],
+        cache: dict[int, tuple[Tensor, Tensor]],
+        keys: Sequence[str],
+    ) -> dict[str, Tensor]:
         """Network inputs of one chunk (whose poses are grouped by object) for the metrics in `keys`."""
         out: dict[str, Tensor] = {}
         if PFID_KEY in keys:
             hand_pts = self.hand.surface_points(pose, n=self.cloud_points, seed=self.seed).to(torch.float32)
-            out[PFID_KEY] = torch.cat([label_points(self._object_samples(cache, obj, hand_pts)[0], hand_pts[sl])
-                                       for obj, sl in groups])
+            out[PFID_KEY] = torch.cat(
+                [label_points(self._object_samples(cache, obj, hand_pts)[0], hand_pts[sl]) for obj, sl in groups]
+            )
         if FID_KEY in keys:
             hand_pts = self.hand.surface_points(pose, n=self.render_points, seed=self.seed).to(torch.float32)
-            out[FID_KEY] = torch.cat([render_points(self._object_samples(cache, obj, hand_pts)[1], hand_pts[sl],
-                                                    self.resolution) for obj, sl in groups])
+            out[FID_KEY] = torch.cat(
+                [
+                    render_points(self._object_samples(cache, obj, hand_pts)[1], hand_pts[sl], self.resolution)
+                    for obj, sl in groups
+                ]
+            )
         return out
 
     # ----- features ----------------------------------------------------------------------------------------------
     @torch.inference_mode()
-    def features(self, poses: Tensor | np.ndarray | Sequence[Any], objects: Any,
-                 keys: Sequence[str] = tuple(METRIC_NAMES)) -> dict[str, np.ndarray]:
+    def features(
+        self, poses: Tensor | np.ndarray | Sequence[Any], objects: Any, keys: Sequence[str] = tuple(METRIC_NAMES)
+    ) -> dict[str, np.ndarray]:
         """Features of N grasps per metric key: {"pfid_dexgys": [N, 256], "fid_dexgys": [N, 256]} (float64)."""
         unknown = set(keys) - set(METRIC_NAMES)
         if unknown:
@@ -170,8 +191,9 @@ class Table1Features:
                 out[k][idx] = f
         return out
 
-    def statistics(self, poses: Tensor | np.ndarray | Sequence[Any], objects: Any,
-                   keys: Sequence[str] = tuple(METRIC_NAMES)) -> Statistics:
+    def statistics(
+        self, poses: Tensor | np.ndarray | Sequence[Any], objects: Any, keys: Sequence[str] = tuple(METRIC_NAMES)
+    ) -> Statistics:
         """Per metric key, the (mean, covariance) of the features of N >= 2 grasps (to reuse as a reference)."""
         return {k: feature_statistics(f) for k, f in self.features(poses, objects, keys).items()}
 
@@ -180,38 +202,61 @@ class Table1Features:
         """Per metric key present in both, the Frechet distance between two sets' statistics."""
         return {k: frechet_distance(*stats_a[k], *stats_b[k]) for k in METRIC_NAMES if k in stats_a and k in stats_b}
 
-    def distances_to(self, reference: Statistics, poses: Tensor | np.ndarray | Sequence[Any],
-                     objects: Any) -> dict[str, float]:
+    def distances_to(
+        self, reference: Statistics, poses: Tensor | np.ndarray | Sequence[Any], objects: Any
+    ) -> dict[str, float]:
         """Per metric key in `reference` (precomputed statistics), the distance of a grasp set to it."""
         return self.distances_between(reference, self.statistics(poses, objects, [k for k in reference]))
 
-    def distances(self, poses_a: Tensor | np.ndarray | Sequence[Any], objects_a: Any,
-                  poses_b: Tensor | np.ndarray | Sequence[Any], objects_b: Any,
-                  keys: Sequence[str] = tuple(METRIC_NAMES)) -> dict[str, float]:
+    def distances(
+        self,
+        poses_a: Tensor | np.ndarray | Sequence[Any],
+        objects_a: Any,
+        poses_b: Tensor | np.ndarray | Sequence[Any],
+        objects_b: Any,
+        keys: Sequence[str] = tuple(METRIC_NAMES),
+    ) -> dict[str, float]:
         """{"pfid_dexgys", "fid_dexgys"} between grasp sets A and B (each: poses [N, 6+J], one object per pose)."""
-        return self.distances_between(self.statistics(poses_a, objects_a, keys),
-                                      self.statistics(poses_b, objects_b, keys))
+        return self.distances_between(
+            self.statistics(poses_a, objects_a, keys), self.statistics(poses_b, objects_b, keys)
+        )
 
-    def pair_distances(self, pairs_a: Sequence[tuple[Any, Any]], pairs_b: Sequence[tuple[Any, Any]]
-                       ) -> dict[str, float]:
+    def pair_distances(
+        self, pairs_a: Sequence[tuple[Any, Any]], pairs_b: Sequence[tuple[Any, Any]]
+    ) -> dict[str, float]:
         """As `distances`, for two lists of (pose [6+J], ObjectAsset) pairs."""
         return self.distances(*split_pairs(pairs_a), *split_pairs(pairs_b))
 
 
-def table1_distances(hand: HandModel, poses_a: Tensor | np.ndarray | Sequence[Any], objects_a: Any,
-                     poses_b: Tensor | np.ndarray | Sequence[Any], objects_b: Any,
-                     keys: Sequence[str] = tuple(METRIC_NAMES)) -> dict[str, float]:
+def table1_distances(
+    hand: HandModel,
+    poses_a: Tensor | np.ndarray | Sequence[Any],
+    objects_a: Any,
+    poses_b: Tensor | np.ndarray | Sequence[Any],
+    objects_b: Any,
+    keys: Sequence[str] = tuple(METRIC_NAMES),
+) -> dict[str, float]:
     """{"pfid_dexgys": P-FID (dexgys PointNet), "fid_dexgys": FID (dexgys CNN)} between grasp sets A and B."""
     return Table1Features(hand).distances(poses_a, objects_a, poses_b, objects_b, keys)
 
 
-def pfid(hand: HandModel, poses_a: Tensor | np.ndarray | Sequence[Any], objects_a: Any,
-         poses_b: Tensor | np.ndarray | Sequence[Any], objects_b: Any) -> float:
+def pfid(
+    hand: HandModel,
+    poses_a: Tensor | np.ndarray | Sequence[Any],
+    objects_a: Any,
+    poses_b: Tensor | np.ndarray | Sequence[Any],
+    objects_b: Any,
+) -> float:
     """P-FID (dexgys PointNet) between grasp sets A and B (poses [N, 6+J] in the object frame, one object each)."""
     return table1_distances(hand, poses_a, objects_a, poses_b, objects_b, (PFID_KEY,))[PFID_KEY]
 
 
-def fid(hand: HandModel, poses_a: Tensor | np.ndarray | Sequence[Any], objects_a: Any,
-        poses_b: Tensor | np.ndarray | Sequence[Any], objects_b: Any) -> float:
+def fid(
+    hand: HandModel,
+    poses_a: Tensor | np.ndarray | Sequence[Any],
+    objects_a: Any,
+    poses_b: Tensor | np.ndarray | Sequence[Any],
+    objects_b: Any,
+) -> float:
     """FID (dexgys CNN) between grasp sets A and B (poses [N, 6+J] in the object frame, one object each)."""
     return table1_distances(hand, poses_a, objects_a, poses_b, objects_b, (FID_KEY,))[FID_KEY]

@@ -34,8 +34,9 @@ def _sqrtm_product(sigma1: np.ndarray, sigma2: np.ndarray) -> np.ndarray | None:
     return covmean
 
 
-def frechet_distance(mu1: ArrayLike, sigma1: ArrayLike, mu2: ArrayLike, sigma2: ArrayLike,
-                     eps: float = SQRTM_EPS) -> float:
+def frechet_distance(
+    mu1: ArrayLike, sigma1: ArrayLike, mu2: ArrayLike, sigma2: ArrayLike, eps: float = SQRTM_EPS
+) -> float:
     """Frechet distance |mu1 - mu2|^2 + tr(S1 + S2 - 2 (S1 S2)^(1/2)) between two Gaussians (pytorch-fid's formula).
 
     As pytorch-fid: the matrix square root is scipy's `sqrtm`; when it is not finite (near-singular covariances),
@@ -53,6 +54,8 @@ def frechet_distance(mu1: ArrayLike, sigma1: ArrayLike, mu2: ArrayLike, sigma2: 
         offset = np.eye(s1.shape[0]) * eps
         covmean = _sqrtm_product(s1 + offset, s2 + offset)
         if covmean is None:
-            raise ValueError("the square root of the covariance product has a large imaginary part even with "
-                             f"eps={eps} added: the feature sets are too small or degenerate")
+            raise ValueError(
+                "the square root of the covariance product has a large imaginary part even with "
+                f"eps={eps} added: the feature sets are too small or degenerate"
+            )
     return float(diff @ diff + np.trace(s1) + np.trace(s2) - 2.0 * np.trace(covmean))

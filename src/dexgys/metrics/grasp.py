@@ -13,7 +13,7 @@ from dexgys.metrics.q1 import q1
 if TYPE_CHECKING:
     from dexgys.hands import HandModel
 
-CONTACT_THRESHOLD = 0.01   # m, DexGraspNet / DexGYS
+CONTACT_THRESHOLD = 0.01  # m, DexGraspNet / DexGYS
 PENETRATION_THRESHOLD = 0.005  # m, grasps deeper than this get Q1 = 0
 HAND_POINTS = 2048
 OBJECT_POINTS = 4096
@@ -24,8 +24,14 @@ def _object_points(obj: Any, n: int, seed: int, like: Tensor) -> Tensor:
     return torch.as_tensor(pts, dtype=like.dtype, device=like.device)
 
 
-def max_penetration(hand: HandModel, pose: Tensor, obj: Any, n_points: int = OBJECT_POINTS, seed: int = 0,
-                    object_points: Tensor | None = None) -> Tensor:
+def max_penetration(
+    hand: HandModel,
+    pose: Tensor,
+    obj: Any,
+    n_points: int = OBJECT_POINTS,
+    seed: int = 0,
+    object_points: Tensor | None = None,
+) -> Tensor:
     """Pen. [B] (m): the deepest object surface point inside the hand's collision geometry, max(0, -d).
 
     DexGYS: "the maximal penetration depth from the object point cloud to hand meshes". The object cloud is
@@ -44,8 +50,14 @@ def self_penetration(hand: HandModel, pose: Tensor) -> Tensor:
     return hand.self_penetration(pose)
 
 
-def hand_object_contacts(hand: HandModel, pose: Tensor, obj: Any, threshold: float = CONTACT_THRESHOLD,
-                         n_points: int = HAND_POINTS, seed: int = 0) -> tuple[Tensor, Tensor, Tensor]:
+def hand_object_contacts(
+    hand: HandModel,
+    pose: Tensor,
+    obj: Any,
+    threshold: float = CONTACT_THRESHOLD,
+    n_points: int = HAND_POINTS,
+    seed: int = 0,
+) -> tuple[Tensor, Tensor, Tensor]:
     """Per link, the hand surface point nearest the object: (points [B, L, 3], normals [B, L, 3], mask [B, L]).
 
     DexGraspNet's rule: a link is in contact when that point's distance to the object is below `threshold`;
@@ -66,8 +78,14 @@ def hand_object_contacts(hand: HandModel, pose: Tensor, obj: Any, threshold: flo
     return surface, n, mask
 
 
-def grasp_q1(hand: HandModel, pose: Tensor, obj: Any, contact_threshold: float = CONTACT_THRESHOLD,
-             penetration_threshold: float = PENETRATION_THRESHOLD, penetration: Tensor | None = None) -> Tensor:
+def grasp_q1(
+    hand: HandModel,
+    pose: Tensor,
+    obj: Any,
+    contact_threshold: float = CONTACT_THRESHOLD,
+    penetration_threshold: float = PENETRATION_THRESHOLD,
+    penetration: Tensor | None = None,
+) -> Tensor:
     """Q1 [B] of hand grasps on an object (DexGYS / DexGraspNet): contacts within 1 cm, 0 if Pen. > 5 mm.
 
     Torques are taken about the object's centre, its frame's origin (meshes are bbox-centred).

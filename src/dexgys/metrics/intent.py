@@ -21,21 +21,23 @@ from torch import Tensor
 
 from dexgys.geometry import axis_angle_to_matrix
 
-CONTACT_HOLDS = 0.01          # m: a named contact holds when the finger comes this close to the part
+CONTACT_HOLDS = 0.01  # m: a named contact holds when the finger comes this close to the part
 APPROACHES = ("above", "below", "side")
-_ABOVE_COS = float(np.cos(np.radians(45.0)))   # palm within 45 degrees of straight down / up
-_SIDE_SIN = float(np.sin(np.radians(30.0)))    # palm within 30 degrees of horizontal
+_ABOVE_COS = float(np.cos(np.radians(45.0)))  # palm within 45 degrees of straight down / up
+_SIDE_SIN = float(np.sin(np.radians(30.0)))  # palm within 30 degrees of horizontal
 
 
-def finger_part_distances(hand: Any, pose: Tensor, points: np.ndarray, part_ids: np.ndarray,
-                          n_parts: int) -> tuple[list[str], np.ndarray]:
+def finger_part_distances(
+    hand: Any, pose: Tensor, points: np.ndarray, part_ids: np.ndarray, n_parts: int
+) -> tuple[list[str], np.ndarray]:
     """Distance from each finger (and palm) to each part: (names, [B, F, n_parts]), min over its anchors."""
     anchors = hand.contact_anchors(pose).detach().to(torch.float64)  # [B, A, 3]
     pts = torch.as_tensor(points, dtype=torch.float64, device=anchors.device)
     d = torch.cdist(anchors, pts[None].expand(anchors.shape[0], -1, -1))  # [B, A, N]
     ids = torch.as_tensor(part_ids, device=anchors.device)
-    per_part = torch.full((anchors.shape[0], anchors.shape[1], n_parts), float("inf"), dtype=torch.float64,
-                          device=anchors.device)
+    per_part = torch.full(
+        (anchors.shape[0], anchors.shape[1], n_parts), float("inf"), dtype=torch.float64, device=anchors.device
+    )
     for p in range(n_parts):
         sel = ids == p
         if bool(sel.any()):
@@ -46,9 +48,15 @@ def finger_part_distances(hand: Any, pose: Tensor, points: np.ndarray, part_ids:
     return names, out.cpu().numpy()
 
 
-def named_contact_scores(hand: Any, poses: Tensor, obj: Any, named: Sequence[tuple[str, str]],
-                         threshold: float = CONTACT_HOLDS, n_points: int = 4096,
-                         seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def named_contact_scores(
+    hand: Any,
+    poses: Tensor,
+    obj: Any,
+    named: Sequence[tuple[str, str]],
+    threshold: float = CONTACT_HOLDS,
+    n_points: int = 4096,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Per grasp [M]: the share of `named` (finger, part) contacts within `threshold`, and whether all hold.
 
     A finger the hand does not have (e.g. "little" on a four-finger hand) or a part the object lacks counts as
@@ -80,7 +88,7 @@ def approach_of(hand: Any, poses: Tensor) -> list[str | None]:
     out: list[str | None] = []
     for z in palm_direction(hand, poses)[:, 2]:
         if z <= -_ABOVE_COS:
-            out.append("above")        # the palm faces down: the hand is over the object
+            out.append("above")  # the palm faces down: the hand is over the object
         elif z >= _ABOVE_COS:
             out.append("below")
         elif abs(z) <= _SIDE_SIN:

@@ -26,8 +26,14 @@ def contact_frames(normals: Tensor) -> tuple[Tensor, Tensor]:
     return u, v
 
 
-def contact_wrenches(points: Tensor, normals: Tensor, mu: float = MU, n_edges: int = N_EDGES,
-                     torque_scale: float = TORQUE_SCALE, centre: Tensor | None = None) -> Tensor:
+def contact_wrenches(
+    points: Tensor,
+    normals: Tensor,
+    mu: float = MU,
+    n_edges: int = N_EDGES,
+    torque_scale: float = TORQUE_SCALE,
+    centre: Tensor | None = None,
+) -> Tensor:
     """Friction-cone edge wrenches [B, K, n_edges, 6] = [f, torque_scale * (p - centre) x f]."""
     n = normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     u, v = contact_frames(n)
@@ -57,8 +63,15 @@ def _spans_plane(p: np.ndarray, tol: float = 1e-9) -> bool:
     return len(s) >= 2 and s[1] > tol * max(1.0, s[0])
 
 
-def q1(contact_points: Tensor, contact_normals: Tensor, mask: Tensor | None = None, mu: float = MU,
-       n_edges: int = N_EDGES, torque_scale: float = TORQUE_SCALE, centre: Tensor | None = None) -> Tensor:
+def q1(
+    contact_points: Tensor,
+    contact_normals: Tensor,
+    mask: Tensor | None = None,
+    mu: float = MU,
+    n_edges: int = N_EDGES,
+    torque_scale: float = TORQUE_SCALE,
+    centre: Tensor | None = None,
+) -> Tensor:
     """Q1 [B]: smallest facet distance of the hull of friction-cone wrenches and 0; 0 when degenerate.
 
     DexGraspNet's definition: per contact with unit normal n, u = normalise((-n_y, n_x, 0)) (or (1, 0, 0)),
@@ -68,16 +81,24 @@ def q1(contact_points: Tensor, contact_normals: Tensor, mask: Tensor | None = No
     contacts, collinear contacts, or a hull Qhull cannot build give 0. Points [B, K, 3] in metres; mask [B, K].
     """
     if contact_points.ndim != 3 or contact_points.shape[-1] != 3 or contact_normals.shape != contact_points.shape:
-        raise ValueError(f"contact_points and contact_normals must both be [B, K, 3], got "
-                         f"{tuple(contact_points.shape)} and {tuple(contact_normals.shape)}")
+        raise ValueError(
+            f"contact_points and contact_normals must both be [B, K, 3], got "
+            f"{tuple(contact_points.shape)} and {tuple(contact_normals.shape)}"
+        )
     b, k, _ = contact_points.shape
     if mask is None:
         mask = torch.ones(b, k, dtype=torch.bool, device=contact_points.device)
     if mask.shape != (b, k):
         raise ValueError(f"mask must be [B, K] = [{b}, {k}], got {tuple(mask.shape)}")
     with torch.no_grad():
-        w = contact_wrenches(contact_points.double(), contact_normals.double(), mu, n_edges, torque_scale,
-                             None if centre is None else centre.double())
+        w = contact_wrenches(
+            contact_points.double(),
+            contact_normals.double(),
+            mu,
+            n_edges,
+            torque_scale,
+            None if centre is None else centre.double(),
+        )
     w_np = w.cpu().numpy()
     m_np = mask.bool().cpu().numpy()
     p_np = contact_points.detach().double().cpu().numpy()

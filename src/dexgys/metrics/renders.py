@@ -62,8 +62,9 @@ def render_views(object_pts: Tensor, hand_pts: Tensor, res: int = RESOLUTION) ->
     return torch.stack(chans, dim=1)
 
 
-def hand_object_render(hand: HandModel, pose: Tensor, obj: Any, n: int = RENDER_POINTS, seed: int = 0,
-                       res: int = RESOLUTION) -> Tensor:
+def hand_object_render(
+    hand: HandModel, pose: Tensor, obj: Any, n: int = RENDER_POINTS, seed: int = 0, res: int = RESOLUTION
+) -> Tensor:
     """The FID image [B, 6, res, res] of grasps `pose` [B, 6+J] on one object (module doc for the layout).
 
     Samples: `obj.sample_points(n, seed)` and `hand.surface_points(pose, n, seed)`, centred and scaled together.

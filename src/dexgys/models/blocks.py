@@ -56,8 +56,9 @@ class TimeResBlock(nn.Module):
         g = norm_groups(width, groups)
         self.in_layers = nn.Sequential(TokenGroupNorm(g, width), nn.SiLU(), nn.Linear(width, width))
         self.emb_layers = nn.Sequential(nn.SiLU(), nn.Linear(emb_dim, width)) if emb_dim else None
-        self.out_layers = nn.Sequential(TokenGroupNorm(g, width), nn.SiLU(), nn.Dropout(dropout),
-                                        nn.Linear(width, width))
+        self.out_layers = nn.Sequential(
+            TokenGroupNorm(g, width), nn.SiLU(), nn.Dropout(dropout), nn.Linear(width, width)
+        )
 
     def time_term(self, emb: Tensor) -> Tensor:
         """The additive time term [B, C] of a time embedding [B, emb_dim]."""
@@ -80,8 +81,9 @@ class TimeResBlock(nn.Module):
 class Attention(nn.Module):
     """Multi-head (cross-)attention, bias-free projections as in the release; key padding mask True = ignore."""
 
-    def __init__(self, query_dim: int, context_dim: int | None = None, heads: int = 8, dim_head: int = 64,
-                 dropout: float = 0.0) -> None:
+    def __init__(
+        self, query_dim: int, context_dim: int | None = None, heads: int = 8, dim_head: int = 64, dropout: float = 0.0
+    ) -> None:
         super().__init__()
         inner = heads * dim_head
         context_dim = context_dim or query_dim
@@ -98,8 +100,13 @@ class Attention(nn.Module):
         """Keys and values [B, heads, Lk, dim_head] of a context, to reuse over calls with the same context."""
         return self._heads(self.to_k(context)), self._heads(self.to_v(context))
 
-    def forward(self, x: Tensor, context: Tensor | None = None, pad_mask: Tensor | None = None,
-                kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    def forward(
+        self,
+        x: Tensor,
+        context: Tensor | None = None,
+        pad_mask: Tensor | None = None,
+        kv: tuple[Tensor, Tensor] | None = None,
+    ) -> Tensor:
         """x [B, Lq, Cq], context [B, Lk, Ck] (default x) or its `project_context`, pad_mask [B, Lk] -> [B, Lq, Cq]."""
         b = x.shape[0]
         if context is None and kv is None and pad_mask is None and x.shape[1] == 1 and not torch.is_grad_enabled():
@@ -141,16 +148,18 @@ class FeedForward(nn.Module):
 class TransformerBlock(nn.Module):
     """Pre-norm self-attention, cross-attention to the context, GEGLU feed-forward; each residual."""
 
-    def __init__(self, dim: int, context_dim: int, heads: int, dim_head: int, dropout: float = 0.0,
-                 ff_mult: float = 2.0) -> None:
+    def __init__(
+        self, dim: int, context_dim: int, heads: int, dim_head: int, dropout: float = 0.0, ff_mult: float = 2.0
+    ) -> None:
         super().__init__()
         self.attn1 = Attention(dim, None, heads, dim_head, dropout)
         self.attn2 = Attention(dim, context_dim, heads, dim_head, dropout)
         self.ff = FeedForward(dim, ff_mult, dropout)
         self.norm1, self.norm2, self.norm3 = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
 
-    def forward(self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None,
-                kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    def forward(
+        self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None, kv: tuple[Tensor, Tensor] | None = None
+    ) -> Tensor:
         """x [B, L, dim], context [B, Lk, context_dim] (or its keys/values `kv`), pad_mask [B, Lk] (True = padding)."""
         x = x + self.attn1(self.norm1(x))
         x = x + self.attn2(self.norm2(x), context, pad_mask, kv)
@@ -160,8 +169,16 @@ class TransformerBlock(nn.Module):
 class ContextTransformer(nn.Module):
     """GroupNorm, projection to heads*dim_head, one TransformerBlock, projection back; residual around all."""
 
-    def __init__(self, width: int, context_dim: int, heads: int = 8, dim_head: int = 64, dropout: float = 0.0,
-                 ff_mult: float = 2.0, groups: int = 32) -> None:
+    def __init__(
+        self,
+        width: int,
+        context_dim: int,
+        heads: int = 8,
+        dim_head: int = 64,
+        dropout: float = 0.0,
+        ff_mult: float = 2.0,
+        groups: int = 32,
+    ) -> None:
         super().__init__()
         inner = heads * dim_head
         self.norm = TokenGroupNorm(norm_groups(width, groups), width, eps=1e-6)
@@ -169,8 +186,9 @@ class ContextTransformer(nn.Module):
         self.block = TransformerBlock(inner, context_dim, heads, dim_head, dropout, ff_mult)
         self.proj_out = nn.Linear(inner, width)
 
-    def forward(self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None,
-                kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    def forward(
+        self, x: Tensor, context: Tensor, pad_mask: Tensor | None = None, kv: tuple[Tensor, Tensor] | None = None
+    ) -> Tensor:
         """x [B, L, width] -> [B, L, width]."""
         return x + self.proj_out(self.block(self.proj_in(self.norm(x)), context, pad_mask, kv))
 
@@ -182,21 +200,35 @@ class PoseDecoder(nn.Module):
     and an MLP of width time_mult*width; with `time=False` (QGC) there is no time input at all.
     """
 
-    def __init__(self, dim: int, context_dim: int, width: int = 512, depth: int = 4, heads: int = 8,
-                 dim_head: int = 64, dropout: float = 0.1, resblock_dropout: float = 0.0, ff_mult: float = 2.0,
-                 time: bool = True, time_mult: int = 2, groups: int = 32) -> None:
+    def __init__(
+        self,
+        dim: int,
+        context_dim: int,
+        width: int = 512,
+        depth: int = 4,
+        heads: int = 8,
+        dim_head: int = 64,
+        dropout: float = 0.1,
+        resblock_dropout: float = 0.0,
+        ff_mult: float = 2.0,
+        time: bool = True,
+        time_mult: int = 2,
+        groups: int = 32,
+    ) -> None:
         super().__init__()
         self.dim, self.width, self.time = dim, width, time
         emb_dim = width * time_mult if time else 0
-        self.time_embed = (nn.Sequential(nn.Linear(width, emb_dim), nn.SiLU(), nn.Linear(emb_dim, emb_dim))
-                           if time else None)
+        self.time_embed = (
+            nn.Sequential(nn.Linear(width, emb_dim), nn.SiLU(), nn.Linear(emb_dim, emb_dim)) if time else None
+        )
         self.in_layer = nn.Linear(dim, width)
         self.res_blocks = nn.ModuleList(TimeResBlock(width, emb_dim, resblock_dropout, groups) for _ in range(depth))
         self.transformers = nn.ModuleList(
             ContextTransformer(width, context_dim, heads, dim_head, dropout, ff_mult, groups) for _ in range(depth)
         )
-        self.out_layers = nn.Sequential(TokenGroupNorm(norm_groups(width, groups), width), nn.SiLU(),
-                                        nn.Linear(width, dim))
+        self.out_layers = nn.Sequential(
+            TokenGroupNorm(norm_groups(width, groups), width), nn.SiLU(), nn.Linear(width, dim)
+        )
 
     @property
     def out_layer(self) -> nn.Linear:
@@ -216,8 +248,15 @@ class PoseDecoder(nn.Module):
         emb = self.time_embed(timestep_embedding(t, self.width).to(dtype))
         return [cast(TimeResBlock, res).time_term(emb) for res in self.res_blocks]
 
-    def forward(self, x: Tensor, t: Tensor | None, context: Tensor, pad_mask: Tensor | None = None,
-                kv: list[tuple[Tensor, Tensor]] | None = None, terms: list[Tensor] | None = None) -> Tensor:
+    def forward(
+        self,
+        x: Tensor,
+        t: Tensor | None,
+        context: Tensor,
+        pad_mask: Tensor | None = None,
+        kv: list[tuple[Tensor, Tensor]] | None = None,
+        terms: list[Tensor] | None = None,
+    ) -> Tensor:
         """x [B, D] or [B, L, D]; t [B] (long or float) or None; context [B, Lk, C] (or `kv` = context_kv(context));
         pad_mask [B, Lk]; `terms` = time_terms(t) when precomputed (t is then not used) -> like x."""
         single = x.ndim == 2

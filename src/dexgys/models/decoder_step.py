@@ -40,7 +40,7 @@ class _Norm:
             self.groups, self.shape = norm.num_groups, (norm.num_channels,)
         elif isinstance(norm, nn.LayerNorm):
             self.groups, self.shape = 0, tuple(norm.normalized_shape)
-        else:   # the decoder's norms are all one of the two; nothing else has these parameters
+        else:  # the decoder's norms are all one of the two; nothing else has these parameters
             raise TypeError(f"expected a GroupNorm or LayerNorm, got {type(norm).__name__}")
         self.weight = None if norm.weight is None else norm.weight.detach()
         self.bias = None if norm.bias is None else norm.bias.detach()
@@ -70,7 +70,7 @@ class _Res:
 
 class _Cross:
     def __init__(self, attn: Attention) -> None:
-        self.q, self.out = _affine(attn.to_q), _affine(cast(nn.Linear, attn.to_out[0]))   # to_out: Linear, Dropout
+        self.q, self.out = _affine(attn.to_q), _affine(cast(nn.Linear, attn.to_out[0]))  # to_out: Linear, Dropout
         self.heads, self.dim_head = attn.heads, attn.dim_head
 
     def __call__(self, x: Tensor, kv: tuple[Tensor, Tensor], mask: Tensor | None) -> Tensor:
@@ -124,8 +124,13 @@ class DecoderStep:
             self.out_norm, self.out = _Norm(decoder.out_layers[0]), _affine(cast(nn.Linear, decoder.out_layers[2]))
         self.timed = decoder.time_embed is not None
 
-    def __call__(self, x: Tensor, kv: list[tuple[Tensor, Tensor]], pad_mask: Tensor | None = None,
-                 terms: list[Tensor] | None = None) -> Tensor:
+    def __call__(
+        self,
+        x: Tensor,
+        kv: list[tuple[Tensor, Tensor]],
+        pad_mask: Tensor | None = None,
+        terms: list[Tensor] | None = None,
+    ) -> Tensor:
         """x [B, D], every block's keys and values [B, heads, Lk, dim_head], pad_mask [B, Lk] (True = padding),
         the time terms [B, width] of each block (`PoseDecoder.time_terms` at t) when time-conditioned -> [B, D]."""
         if x.ndim != 2:

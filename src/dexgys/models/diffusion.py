@@ -39,8 +39,9 @@ class GaussianDiffusion(nn.Module):
     def __init__(self, steps: int = 100, beta_start: float = 1e-4, beta_end: float = 0.01) -> None:
         super().__init__()
         if steps < 1 or not 0.0 < beta_start <= beta_end < 1.0:
-            raise ValueError(f"need steps >= 1 and 0 < beta_start <= beta_end < 1, got {steps}, "
-                             f"{beta_start}, {beta_end}")
+            raise ValueError(
+                f"need steps >= 1 and 0 < beta_start <= beta_end < 1, got {steps}, {beta_start}, {beta_end}"
+            )
         self.steps = int(steps)
         self.beta_start, self.beta_end = float(beta_start), float(beta_end)
         betas = torch.linspace(beta_start, beta_end, steps, dtype=torch.float64)
@@ -74,8 +75,9 @@ class GaussianDiffusion(nn.Module):
         a, s = self.at_step(self.sqrt_alphas_cumprod, t, x0), self.at_step(self.sqrt_one_minus_alphas_cumprod, t, x0)
         return a * x0 + s * noise
 
-    def antithetic_timesteps(self, batch: int, generator: torch.Generator | None = None,
-                             device: torch.device | str | None = None) -> Tensor:
+    def antithetic_timesteps(
+        self, batch: int, generator: torch.Generator | None = None, device: torch.device | str | None = None
+    ) -> Tensor:
         """t [batch] long: the first ceil(batch/2) uniform in [0, T), the rest T-1-t of the first (release's 'half')."""
         dev = generator.device if generator is not None else device
         first = torch.randint(0, self.steps, ((batch + 1) // 2,), generator=generator, device=dev)
@@ -89,21 +91,35 @@ class GaussianDiffusion(nn.Module):
 
     def posterior(self, x0: Tensor, x_t: Tensor, t: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Mean, variance and (clipped) log variance of q(x_{t-1} | x_t, x0)."""
-        mean = (self.at_step(self.posterior_mean_coef_x0, t, x_t) * x0
-                + self.at_step(self.posterior_mean_coef_xt, t, x_t) * x_t)
+        mean = (
+            self.at_step(self.posterior_mean_coef_x0, t, x_t) * x0
+            + self.at_step(self.posterior_mean_coef_xt, t, x_t) * x_t
+        )
         return mean, self.at_step(self.posterior_variance, t, x_t), self.at_step(self.posterior_log_variance, t, x_t)
 
     @staticmethod
-    def _prior(shape: tuple[int, ...], generator: torch.Generator | None, like: Tensor | None,
-               device: torch.device | str | None, dtype: torch.dtype | None) -> Tensor:
+    def _prior(
+        shape: tuple[int, ...],
+        generator: torch.Generator | None,
+        like: Tensor | None,
+        device: torch.device | str | None,
+        dtype: torch.dtype | None,
+    ) -> Tensor:
         ref = like if like is not None else torch.empty(0, device=device, dtype=dtype or torch.float32)
         return randn(shape, generator, ref)
 
     @torch.no_grad()
-    def ddpm_sample(self, denoise_fn: DenoiseFn, shape: tuple[int, ...], generator: torch.Generator | None = None,
-                    device: torch.device | str | None = None, dtype: torch.dtype | None = None,
-                    clip_x0: bool = False, x_T: Tensor | None = None, return_trajectory: bool = False
-                    ) -> Tensor:
+    def ddpm_sample(
+        self,
+        denoise_fn: DenoiseFn,
+        shape: tuple[int, ...],
+        generator: torch.Generator | None = None,
+        device: torch.device | str | None = None,
+        dtype: torch.dtype | None = None,
+        clip_x0: bool = False,
+        x_T: Tensor | None = None,
+        return_trajectory: bool = False,
+    ) -> Tensor:
         """Ancestral DDPM sampling over all T steps from x_T ~ N(0, I); returns x0 [shape] (or [T+1, *shape]).
 
         `clip_x0` clamps each predicted x0 to [-1, 1] before the posterior step (the release does not; the
@@ -129,10 +145,18 @@ class GaussianDiffusion(nn.Module):
         return list(dict.fromkeys(seq))
 
     @torch.no_grad()
-    def ddim_sample(self, denoise_fn: DenoiseFn, shape: tuple[int, ...], steps: int = 10, eta: float = 0.0,
-                    generator: torch.Generator | None = None, device: torch.device | str | None = None,
-                    dtype: torch.dtype | None = None, clip_x0: bool = False, x_T: Tensor | None = None
-                    ) -> Tensor:
+    def ddim_sample(
+        self,
+        denoise_fn: DenoiseFn,
+        shape: tuple[int, ...],
+        steps: int = 10,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        device: torch.device | str | None = None,
+        dtype: torch.dtype | None = None,
+        clip_x0: bool = False,
+        x_T: Tensor | None = None,
+    ) -> Tensor:
         """DDIM (Song et al. 2021) over `steps` of the T timesteps; eta = 0 is deterministic given x_T.
 
         The last step returns the predicted x0 itself. `clip_x0` as in `ddpm_sample` (the implied noise is then
@@ -152,7 +176,7 @@ class GaussianDiffusion(nn.Module):
             eps = self.predict_noise(x, t, x0)
             a_t, a_prev = float(ab[i]), float(ab[seq[k + 1]])
             sigma = eta * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev)) ** 0.5
-            x = a_prev ** 0.5 * x0 + max(1.0 - a_prev - sigma ** 2, 0.0) ** 0.5 * eps
+            x = a_prev**0.5 * x0 + max(1.0 - a_prev - sigma**2, 0.0) ** 0.5 * eps
             if sigma > 0:
                 x = x + sigma * randn(x.shape, generator, x)
         return x

@@ -29,11 +29,12 @@ if TYPE_CHECKING:
     from dexgys.hands import HandModel
 
 DDIM_STEPS = 10  # DDIM's steps when a caller gives none
-NULL_TEXT = ""   # the sentence of the unconditional model (classifier-free guidance)
+NULL_TEXT = ""  # the sentence of the unconditional model (classifier-free guidance)
 
 
-def encode_condition(object_encoder: nn.Module, text_encoder: nn.Module, text_proj: nn.Module, points: Tensor,
-                     sentences: Sequence[str]) -> Condition:
+def encode_condition(
+    object_encoder: nn.Module, text_encoder: nn.Module, text_proj: nn.Module, points: Tensor, sentences: Sequence[str]
+) -> Condition:
     """Object cloud [B, N, 3] and B sentences -> Condition, through the given encoders (IDGC's and the baselines')."""
     if points.ndim != 3 or points.shape[-1] != 3:
         raise ValueError(f"points must be [B, N, 3], got {tuple(points.shape)}")
@@ -54,13 +55,13 @@ class IDGCConfig:
     depth: int = 4
     heads: int = 8
     dim_head: int = 64
-    dropout: float = 0.1          # transformer dropout (release 0.1)
+    dropout: float = 0.1  # transformer dropout (release 0.1)
     resblock_dropout: float = 0.0  # residual-MLP dropout (release 0.0)
     ff_mult: float = 2.0
     time_mult: int = 2
     object_encoder: str = "official_object"
     text_backend: str = "minilm"
-    text_dim: int | None = None    # None: the object encoder's width, so the two token sets concatenate as is
+    text_dim: int | None = None  # None: the object encoder's width, so the two token sets concatenate as is
     text_max_tokens: int = 40
     rotation: str = "euler"
     t_scale: float = 0.22
@@ -137,12 +138,24 @@ class IDGC(nn.Module):
         self.object_encoder = PointNet2Encoder(encoder_preset(cfg.object_encoder))
         context = self.object_encoder.out_channels
         text_dim = cfg.text_dim or context
-        self.text_encoder = TextEncoder(cfg.text_backend, out_dim=text_dim, max_tokens=cfg.text_max_tokens,
-                                        model_dir=text_model_dir)
+        self.text_encoder = TextEncoder(
+            cfg.text_backend, out_dim=text_dim, max_tokens=cfg.text_max_tokens, model_dir=text_model_dir
+        )
         # Only when the widths differ: the release feeds both 512-wide token sets to attention unprojected.
         self.text_proj = nn.Identity() if text_dim == context else nn.Linear(text_dim, context)
-        self.decoder = PoseDecoder(self.codec.dim, context, cfg.width, cfg.depth, cfg.heads, cfg.dim_head,
-                                   cfg.dropout, cfg.resblock_dropout, cfg.ff_mult, time=True, time_mult=cfg.time_mult)
+        self.decoder = PoseDecoder(
+            self.codec.dim,
+            context,
+            cfg.width,
+            cfg.depth,
+            cfg.heads,
+            cfg.dim_head,
+            cfg.dropout,
+            cfg.resblock_dropout,
+            cfg.ff_mult,
+            time=True,
+            time_mult=cfg.time_mult,
+        )
 
     # ----- conditioning and denoising ------------------------------------------------------------------------
     def encode_condition(self, points: Tensor, sentences: Sequence[str]) -> Condition:
@@ -190,9 +203,18 @@ class IDGC(nn.Module):
 
     # ----- sampling -----------------------------------------------------------------------------------------
     @torch.no_grad()
-    def sample(self, points: Tensor, sentences: Sequence[str], n: int = 1, sampler: str = "ddpm",
-               steps: int | None = None, eta: float = 0.0, generator: torch.Generator | None = None,
-               clip_x0: bool | None = None, guidance_scale: float = 1.0) -> Tensor:
+    def sample(
+        self,
+        points: Tensor,
+        sentences: Sequence[str],
+        n: int = 1,
+        sampler: str = "ddpm",
+        steps: int | None = None,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        clip_x0: bool | None = None,
+        guidance_scale: float = 1.0,
+    ) -> Tensor:
         """n grasps per (cloud, sentence): dex_grasp [B, n, 6+J]; conditions are encoded once and repeated.
 
         `sampler` "ddpm" (all T steps, the release; `steps` and `eta` are ignored) or "ddim" (`steps`, default 10,
@@ -210,15 +232,17 @@ class IDGC(nn.Module):
         try:
             guided = float(guidance_scale) != 1.0
             b = points.shape[0]
-            if guided:   # the sentences and the null sentence in one batch: one padding, one pass per step
+            if guided:  # the sentences and the null sentence in one batch: one padding, one pass per step
                 once = self.encode_condition(torch.cat([points, points]), list(sentences) + [NULL_TEXT] * b)
             else:
                 once = self.encode_condition(points, sentences)
             cond = once.repeat(n)
             # The condition is the same at every step: its cross-attention keys and values are projected once,
             # on one copy per condition, and repeated (b-major, like Condition.repeat).
-            kv = [(k.repeat_interleave(n, dim=0), v.repeat_interleave(n, dim=0))
-                  for k, v in self.decoder.context_kv(once.tokens)]
+            kv = [
+                (k.repeat_interleave(n, dim=0), v.repeat_interleave(n, dim=0))
+                for k, v in self.decoder.context_kv(once.tokens)
+            ]
             pad = cond.pad_mask
             ref = cond.object_tokens[: b * n]
             shape = (ref.shape[0], self.codec.dim)
@@ -244,8 +268,9 @@ class IDGC(nn.Module):
                 if sampler == "ddpm":
                     x = self.diffusion.ddpm_sample(fn, shape, generator, clip_x0=clip, x_T=x_T)
                 else:
-                    x = self.diffusion.ddim_sample(fn, shape, steps or DDIM_STEPS, eta, generator, clip_x0=clip,
-                                                   x_T=x_T)
+                    x = self.diffusion.ddim_sample(
+                        fn, shape, steps or DDIM_STEPS, eta, generator, clip_x0=clip, x_T=x_T
+                    )
             x = x.clone()
         finally:
             self.train(was_training)
@@ -257,8 +282,9 @@ class IDGC(nn.Module):
         return asdict(self.cfg)
 
     @classmethod
-    def from_config_dict(cls, d: dict[str, Any], hand: HandModel | None = None,
-                         text_model_dir: str | None = None) -> IDGC:
+    def from_config_dict(
+        cls, d: dict[str, Any], hand: HandModel | None = None, text_model_dir: str | None = None
+    ) -> IDGC:
         """Rebuild an (untrained) IDGC from `config_dict()`; load the state_dict afterwards."""
         cfg = IDGCConfig.from_dict(d)
         if hand is None:

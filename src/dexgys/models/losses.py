@@ -40,12 +40,12 @@ def nearest_index(a: Tensor, b: Tensor) -> Tensor:
         if n * m <= _NN_CHUNK:  # whole clouds, several at a time
             step = _NN_CHUNK // (n * m)
             for s in range(0, bsz, step):
-                idx[s:s + step] = torch.cdist(ad[s:s + step], bd[s:s + step]).min(-1).indices
+                idx[s : s + step] = torch.cdist(ad[s : s + step], bd[s : s + step]).min(-1).indices
         else:  # blocks of rows of one cloud
             rows = max(1, _NN_CHUNK // m)
             for i in range(bsz):
                 for s in range(0, n, rows):
-                    idx[i, s:s + rows] = torch.cdist(ad[i, s:s + rows], bd[i]).min(-1).indices
+                    idx[i, s : s + rows] = torch.cdist(ad[i, s : s + rows], bd[i]).min(-1).indices
     return idx
 
 
@@ -95,8 +95,13 @@ def _contact_map(object_points: Tensor, hand_points: Tensor, sharpness: float) -
     return 1.0 - 2.0 * (torch.sigmoid(sharpness * d) - 0.5)
 
 
-def contact_map_loss(object_points: Tensor, pred_hand_points: Tensor, target_hand_points: Tensor,
-                     reduction: str = "mean", sharpness: float = 60.0) -> Tensor:
+def contact_map_loss(
+    object_points: Tensor,
+    pred_hand_points: Tensor,
+    target_hand_points: Tensor,
+    reduction: str = "mean",
+    sharpness: float = 60.0,
+) -> Tensor:
     """Contact-map consistency [B] (unitless): (c_pred - c_target)^2 over object points, "mean" or "sum".
 
     c is `metrics.contact_map` (1 at contact, -> 0 far away). The release averages over points and batch

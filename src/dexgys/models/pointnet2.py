@@ -320,8 +320,9 @@ class SetAbstraction(nn.Module):
 class PointNet2Encoder(nn.Module):
     """Stacked SA layers: a point cloud (and optional per-point features) -> tokens (centres, features) of the last."""
 
-    def __init__(self, configs: Sequence[SAConfig], in_channels: int = 0, norm: str = "group",
-                 normalize_xyz: bool = True):
+    def __init__(
+        self, configs: Sequence[SAConfig], in_channels: int = 0, norm: str = "group", normalize_xyz: bool = True
+    ):
         super().__init__()
         self.configs = tuple(configs)
         if not self.configs:

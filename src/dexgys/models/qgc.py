@@ -51,14 +51,14 @@ class QGCConfig:
     t_scale: float = 0.22
     hand_points: int = 1024
     hand_points_seed: int = 0
-    hand_features: str = "none"   # "none" (release) or "object_offset" (see `hand_object_features`)
+    hand_features: str = "none"  # "none" (release) or "object_offset" (see `hand_object_features`)
     w_chamfer: float = 1.0
     w_para: float = 10.0
     w_obj_pen: float = 100.0
     w_self_pen: float = 10.0
     w_cmap: float = 10.0
-    w_residual: float = 0.0       # MSE of the normalised residual (not in the release, which has 0)
-    pen_reduction: str = "sum"    # over object points, then the batch mean (release)
+    w_residual: float = 0.0  # MSE of the normalised residual (not in the release, which has 0)
+    pen_reduction: str = "sum"  # over object points, then the batch mean (release)
     cmap_reduction: str = "mean"  # over object points (release: F.mse_loss); the paper's formula sums
 
     @classmethod
@@ -116,8 +116,18 @@ class QGC(nn.Module):
         context = self.object_encoder.out_channels
         hand_c = self.hand_encoder.out_channels
         self.hand_proj = nn.Identity() if hand_c == context else nn.Linear(hand_c, context)
-        self.decoder = PoseDecoder(self.codec.dim, context, cfg.width, cfg.depth, cfg.heads, cfg.dim_head,
-                                   cfg.dropout, cfg.resblock_dropout, cfg.ff_mult, time=False)
+        self.decoder = PoseDecoder(
+            self.codec.dim,
+            context,
+            cfg.width,
+            cfg.depth,
+            cfg.heads,
+            cfg.dim_head,
+            cfg.dropout,
+            cfg.resblock_dropout,
+            cfg.ff_mult,
+            time=False,
+        )
         # Zero residual at initialisation: an untrained QGC returns the coarse grasp unchanged, so training
         # starts from the IDGC's intent-aligned pose and only learns corrections (and a QGC that is skipped
         # or barely trained can never make a grasp worse than the IDGC's).
@@ -146,16 +156,18 @@ class QGC(nn.Module):
             obj = self.encode_object(points)
         else:
             if object_tokens.ndim != 3 or object_tokens.shape[0] not in (1, coarse.shape[0]):
-                raise ValueError(f"object_tokens must be [B or 1, M, C] with B = {coarse.shape[0]}, "
-                                 f"got {tuple(object_tokens.shape)}")
+                raise ValueError(
+                    f"object_tokens must be [B or 1, M, C] with B = {coarse.shape[0]}, got {tuple(object_tokens.shape)}"
+                )
             obj = object_tokens.expand(coarse.shape[0], -1, -1)
         feats = hand_object_features(hand_pts, points) if self.cfg.hand_features == "object_offset" else None
         _, hnd = self.hand_encoder(hand_pts, feats)
         context = torch.cat([obj, self.hand_proj(hnd)], dim=1)
         return x, x + self.decoder(x, None, context)
 
-    def forward(self, coarse_dex_grasp: Tensor, points: Tensor, step: float = 1.0,
-                object_tokens: Tensor | None = None) -> Tensor:
+    def forward(
+        self, coarse_dex_grasp: Tensor, points: Tensor, step: float = 1.0, object_tokens: Tensor | None = None
+    ) -> Tensor:
         """Refined dex_grasp [B, 6+J] from coarse dex_grasp [B, 6+J] and object clouds [B, N, 3].
 
         `step` scales the residual in the normalised pose space: 1 is the trained QGC, 0 the coarse grasp;
@@ -189,8 +201,13 @@ class QGC(nn.Module):
             "self_pen": self_penetration(self.hand, pred).mean(),
             "cmap": contact_map_loss(points, pred_pts, target_pts, cfg.cmap_reduction).mean(),
         }
-        weights = {"para": cfg.w_para, "chamfer": cfg.w_chamfer, "obj_pen": cfg.w_obj_pen,
-                   "self_pen": cfg.w_self_pen, "cmap": cfg.w_cmap}
+        weights = {
+            "para": cfg.w_para,
+            "chamfer": cfg.w_chamfer,
+            "obj_pen": cfg.w_obj_pen,
+            "self_pen": cfg.w_self_pen,
+            "cmap": cfg.w_cmap,
+        }
         if cfg.w_residual:
             terms["residual"] = F.mse_loss(x, self.codec.encode(batch["coarse"].detach()))
             weights["residual"] = cfg.w_residual

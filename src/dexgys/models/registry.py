@@ -26,11 +26,11 @@ class ModelKind:
     """One registered network: where its class and config class live, and which stage it fills."""
 
     name: str
-    stage: str                     # "idgc" (the generator stage) or "qgc" (the refiner stage)
+    stage: str  # "idgc" (the generator stage) or "qgc" (the refiner stage)
     module: str
     cls: str
     config_cls: str
-    title: str                     # how tables name it
+    title: str  # how tables name it
     # Wraps the training (and validation) view of the data: (dataset, indices) -> dataset; "": a plain subset.
     dataset: str = ""
     # Fills config keys that depend on the training data: (table, wrapped training set) -> table.
@@ -50,17 +50,22 @@ class ModelKind:
 
 
 _B = "dexgys.models.baselines"
-REGISTRY: dict[str, ModelKind] = {k.name: k for k in (
-    ModelKind("idgc", "idgc", "dexgys.models.idgc", "IDGC", "IDGCConfig", "IDGC"),
-    ModelKind("qgc", "qgc", "dexgys.models.qgc", "QGC", "QGCConfig", "QGC"),
-    ModelKind("graspcvae", "idgc", f"{_B}.graspcvae", "GraspCVAE", "GraspCVAEConfig", "GraspCVAE"),
-    ModelKind("grasptta", "idgc", f"{_B}.grasptta", "GraspTTA", "GraspTTAConfig", "GraspTTA"),
-    ModelKind("idgc_tta", "idgc", f"{_B}.grasptta", "IDGCTTA", "IDGCTTAConfig", "IDGC + TTA"),
-    ModelKind("scenediffuser", "idgc", f"{_B}.scenediffuser", "SceneDiffuser", "SceneDiffuserConfig",
-              "SceneDiffuser"),
-    ModelKind("dgtr", "idgc", f"{_B}.dgtr", "DGTR", "DGTRConfig", "DGTR", dataset="grouped_targets",
-              prepare="fill_groups"),
-)}
+REGISTRY: dict[str, ModelKind] = {
+    k.name: k
+    for k in (
+        ModelKind("idgc", "idgc", "dexgys.models.idgc", "IDGC", "IDGCConfig", "IDGC"),
+        ModelKind("qgc", "qgc", "dexgys.models.qgc", "QGC", "QGCConfig", "QGC"),
+        ModelKind("graspcvae", "idgc", f"{_B}.graspcvae", "GraspCVAE", "GraspCVAEConfig", "GraspCVAE"),
+        ModelKind("grasptta", "idgc", f"{_B}.grasptta", "GraspTTA", "GraspTTAConfig", "GraspTTA"),
+        ModelKind("idgc_tta", "idgc", f"{_B}.grasptta", "IDGCTTA", "IDGCTTAConfig", "IDGC + TTA"),
+        ModelKind(
+            "scenediffuser", "idgc", f"{_B}.scenediffuser", "SceneDiffuser", "SceneDiffuserConfig", "SceneDiffuser"
+        ),
+        ModelKind(
+            "dgtr", "idgc", f"{_B}.dgtr", "DGTR", "DGTRConfig", "DGTR", dataset="grouped_targets", prepare="fill_groups"
+        ),
+    )
+}
 NONE = "none"  # `[qgc] kind = "none"`: no refiner
 
 
@@ -75,8 +80,10 @@ def model_kind(name: str, stage: str | None = None) -> ModelKind:
         raise ModelKindError(f"unknown model kind {name!r}; known: {', '.join(kinds(stage))}")
     k = REGISTRY[name]
     if stage is not None and k.stage != stage:
-        raise ModelKindError(f"model kind {name!r} is a {k.stage} network, not a {stage} one; "
-                             f"the {stage} stage takes: {', '.join(kinds(stage))}")
+        raise ModelKindError(
+            f"model kind {name!r} is a {k.stage} network, not a {stage} one; "
+            f"the {stage} stage takes: {', '.join(kinds(stage))}"
+        )
     return k
 
 

@@ -105,13 +105,14 @@ class TextBackbone:
     are made on demand; the CPU master stays on the CPU.
     """
 
-    def __init__(self, backend: str, folder: Path, tokenizer: Any, model: nn.Module,
-                 cache_size: int = DEFAULT_CACHE_SIZE):
+    def __init__(
+        self, backend: str, folder: Path, tokenizer: Any, model: nn.Module, cache_size: int = DEFAULT_CACHE_SIZE
+    ):
         self.backend = backend
         self.folder = folder
         self.tokenizer = tokenizer
         self.model = model.eval().requires_grad_(False)
-        cfg: Any = model.config   # a transformers PretrainedConfig (nn.Module types attributes as Tensor | Module)
+        cfg: Any = model.config  # a transformers PretrainedConfig (nn.Module types attributes as Tensor | Module)
         self.dim = int(cfg.hidden_size)
         self.max_positions = int(cfg.max_position_embeddings)
         self.embed_length = self._embed_length()
@@ -144,8 +145,9 @@ class TextBackbone:
 
     def _run(self, sentences: list[str], max_length: int, device: torch.device) -> tuple[Tensor, Tensor]:
         """Last hidden states [B, L, d] (float32, on device) and validity [B, L] of one transformer pass."""
-        batch = self.tokenizer(sentences, padding="longest", truncation=True, max_length=max_length,
-                               return_tensors="pt")
+        batch = self.tokenizer(
+            sentences, padding="longest", truncation=True, max_length=max_length, return_tensors="pt"
+        )
         ids = batch["input_ids"].to(device)
         valid = batch["attention_mask"].to(device).bool()
         with torch.no_grad():
@@ -253,8 +255,9 @@ class TextEncoder(nn.Module):
     always in eval mode.
     """
 
-    def __init__(self, backend: str = "minilm", out_dim: int = 512, max_tokens: int = 40,
-                 model_dir: str | Path | None = None):
+    def __init__(
+        self, backend: str = "minilm", out_dim: int = 512, max_tokens: int = 40, model_dir: str | Path | None = None
+    ):
         super().__init__()
         _check_backend(backend)
         if out_dim < 1 or max_tokens < 2:
@@ -283,7 +286,7 @@ class TextEncoder(nn.Module):
         return self
 
     def _like(self) -> Tensor:
-        return cast(nn.Linear, self.adapter[1]).weight   # adapter: LayerNorm, Linear, GELU, Linear
+        return cast(nn.Linear, self.adapter[1]).weight  # adapter: LayerNorm, Linear, GELU, Linear
 
     def forward(self, sentences: Sequence[str]) -> tuple[Tensor, Tensor]:
         """Sentences -> token features [B, L, out_dim] and padding mask [B, L] (True at padding)."""

@@ -7,6 +7,4 @@ from .errors import ObjectError
 from .generator import categories, make_object, object_id, object_name
 from .loaders import load_object
 
-__all__ = ["ObjectAsset", "ObjectError", "categories", "make_object", "load_object",
-           "object_id", "object_name"]
-
+__all__ = ["ObjectAsset", "ObjectError", "categories", "make_object", "load_object", "object_id", "object_name"]

@@ -45,13 +45,18 @@ class ObjectAsset:
         if not self.name:
             self.name = self.obj_id
         if self.face_part_ids.shape != (len(self.mesh.faces),):
-            raise ObjectError(f"{self.obj_id}: face_part_ids has shape {self.face_part_ids.shape}, "
-                              f"expected ({len(self.mesh.faces)},) (one label per face)")
-        if len(self.face_part_ids) and (self.face_part_ids.min() < 0
-                                        or self.face_part_ids.max() >= len(self.part_names)):
-            raise ObjectError(f"{self.obj_id}: face_part_ids must index part_names "
-                              f"(0..{len(self.part_names) - 1}), got range "
-                              f"{self.face_part_ids.min()}..{self.face_part_ids.max()}")
+            raise ObjectError(
+                f"{self.obj_id}: face_part_ids has shape {self.face_part_ids.shape}, "
+                f"expected ({len(self.mesh.faces)},) (one label per face)"
+            )
+        if len(self.face_part_ids) and (
+            self.face_part_ids.min() < 0 or self.face_part_ids.max() >= len(self.part_names)
+        ):
+            raise ObjectError(
+                f"{self.obj_id}: face_part_ids must index part_names "
+                f"(0..{len(self.part_names) - 1}), got range "
+                f"{self.face_part_ids.min()}..{self.face_part_ids.max()}"
+            )
         for p in self.part_names:
             self.part_labels.setdefault(p, human_part_name(p))
 
@@ -71,8 +76,10 @@ class ObjectAsset:
     def size_line(self) -> str:
         """One line for people: the object's name, category, size in cm and face count."""
         x, y, z = (100.0 * e for e in self.extents)
-        return (f"{self.obj_id} ({self.category}): {x:.1f} x {y:.1f} x {z:.1f} cm (x y z, z up), "
-                f"diagonal {100.0 * self.bbox_diagonal:.1f} cm, {len(self.mesh.faces)} faces")
+        return (
+            f"{self.obj_id} ({self.category}): {x:.1f} x {y:.1f} x {z:.1f} cm (x y z, z up), "
+            f"diagonal {100.0 * self.bbox_diagonal:.1f} cm, {len(self.mesh.faces)} faces"
+        )
 
     def repair_line(self) -> str:
         """One line: the repairs loading made, or that none were needed."""
@@ -86,8 +93,7 @@ class ObjectAsset:
         assert isinstance(mesh, trimesh.Trimesh)  # append=True joins the pieces into one mesh
         return mesh
 
-    def sample_points(self, n: int, seed: int | np.random.Generator = 0
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def sample_points(self, n: int, seed: int | np.random.Generator = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Area-uniform surface samples: (points[n, 3], outward normals[n, 3], part_ids[n])."""
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         tris = np.asarray(self.mesh.triangles, dtype=np.float64)
@@ -108,6 +114,7 @@ class ObjectAsset:
         """The signed-distance field of this mesh (built on first use)."""
         if self._sdf is None:
             from .sdf import SignedDistanceField  # torch: imported only when a field is needed (CLI start-up)
+
             self._sdf = SignedDistanceField(self.mesh)
         return self._sdf
 

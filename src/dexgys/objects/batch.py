@@ -45,8 +45,9 @@ def load_checked(objects_dir: str | Path, obj_id: str, repair: str = "auto") -> 
     return asset
 
 
-def _check_one(objects_dir: Path, oid: str, listed: dict[str, Any], names: set[str], repair: str
-               ) -> ObjectAsset | Refusal:
+def _check_one(
+    objects_dir: Path, oid: str, listed: dict[str, Any], names: set[str], repair: str
+) -> ObjectAsset | Refusal:
     """One object loaded and checked, or why it is refused."""
     if oid not in listed and oid not in names:
         return Refusal(True, f"object {oid!r} is not in {objects_dir} (its metaV2/ lists {len(listed)} objects)")
@@ -58,8 +59,9 @@ def _check_one(objects_dir: Path, oid: str, listed: dict[str, Any], names: set[s
         return Refusal(False, f"object {oid!r}: cannot be loaded ({type(exc).__name__}: {exc})")
 
 
-def check_objects(objects_dir: Path, wanted: list[str], repair: str, keep: bool,
-                  progress: Progress | None = None) -> ObjectChecks:
+def check_objects(
+    objects_dir: Path, wanted: list[str], repair: str, keep: bool, progress: Progress | None = None
+) -> ObjectChecks:
     """Load and check every object of `wanted` (ids or names in the shape folder), one at a time.
 
     With `keep` the usable assets are returned; without, no mesh stays in memory (the simulation's workers load
@@ -92,8 +94,14 @@ def _failed(oid: str, exc: Exception) -> Refusal:
     return Refusal(False, f"object {oid!r}: convex decomposition failed ({type(exc).__name__}: {exc})")
 
 
-def decompose_new(objects_dir: Path, todo: list[str], repair: str, workers: int, assets: dict[str, ObjectAsset],
-                  progress: Progress | None = None) -> dict[str, Refusal]:
+def decompose_new(
+    objects_dir: Path,
+    todo: list[str],
+    repair: str,
+    workers: int,
+    assets: dict[str, ObjectAsset],
+    progress: Progress | None = None,
+) -> dict[str, Refusal]:
     """Compute (and cache) the CoACD pieces of the objects `todo`; returns those CoACD failed on, as refusals.
 
     An object in `assets` is decomposed there; the others are loaded again (in `workers` processes when more

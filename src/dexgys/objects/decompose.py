@@ -16,8 +16,16 @@ from dexgys.atomic import write_bytes_atomic
 
 from .meshfile import as_written
 
-DEFAULTS = {"threshold": 0.05, "max_convex_hull": 24, "preprocess_mode": "off", "resolution": 2000,
-            "mcts_iterations": 40, "mcts_nodes": 20, "mcts_max_depth": 2, "seed": 0}
+DEFAULTS = {
+    "threshold": 0.05,
+    "max_convex_hull": 24,
+    "preprocess_mode": "off",
+    "resolution": 2000,
+    "mcts_iterations": 40,
+    "mcts_nodes": 20,
+    "mcts_max_depth": 2,
+    "seed": 0,
+}
 
 
 def default_cache_dir() -> Path:
@@ -47,8 +55,9 @@ def is_cached(mesh: trimesh.Trimesh, cache_dir: str | Path | None = None, **sett
     return cache_path(mesh, cache_dir, **settings).exists()
 
 
-def convex_decomposition(mesh: trimesh.Trimesh, cache_dir: str | Path | None = None,
-                         **settings: float | int | str) -> list[trimesh.Trimesh]:
+def convex_decomposition(
+    mesh: trimesh.Trimesh, cache_dir: str | Path | None = None, **settings: float | int | str
+) -> list[trimesh.Trimesh]:
     """Approximate convex decomposition (keeps holes such as a mug's handle), cached by content."""
     import coacd  # a native library: loaded only when a decomposition is computed, not on every cache hit
 

@@ -98,10 +98,18 @@ def make_object(category: str, seed: int = 0) -> ObjectAsset:
     diag = float(np.linalg.norm(hi - lo))
     dlo, dhi = spec["diagonal"]
     if not dlo <= diag <= dhi:
-        raise RuntimeError(f"{category} seed {seed}: bbox diagonal {diag:.3f} m outside "
-                           f"the written range [{dlo}, {dhi}]")
+        raise RuntimeError(
+            f"{category} seed {seed}: bbox diagonal {diag:.3f} m outside the written range [{dlo}, {dhi}]"
+        )
     wording = spec.get("parts", {})
-    return ObjectAsset(obj_id=object_id(category, seed), category=category, mesh=mesh,
-                       part_names=names, face_part_ids=labels, name=object_name(category, seed),
-                       part_labels={p: wording.get(p, p.replace("_", " ")) for p in names},
-                       source="procedural", params=params)
+    return ObjectAsset(
+        obj_id=object_id(category, seed),
+        category=category,
+        mesh=mesh,
+        part_names=names,
+        face_part_ids=labels,
+        name=object_name(category, seed),
+        part_labels={p: wording.get(p, p.replace("_", " ")) for p in names},
+        source="procedural",
+        params=params,
+    )

@@ -28,9 +28,11 @@ VIRTUAL_DIR = "OakInkVirtualObjectsV2"
 
 def parts_json(asset: ObjectAsset) -> bytes:
     """The per-face part label side file of an asset."""
-    doc = {"part_names": list(asset.part_names),
-           "part_labels": {p: asset.part_labels[p] for p in asset.part_names},
-           "face_part_ids": [int(i) for i in asset.face_part_ids]}
+    doc = {
+        "part_names": list(asset.part_names),
+        "part_labels": {p: asset.part_labels[p] for p in asset.part_names},
+        "face_part_ids": [int(i) for i in asset.face_part_ids],
+    }
     return json.dumps(doc, separators=(",", ":")).encode()
 
 

@@ -41,16 +41,19 @@ def _read_mesh(path: Path) -> trimesh.Trimesh:
     if size == 0:
         raise ObjectError(f"{path}: mesh is empty (the file has 0 bytes)")
     if size > MAX_FILE_BYTES:
-        raise ObjectError(f"{path}: the file has {size / 2**20:.0f} MiB; meshes over {MAX_FILE_BYTES >> 20} MiB "
-                          "are refused (simplify it first)")
+        raise ObjectError(
+            f"{path}: the file has {size / 2**20:.0f} MiB; meshes over {MAX_FILE_BYTES >> 20} MiB "
+            "are refused (simplify it first)"
+        )
     source: Any = path
     suffix = path.suffix.lower()
     if suffix in TEXT_SUFFIXES:
         data = path.read_bytes()
         nul = data.find(b"\0")
         if nul >= 0:
-            raise ObjectError(f"{path}: binary data (a NUL byte at offset {nul}) in a text {suffix} file; not a "
-                              f"{suffix} mesh")
+            raise ObjectError(
+                f"{path}: binary data (a NUL byte at offset {nul}) in a text {suffix} file; not a {suffix} mesh"
+            )
         try:
             data.decode("utf-8")
         except UnicodeDecodeError:
@@ -117,8 +120,11 @@ def _holes(m: trimesh.Trimesh) -> tuple[int, int]:
 def _to_manifold(m: trimesh.Trimesh) -> Any:
     import manifold3d  # local: native libraries loaded only when a mesh needs repair
 
-    man = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=np.asarray(m.vertices, dtype=np.float64),
-                                                tri_verts=np.asarray(m.faces, dtype=np.uint64)))
+    man = manifold3d.Manifold(
+        manifold3d.Mesh64(
+            vert_properties=np.asarray(m.vertices, dtype=np.float64), tri_verts=np.asarray(m.faces, dtype=np.uint64)
+        )
+    )
     if man.status() != manifold3d.Error.NoError:
         return None
     return man
@@ -126,8 +132,11 @@ def _to_manifold(m: trimesh.Trimesh) -> Any:
 
 def _from_manifold(man: Any) -> trimesh.Trimesh:
     out = man.to_mesh64()
-    return trimesh.Trimesh(np.asarray(out.vert_properties, dtype=np.float64)[:, :3],
-                           np.asarray(out.tri_verts, dtype=np.int64), process=False)
+    return trimesh.Trimesh(
+        np.asarray(out.vert_properties, dtype=np.float64)[:, :3],
+        np.asarray(out.tri_verts, dtype=np.int64),
+        process=False,
+    )
 
 
 def _close_pieces(m: trimesh.Trimesh, source: str) -> tuple[trimesh.Trimesh, str]:
@@ -144,33 +153,42 @@ def _close_pieces(m: trimesh.Trimesh, source: str) -> tuple[trimesh.Trimesh, str
             continue
         fix = pymeshfix.MeshFix(np.asarray(piece.vertices, dtype=np.float64), np.asarray(piece.faces, dtype=np.int32))
         fix.repair(joincomp=False, remove_smallest_components=False)
-        out = trimesh.Trimesh(np.asarray(fix.points, dtype=np.float64), np.asarray(fix.faces, dtype=np.int64),
-                              process=False)
+        out = trimesh.Trimesh(
+            np.asarray(fix.points, dtype=np.float64), np.asarray(fix.faces, dtype=np.int64), process=False
+        )
         area0 = float(piece.area)
         if len(out.faces) == 0 or not out.is_watertight or float(out.area) < 0.8 * area0:
-            raise ObjectError(f"{source}: mesh is not closed ({loops} holes, {edges} open edges) and hole "
-                              "filling failed on one of its pieces; pass --repair hull (Python: repair='hull') "
-                              "to use its convex hull instead")
+            raise ObjectError(
+                f"{source}: mesh is not closed ({loops} holes, {edges} open edges) and hole "
+                "filling failed on one of its pieces; pass --repair hull (Python: repair='hull') "
+                "to use its convex hull instead"
+            )
         ratio = (float(out.area) - area0) / max(area0, 1e-30)
         if ratio > MAX_PATCH_RATIO:
-            raise ObjectError(f"{source}: mesh is not closed ({loops} holes, {edges} open edges) and filling them "
-                              f"would make up {100 * ratio:.0f}% of a piece's surface: that piece is a sheet, not "
-                              "the skin of a solid; pass --repair hull (Python: repair='hull') to use the convex "
-                              "hull instead")
+            raise ObjectError(
+                f"{source}: mesh is not closed ({loops} holes, {edges} open edges) and filling them "
+                f"would make up {100 * ratio:.0f}% of a piece's surface: that piece is a sheet, not "
+                "the skin of a solid; pass --repair hull (Python: repair='hull') to use the convex "
+                "hull instead"
+            )
         if out.volume < 0:
             out.invert()
         closed.append(out)
         fixed += 1
         added += max(0, len(out.faces) - len(piece.faces))
-    text = f"filled {loops} hole{'s' * (loops != 1)} in {fixed} open piece{'s' * (fixed != 1)} ({added} new faces, " \
-           "pymeshfix)"
+    text = (
+        f"filled {loops} hole{'s' * (loops != 1)} in {fixed} open piece{'s' * (fixed != 1)} ({added} new faces, "
+        "pymeshfix)"
+    )
     if len(closed) == 1:
         return closed[0], text
     solids = [_to_manifold(c) for c in closed]
     if any(s is None for s in solids):
-        raise ObjectError(f"{source}: mesh is in {len(closed)} pieces that could not be joined into one solid "
-                          "(one is not a valid closed surface after hole filling); pass --repair hull "
-                          "(Python: repair='hull') to use the convex hull instead")
+        raise ObjectError(
+            f"{source}: mesh is in {len(closed)} pieces that could not be joined into one solid "
+            "(one is not a valid closed surface after hole filling); pass --repair hull "
+            "(Python: repair='hull') to use the convex hull instead"
+        )
     import manifold3d  # local: as in _to_manifold
 
     union = _from_manifold(manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add))
@@ -182,8 +200,10 @@ def _simplify(m: trimesh.Trimesh, source: str, budget: int) -> tuple[trimesh.Tri
     n0 = len(m.faces)
     man = _to_manifold(m)
     if man is None:
-        raise ObjectError(f"{source}: mesh has {n0} faces, over the budget of {budget}, and is not a clean "
-                          "closed surface that can be simplified; simplify it first (e.g. Blender's Decimate)")
+        raise ObjectError(
+            f"{source}: mesh has {n0} faces, over the budget of {budget}, and is not a clean "
+            "closed surface that can be simplified; simplify it first (e.g. Blender's Decimate)"
+        )
     diag = float(np.linalg.norm(m.bounds[1] - m.bounds[0]))
     tol = diag * 1e-5
     for _ in range(24):
@@ -197,8 +217,13 @@ def _simplify(m: trimesh.Trimesh, source: str, budget: int) -> tuple[trimesh.Tri
     return mesh, f"simplified from {n0} to {len(mesh.faces)} faces (manifold3d, tolerance {tol * 1000:.3g} mm)"
 
 
-def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None = None, repair: str = "auto",
-                  max_faces: int | None = FACE_BUDGET) -> tuple[trimesh.Trimesh, np.ndarray | None, list[str]]:
+def validate_mesh(
+    mesh: trimesh.Trimesh,
+    source: str,
+    labels: np.ndarray | None = None,
+    repair: str = "auto",
+    max_faces: int | None = FACE_BUDGET,
+) -> tuple[trimesh.Trimesh, np.ndarray | None, list[str]]:
     """Check a mesh and apply the repairs `repair` allows; returns (mesh, labels, repairs done, one line each).
 
     Errors: no faces, non-finite vertices, faces indexing missing vertices, not closed after repair, zero
@@ -225,8 +250,10 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str, labels: np.ndarray | None 
         m, labels = _close(m, labels, source, repair, repairs)
     _orient(m, source, repairs)
     if repair == "none" and repairs:
-        raise ObjectError(f"{source}: mesh needs repairs ({'; '.join(repairs)}) and repair is 'none'; pass "
-                          "--repair auto (Python: repair='auto') to accept them")
+        raise ObjectError(
+            f"{source}: mesh needs repairs ({'; '.join(repairs)}) and repair is 'none'; pass "
+            "--repair auto (Python: repair='auto') to accept them"
+        )
     if max_faces is not None and len(m.faces) > max_faces:
         centres = m.triangles_center.copy()
         m, text = _simplify(m, source, max_faces)
@@ -243,18 +270,22 @@ def _checked_arrays(mesh: trimesh.Trimesh, source: str) -> tuple[np.ndarray, np.
         cloud = f" but {len(v)} vertices: a point cloud, not a surface" if len(v) else ""
         raise ObjectError(f"{source}: mesh is empty (0 faces{cloud})")
     if len(f) > MAX_FACES:
-        raise ObjectError(f"{source}: mesh has {len(f)} faces, over the {MAX_FACES} dexgys reads; simplify it "
-                          f"first (it keeps at most {FACE_BUDGET})")
+        raise ObjectError(
+            f"{source}: mesh has {len(f)} faces, over the {MAX_FACES} dexgys reads; simplify it "
+            f"first (it keeps at most {FACE_BUDGET})"
+        )
     if not np.isfinite(v).all():
-        raise ObjectError(f"{source}: mesh has non-finite vertex coordinates "
-                          f"({int((~np.isfinite(v)).any(1).sum())} vertices)")
+        raise ObjectError(
+            f"{source}: mesh has non-finite vertex coordinates ({int((~np.isfinite(v)).any(1).sum())} vertices)"
+        )
     if f.min() < 0 or f.max() >= len(v):
         raise ObjectError(f"{source}: faces index vertices that do not exist")
     return v, f
 
 
-def _hull_of(v: np.ndarray, f: np.ndarray, labels: np.ndarray | None, source: str
-             ) -> tuple[trimesh.Trimesh, np.ndarray | None, list[str]]:
+def _hull_of(
+    v: np.ndarray, f: np.ndarray, labels: np.ndarray | None, source: str
+) -> tuple[trimesh.Trimesh, np.ndarray | None, list[str]]:
     """repair="hull": the mesh's convex hull, its faces labelled by the nearest old face."""
     m = trimesh.Trimesh(v, f, process=False)
     hull = m.convex_hull
@@ -264,8 +295,9 @@ def _hull_of(v: np.ndarray, f: np.ndarray, labels: np.ndarray | None, source: st
     return hull, labels, [f"replaced by its convex hull ({len(hull.faces)} faces; was {len(f)})"]
 
 
-def _drop_degenerate(m: trimesh.Trimesh, labels: np.ndarray | None, source: str, repairs: list[str]
-                     ) -> tuple[trimesh.Trimesh, np.ndarray | None]:
+def _drop_degenerate(
+    m: trimesh.Trimesh, labels: np.ndarray | None, source: str, repairs: list[str]
+) -> tuple[trimesh.Trimesh, np.ndarray | None]:
     """Drop faces with a repeated vertex (and, of an open mesh, zero-area faces)."""
     same = (m.faces[:, 0] == m.faces[:, 1]) | (m.faces[:, 1] == m.faces[:, 2]) | (m.faces[:, 0] == m.faces[:, 2])
     good = ~same
@@ -282,14 +314,17 @@ def _drop_degenerate(m: trimesh.Trimesh, labels: np.ndarray | None, source: str,
     return m, labels
 
 
-def _close(m: trimesh.Trimesh, labels: np.ndarray | None, source: str, repair: str, repairs: list[str]
-           ) -> tuple[trimesh.Trimesh, np.ndarray | None]:
+def _close(
+    m: trimesh.Trimesh, labels: np.ndarray | None, source: str, repair: str, repairs: list[str]
+) -> tuple[trimesh.Trimesh, np.ndarray | None]:
     """Close an open mesh: trimesh's small-hole filling, else pymeshfix per piece (refused under repair="none")."""
     loops, edges = _holes(m)
     if repair == "none":
-        raise ObjectError(f"{source}: mesh is not closed (watertight): {loops} holes, {edges} open edges; "
-                          "signed distance and simulation need a closed surface; pass --repair auto (hole "
-                          "filling) or --repair hull (its convex hull) (Python: repair='auto' / 'hull')")
+        raise ObjectError(
+            f"{source}: mesh is not closed (watertight): {loops} holes, {edges} open edges; "
+            "signed distance and simulation need a closed surface; pass --repair auto (hole "
+            "filling) or --repair hull (its convex hull) (Python: repair='auto' / 'hull')"
+        )
     n0 = len(m.faces)
     centres0 = m.triangles_center.copy()
     trial = m.copy()
@@ -354,21 +389,33 @@ def check_units(mesh: trimesh.Trimesh, source: str, category: str | None) -> Non
     fits = sorted((abs(np.log(diag * s / typical)), unit, s) for unit, s in UNITS if ok_lo <= diag * s <= ok_hi)
     if fits:
         _, unit, s = fits[0]
-        hint = (f"; it was probably made in {unit}: pass scale={s} (CLI --scale {s}), which makes it "
-                f"{diag * s:.3g} m")
+        hint = f"; it was probably made in {unit}: pass scale={s} (CLI --scale {s}), which makes it {diag * s:.3g} m"
     else:
         s = typical / diag
-        hint = (f"; no common unit explains it: scale={s:.3g} (CLI --scale {s:.3g}) would make it the typical "
-                f"{typical:.3g} m" if diag > 0 else "")
+        hint = (
+            f"; no common unit explains it: scale={s:.3g} (CLI --scale {s:.3g}) would make it the typical "
+            f"{typical:.3g} m"
+            if diag > 0
+            else ""
+        )
     known = f"those are {real_lo:.3g}-{real_hi:.3g} m across; " if (real_lo, real_hi) != (ok_lo, ok_hi) else ""
-    raise ObjectError(f"{source}: bounding-box diagonal {diag:.4g} m is implausible for {what} ({known}accepted "
-                      f"{ok_lo:.3g}-{ok_hi:.3g} m){hint}")
+    raise ObjectError(
+        f"{source}: bounding-box diagonal {diag:.4g} m is implausible for {what} ({known}accepted "
+        f"{ok_lo:.3g}-{ok_hi:.3g} m){hint}"
+    )
 
 
-def load_mesh_file(path: str | Path, category: str | None = None, scale: float | None = None,
-                   parts: str | Path | None = None, obj_id: str | None = None,
-                   check_size: bool = True, repair: str = "auto", up: str = "z",
-                   keep_frame: bool = False) -> ObjectAsset:
+def load_mesh_file(
+    path: str | Path,
+    category: str | None = None,
+    scale: float | None = None,
+    parts: str | Path | None = None,
+    obj_id: str | None = None,
+    check_size: bool = True,
+    repair: str = "auto",
+    up: str = "z",
+    keep_frame: bool = False,
+) -> ObjectAsset:
     """Load any mesh file as an ObjectAsset (metres, z up, bbox-centred, validated; `asset.repairs` says what
     was repaired). `scale` multiplies the coordinates, `up` names the file's up axis, `repair` is
     validate_mesh's. `keep_frame` centres on the file's own bounding box even when a repair moved it
@@ -380,8 +427,9 @@ def load_mesh_file(path: str | Path, category: str | None = None, scale: float |
         raise ObjectError(f"{path}: unsupported mesh type {path.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
     if up not in UP_AXES:
         raise ObjectError(f"{path}: up must be one of {', '.join(UP_AXES)}, got {up!r}")
-    if scale is not None and not (isinstance(scale, (int, float)) and not isinstance(scale, bool)
-                                  and np.isfinite(scale) and scale > 0):
+    if scale is not None and not (
+        isinstance(scale, (int, float)) and not isinstance(scale, bool) and np.isfinite(scale) and scale > 0
+    ):
         raise ObjectError(f"{path}: scale must be a positive number, got {scale!r}")
     raw = _read_mesh(path)
     verts = np.asarray(raw.vertices, dtype=np.float64)
@@ -413,10 +461,16 @@ def load_mesh_file(path: str | Path, category: str | None = None, scale: float |
     remap = np.full(len(names), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     names = [names[i] for i in used]
-    asset = ObjectAsset(obj_id=obj_id or path.stem, category=category or "unknown",
-                        mesh=_centre(mesh, bounds),
-                        part_names=names, face_part_ids=remap[labels], name=path.stem,
-                        part_labels={n: wording[n] for n in names if n in wording}, source=str(path))
+    asset = ObjectAsset(
+        obj_id=obj_id or path.stem,
+        category=category or "unknown",
+        mesh=_centre(mesh, bounds),
+        part_names=names,
+        face_part_ids=remap[labels],
+        name=path.stem,
+        part_labels={n: wording[n] for n in names if n in wording},
+        source=str(path),
+    )
     asset.repairs = repairs
     return asset
 
@@ -441,8 +495,9 @@ def read_meta(root: Path) -> dict[str, tuple[dict[str, Any], bool]]:
                 raise ObjectError(f"{p}: entry {k!r} has no field 'name'")
             meta[str(k)] = (rec, virtual)
     if not found:
-        raise ObjectError(f"{root}: not an OakInk shape folder (no {META_DIR}/{REAL_META} "
-                          f"or {META_DIR}/{VIRTUAL_META})")
+        raise ObjectError(
+            f"{root}: not an OakInk shape folder (no {META_DIR}/{REAL_META} or {META_DIR}/{VIRTUAL_META})"
+        )
     return meta
 
 
@@ -484,15 +539,27 @@ def load_oakink(root: str | Path, obj_id: str, category: str | None = None, repa
     # DexGYSNet's grasps live in the file's frame minus the bbox centre, with no
     # rescaling: keep the size check off so a wrong-units file is not "fixed" (callers check_units to refuse it),
     # and centre on the file's own box even where a repair or simplification moved a face.
-    asset = load_mesh_file(path, category=cat if isinstance(cat, str) else None, obj_id=oid, check_size=False,
-                           repair=repair, keep_frame=True)
+    asset = load_mesh_file(
+        path,
+        category=cat if isinstance(cat, str) else None,
+        obj_id=oid,
+        check_size=False,
+        repair=repair,
+        keep_frame=True,
+    )
     asset.name = rec["name"]
     return asset
 
 
-def load_object(path_or_id: str | Path, root: str | Path | None = None, category: str | None = None,
-                scale: float | None = None, parts: str | Path | None = None, repair: str | None = None,
-                up: str | None = None) -> ObjectAsset:
+def load_object(
+    path_or_id: str | Path,
+    root: str | Path | None = None,
+    category: str | None = None,
+    scale: float | None = None,
+    parts: str | Path | None = None,
+    repair: str | None = None,
+    up: str | None = None,
+) -> ObjectAsset:
     """Load an object from a procedural id/name, an id in an OakInk ``root``, or a mesh file.
 
     `scale`, `up` (the file's up axis) and `repair` (validate_mesh's; None: "auto") apply to mesh files only:
@@ -503,13 +570,14 @@ def load_object(path_or_id: str | Path, root: str | Path | None = None, category
     mesh_only = [n for n, v in (("scale", scale), ("up", up)) if v is not None]
     if root is not None:
         if mesh_only:
-            raise ObjectError(f"{key!r} in {root}: {' and '.join(mesh_only)} apply to a mesh file; an OakInk "
-                              "object is used in its file's frame, where its grasps are")
+            raise ObjectError(
+                f"{key!r} in {root}: {' and '.join(mesh_only)} apply to a mesh file; an OakInk "
+                "object is used in its file's frame, where its grasps are"
+            )
         return load_oakink(root, key, category, repair=repair or "auto")
     p = Path(key)
     if p.is_file():
-        return load_mesh_file(p, category=category, scale=scale, parts=parts, repair=repair or "auto",
-                              up=up or "z")
+        return load_mesh_file(p, category=category, scale=scale, parts=parts, repair=repair or "auto", up=up or "z")
     if p.is_dir():
         if (p / META_DIR).is_dir():
             if mesh_only:
@@ -522,14 +590,16 @@ def load_object(path_or_id: str | Path, root: str | Path | None = None, category
         files = sorted(f for f in align.iterdir() if f.suffix.lower() in MESH_SUFFIXES)
         if not files:
             raise ObjectError(f"{p}: no mesh file inside")
-        return load_mesh_file(files[0], category=category, scale=scale, parts=parts, repair=repair or "auto",
-                              up=up or "z")
+        return load_mesh_file(
+            files[0], category=category, scale=scale, parts=parts, repair=repair or "auto", up=up or "z"
+        )
     parsed = parse_object_id(key)
     if parsed is not None:
         if mesh_only or repair is not None:
             given = mesh_only + (["repair"] if repair is not None else [])
-            raise ObjectError(f"{key!r} is a procedural object (made in metres, z up, closed): "
-                              f"{' and '.join(given)} apply to mesh files only")
+            raise ObjectError(
+                f"{key!r} is a procedural object (made in metres, z up, closed): "
+                f"{' and '.join(given)} apply to mesh files only"
+            )
         return make_object(*parsed)
-    raise ObjectError(f"{key!r} is neither a mesh file, a folder, nor a procedural id "
-                      "(like 'mug_0003' or 'P000003')")
+    raise ObjectError(f"{key!r} is neither a mesh file, a folder, nor a procedural id (like 'mug_0003' or 'P000003')")

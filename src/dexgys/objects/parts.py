@@ -52,7 +52,7 @@ class Assembly:
         run_ids = np.asarray(mesh.run_original_id, dtype=np.int64)
         labels = np.full(len(faces), -1, dtype=np.int64)
         for r, oid in enumerate(run_ids):
-            labels[run_index[r]:run_index[r + 1]] = self._id_to_part[int(oid)]
+            labels[run_index[r] : run_index[r + 1]] = self._id_to_part[int(oid)]
         if (labels < 0).any():
             raise RuntimeError("unlabelled faces after booleans")
         # Parts swallowed entirely by other parts own no faces: drop them so
@@ -67,6 +67,7 @@ class Assembly:
 
 # ---------------------------------------------------------------- primitives
 
+
 def revolve(profile: Sequence[tuple[float, float]], segments: int = 48) -> Manifold:
     """Solid of revolution about +z from a closed (radius, z) polygon."""
     pts = np.asarray(profile, dtype=np.float64)
@@ -76,8 +77,7 @@ def revolve(profile: Sequence[tuple[float, float]], segments: int = 48) -> Manif
     return Manifold.revolve(cs, circular_segments=segments)
 
 
-def cylinder(h: float, r0: float, r1: float | None = None, segments: int = 32,
-             center: bool = False) -> Manifold:
+def cylinder(h: float, r0: float, r1: float | None = None, segments: int = 32, center: bool = False) -> Manifold:
     """Cylinder (or cone frustum) along +z."""
     return Manifold.cylinder(h, r0, r0 if r1 is None else r1, circular_segments=segments, center=center)
 
@@ -107,8 +107,9 @@ def rounded_box(size: Sequence[float], radius: float, segments: int = 12) -> Man
     return Manifold.batch_hull(corners)
 
 
-def capsule_chain(points: Sequence[Sequence[float]] | np.ndarray, radii: float | Sequence[float],
-                  segments: int = 16) -> Manifold:
+def capsule_chain(
+    points: Sequence[Sequence[float]] | np.ndarray, radii: float | Sequence[float], segments: int = 16
+) -> Manifold:
     """Tube through ``points``: union of convex hulls of consecutive spheres."""
     pts = np.asarray(points, dtype=np.float64)
     rs = np.broadcast_to(np.asarray(radii, dtype=np.float64), (len(pts),))
@@ -117,8 +118,14 @@ def capsule_chain(points: Sequence[Sequence[float]] | np.ndarray, radii: float |
     return Manifold.batch_boolean(pieces, m3d.OpType.Add)
 
 
-def ring_segment(major: float, minor: float, degrees: float = 360.0, segments: int = 32,
-                 minor_segments: int = 12, scale_minor: tuple[float, float] = (1.0, 1.0)) -> Manifold:
+def ring_segment(
+    major: float,
+    minor: float,
+    degrees: float = 360.0,
+    segments: int = 32,
+    minor_segments: int = 12,
+    scale_minor: tuple[float, float] = (1.0, 1.0),
+) -> Manifold:
     """Torus (or an arc of one) around +z in the xy-plane, starting at +x."""
     circle = m3d.CrossSection.circle(minor, minor_segments).scale(scale_minor).translate((major, 0.0))
     return Manifold.revolve(circle, circular_segments=segments, revolve_degrees=degrees)
@@ -143,15 +150,15 @@ def mov(solid: Manifold, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Mani
     return solid.translate((float(x), float(y), float(z)))
 
 
-def arc_points(radius: float, start_deg: float, end_deg: float, n: int,
-               center: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+def arc_points(
+    radius: float, start_deg: float, end_deg: float, n: int, center: tuple[float, float] = (0.0, 0.0)
+) -> np.ndarray:
     """Points on a circular arc in a plane, as (n, 2)."""
     t = np.deg2rad(np.linspace(start_deg, end_deg, n))
     return np.stack([center[0] + radius * np.cos(t), center[1] + radius * np.sin(t)], axis=1)
 
 
-def stroke2d(points: Sequence[Sequence[float]], radii: float | Sequence[float],
-             segments: int = 16) -> m3d.CrossSection:
+def stroke2d(points: Sequence[Sequence[float]], radii: float | Sequence[float], segments: int = 16) -> m3d.CrossSection:
     """2-D thick polyline: union of hulls of consecutive circles."""
     pts = np.asarray(points, dtype=np.float64)
     rs = np.broadcast_to(np.asarray(radii, dtype=np.float64), (len(pts),))

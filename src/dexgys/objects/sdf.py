@@ -37,8 +37,9 @@ def _dot(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return (x * y).sum(-1)
 
 
-def closest_point_on_triangle(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
-                              ) -> tuple[torch.Tensor, torch.Tensor]:
+def closest_point_on_triangle(
+    p: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Closest point on triangles (a, b, c) to p, all [..., 3]; returns (q, region code)."""
     # Voronoi-region classification (Ericson, Real-Time Collision Detection, 5.1.5).
     ab, ac, ap = b - a, c - a, p - a
@@ -49,7 +50,7 @@ def closest_point_on_triangle(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor,
     d5, d6 = _dot(ab, cp), _dot(ac, cp)
     va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
     tiny = torch.finfo(p.dtype).tiny
-    denom = (va + vb + vc)
+    denom = va + vb + vc
     denom = torch.where(denom.abs() > tiny, denom, torch.full_like(denom, tiny))
     v, w = vb / denom, vc / denom
     q = a + ab * v[..., None] + ac * w[..., None]
@@ -82,7 +83,7 @@ def pseudo_normals(mesh: trimesh.Trimesh) -> np.ndarray:
     angles = np.asarray(mesh.face_angles, dtype=np.float64)
     vn = np.zeros((len(mesh.vertices), 3))
     for k in range(3):
-        np.add.at(vn, faces[:, k], fn * angles[:, k:k + 1])
+        np.add.at(vn, faces[:, k], fn * angles[:, k : k + 1])
     vn /= np.linalg.norm(vn, axis=1, keepdims=True).clip(1e-12)
     # Edge normal = sum of the normals of the faces sharing it.
     e = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
@@ -94,13 +95,14 @@ def pseudo_normals(mesh: trimesh.Trimesh) -> np.ndarray:
     en /= np.linalg.norm(en, axis=1, keepdims=True).clip(1e-12)
     table = np.empty((len(faces), 7, 3))
     table[:, FACE] = fn
-    table[:, VA:VC + 1] = vn[faces]
-    table[:, EAB:ECA + 1] = en[inv].reshape(-1, 3, 3)
+    table[:, VA : VC + 1] = vn[faces]
+    table[:, EAB : ECA + 1] = en[inv].reshape(-1, 3, 3)
     return table
 
 
-def parity_inside(tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[int, int, int]
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def parity_inside(
+    tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[int, int, int]
+) -> tuple[np.ndarray, np.ndarray]:
     """Inside test of every grid point by counting crossings along +z columns.
 
     Returns (inside[nx, ny, nz] bool, bad_column[nx, ny] bool) where a bad
@@ -143,8 +145,9 @@ def parity_inside(tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[i
     return inside, bad
 
 
-def robust_inside(tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[int, int, int]
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def robust_inside(
+    tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[int, int, int]
+) -> tuple[np.ndarray, np.ndarray]:
     """Parity along z and along x; returns (inside[nx, ny, nz], doubtful[nx, ny, nz]).
 
     A ray through a shared edge can miss two crossings at once (e.g. the identical
@@ -154,7 +157,7 @@ def robust_inside(tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[i
     inside_z, bad_z = parity_inside(tris, origin, h, shape)
     perm = [1, 2, 0]
     inside_x, bad_x = parity_inside(tris[:, :, perm], origin[perm], h, (shape[1], shape[2], shape[0]))
-    inside_x = inside_x.transpose(2, 0, 1)          # (ny, nz, nx) -> (nx, ny, nz)
+    inside_x = inside_x.transpose(2, 0, 1)  # (ny, nz, nx) -> (nx, ny, nz)
     bad_x = np.broadcast_to(bad_x[None, :, :], shape)  # bad_x is per (y, z) column
     doubt = (inside_z != inside_x) | bad_z[:, :, None] | bad_x
     return inside_z, doubt
@@ -162,7 +165,7 @@ def robust_inside(tris: np.ndarray, origin: np.ndarray, h: float, shape: tuple[i
 
 _BRICK = 2  # cells per brick edge in the candidate broad phase
 _BLOCK = 8  # cells per block edge (the first level of the broad phase)
-_KEY_QUANTUM = 2.0 ** -26  # m; the distance unit of the candidate sort keys (15 nm; 32 bits reach 64 m)
+_KEY_QUANTUM = 2.0**-26  # m; the distance unit of the candidate sort keys (15 nm; 32 bits reach 64 m)
 _CHUNK = 1 << 16  # face-point pairs per block on the CPU (the block's temporaries stay in cache)
 _WIDTHS = (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)  # list-length classes
 
@@ -198,8 +201,7 @@ def triangle_table(tris: np.ndarray) -> np.ndarray:
 
     ux, uy, lac = unit(cx, cy)
     wx, wy, lbc = unit(cx - L, cy)
-    return np.concatenate([a.T, e1.T, e2.T, nrm.T,
-                           np.stack([L, ux, uy, lac, wx, wy, lbc, ok.astype(np.float64)])])
+    return np.concatenate([a.T, e1.T, e2.T, nrm.T, np.stack([L, ux, uy, lac, wx, wy, lbc, ok.astype(np.float64)])])
 
 
 def pair_table(table: np.ndarray) -> np.ndarray:
@@ -236,8 +238,10 @@ def _pair_dist2(px: torch.Tensor, py: torch.Tensor, pz: torch.Tensor, t: torch.T
     e_bc = torch.addcmul(rx * rx, ry, ry)
     edge = torch.minimum(torch.minimum(e_ab, e_ac), e_bc)
     # Inside the triangle (all three edge lines on the inner side) the in-plane distance is 0.
-    inner = torch.minimum(torch.minimum(y, torch.addcmul(x * uy, y, ux, value=-1)),
-                          torch.addcmul(y * wx, xb, wy, value=-1)) + degenerate
+    inner = (
+        torch.minimum(torch.minimum(y, torch.addcmul(x * uy, y, ux, value=-1)), torch.addcmul(y * wx, xb, wy, value=-1))
+        + degenerate
+    )
     return torch.addcmul(torch.where(inner >= 0, zero, edge), z, z)
 
 
@@ -282,16 +286,14 @@ class _Evaluate(torch.autograd.Function):
     """Signed distance with a hand-written backward: d's gradient is known in the forward pass."""
 
     @staticmethod
-    def forward(ctx, points: torch.Tensor, sdf: SignedDistanceField
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(ctx, points: torch.Tensor, sdf: SignedDistanceField) -> tuple[torch.Tensor, torch.Tensor]:
         d, n, g = sdf._evaluate(points.detach())
         ctx.save_for_backward(g)
         ctx.mark_non_differentiable(n)
         return d, n
 
     @staticmethod
-    def backward(ctx, grad_d: torch.Tensor, grad_n: torch.Tensor
-                 ) -> tuple[torch.Tensor, None]:
+    def backward(ctx, grad_d: torch.Tensor, grad_n: torch.Tensor) -> tuple[torch.Tensor, None]:
         (g,) = ctx.saved_tensors
         return grad_d[:, None] * g, None
 
@@ -318,9 +320,18 @@ class SignedDistanceField:
     the surface are answered exactly; sweeps: closest-face propagation passes.
     """
 
-    def __init__(self, mesh: trimesh.Trimesh, spacing: float | None = None, pad: float = 0.022,
-                 max_points: int = 300_000, min_spacing: float = 0.002, sample_spacing: float = 0.002,
-                 tolerance: float = 1e-4, surface_cells: float = 1.0, sweeps: int = 6) -> None:
+    def __init__(
+        self,
+        mesh: trimesh.Trimesh,
+        spacing: float | None = None,
+        pad: float = 0.022,
+        max_points: int = 300_000,
+        min_spacing: float = 0.002,
+        sample_spacing: float = 0.002,
+        tolerance: float = 1e-4,
+        surface_cells: float = 1.0,
+        sweeps: int = 6,
+    ) -> None:
         verts, faces = _checked_mesh(mesh)
         tris = verts[faces]
         lo, hi = verts.min(0), verts.max(0)
@@ -339,7 +350,7 @@ class SignedDistanceField:
         self._pn64 = torch.from_numpy(pseudo_normals(mesh))
         self._table64 = torch.from_numpy(triangle_table(tris))
         self._pair64 = torch.from_numpy(pair_table(self._table64.numpy()))
-        self._table32 = self._pair64.float().contiguous()   # the build's distance kernel (float32)
+        self._table32 = self._pair64.float().contiguous()  # the build's distance kernel (float32)
         samples, self._sample_face = _surface_samples(tris, np.asarray(mesh.area_faces), sample_spacing)
         self._kd = cKDTree(samples)
         # Float32 rounding of the distances that build and read the lists (a few 1e-8 m) is covered by slack.
@@ -363,22 +374,23 @@ class SignedDistanceField:
             sign[doubt] = self._pseudo_normal_sign(grid[doubt], face[doubt])
         return (sign * dist).reshape(shape), face
 
-    def _build_refinement(self, d_grid: np.ndarray, face: np.ndarray, tolerance: float, surface_cells: float
-                          ) -> None:
+    def _build_refinement(self, d_grid: np.ndarray, face: np.ndarray, tolerance: float, surface_cells: float) -> None:
         """The cells answered exactly, with their candidate-face lists (where trilinear interpolation misses)."""
         origin, h, shape = self.origin, self.h, self.shape
         half_diag = 0.5 * math.sqrt(3.0) * h
         # Per cell, the exact value at its centre checks trilinear interpolation of its corners.
         cshape = (shape[0] - 1, shape[1] - 1, shape[2] - 1)
         corners = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
-        cv = [d_grid[i:i + cshape[0], j:j + cshape[1], k:k + cshape[2]] for i, j, k in corners]
+        cv = [d_grid[i : i + cshape[0], j : j + cshape[1], k : k + cshape[2]] for i, j, k in corners]
         corner_mean = np.asarray(sum(cv)) / 8.0
         near = np.abs(corner_mean) < self.band + h
         near_idx = np.nonzero(near.reshape(-1))[0]
         centres = _grid_points(origin + h / 2, h, cshape)[near_idx]
         f3 = face.reshape(shape)
-        cface = np.stack([f3[i:i + cshape[0], j:j + cshape[1], k:k + cshape[2]].reshape(-1)[near_idx]
-                          for i, j, k in corners], axis=1)
+        cface = np.stack(
+            [f3[i : i + cshape[0], j : j + cshape[1], k : k + cshape[2]].reshape(-1)[near_idx] for i, j, k in corners],
+            axis=1,
+        )
         d_c, f_c = self._best_of(centres, cface)
         s_c = self._pseudo_normal_sign(centres, f_c)
         err = np.abs(corner_mean.reshape(-1)[near_idx] - s_c * d_c)
@@ -402,8 +414,7 @@ class SignedDistanceField:
         offs, cand, keys = _truncate_lists(offs, cand, keys, 2 * half_diag + 2 * self._slack)
         # That first face bounds each query's distance from above (lists hold at least the face of d_c).
         counts = np.diff(offs)
-        cface = np.where(counts > 0, cand[np.minimum(offs[:-1], max(len(cand) - 1, 0))] if len(cand) else 0,
-                         f_c[sub])
+        cface = np.where(counts > 0, cand[np.minimum(offs[:-1], max(len(cand) - 1, 0))] if len(cand) else 0, f_c[sub])
         slot = np.full(int(np.prod(cshape)), -1, dtype=np.int64)
         slot[cells] = np.arange(len(cells))
 
@@ -417,8 +428,9 @@ class SignedDistanceField:
         self.candidates_max = int(counts.max()) if len(counts) else 0
 
     # ------------------------------------------------------------------ build helpers
-    def _grid_distances(self, grid: np.ndarray, shape: tuple[int, int, int], lim: float, sweeps: int
-                        ) -> tuple[np.ndarray, np.ndarray]:
+    def _grid_distances(
+        self, grid: np.ndarray, shape: tuple[int, int, int], lim: float, sweeps: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Unsigned distance and closest face at grid points: nearest-sample face, improved by sweeps."""
         # Tree queries cost most far from the surface: ask them on every other grid point only
         # and let the sweeps below pass the faces on to the rest.
@@ -430,7 +442,7 @@ class SignedDistanceField:
             # Beyond the band only the sign matters to accuracy: an approximate nearest sample is plenty.
             d1[far], i1[far] = self._kd.query(coarse[far], k=1, workers=2, eps=0.5)
         cf = self._sample_face[i1].reshape(g3[::2, ::2, ::2].shape[:3])
-        face = cf.repeat(2, 0).repeat(2, 1).repeat(2, 2)[:shape[0], :shape[1], :shape[2]].reshape(-1)
+        face = cf.repeat(2, 0).repeat(2, 1).repeat(2, 2)[: shape[0], : shape[1], : shape[2]].reshape(-1)
         g = torch.from_numpy(grid)
         tab = self._table32
         dist = _face_dist(g, torch.from_numpy(face), tab).numpy()
@@ -490,8 +502,9 @@ class SignedDistanceField:
         n = self._pn64[torch.from_numpy(face), reg]
         return np.where(((p - q) * n).sum(1).numpy() < 0, -1.0, 1.0)
 
-    def _candidates(self, cell3: np.ndarray, centres: np.ndarray, reach: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _candidates(
+        self, cell3: np.ndarray, centres: np.ndarray, reach: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All faces within reach[M] of centres[M, 3]: blocks of 8^3 cells, then bricks of 2^3, then cells.
 
         Returns CSR offsets[M + 1], faces and sort keys (cell << 32 | distance from the centre in
@@ -519,8 +532,14 @@ class SignedDistanceField:
         b_off, b_faces, _ = self._within((k_off, k_faces), k_of, b_cen, b_need)
         return self._within((b_off, b_faces), b_of, centres, reach, sort=True)
 
-    def _within(self, parent: tuple[np.ndarray, np.ndarray], of: np.ndarray, pts: np.ndarray, lim: np.ndarray,
-                sort: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _within(
+        self,
+        parent: tuple[np.ndarray, np.ndarray],
+        of: np.ndarray,
+        pts: np.ndarray,
+        lim: np.ndarray,
+        sort: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Faces of the parent list (CSR offsets, faces) of each point's parent `of` within lim of the point.
 
         Returns CSR offsets, faces and, with sort, the lists in increasing distance and their sort keys.
@@ -539,9 +558,9 @@ class SignedDistanceField:
         while i < len(order):
             # The most points (ascending widths) whose block [points, widest] stays within _CHUNK.
             k = np.arange(1, min(len(order) - i, _CHUNK) + 1)
-            take = max(1, int((k * w_sorted[i:i + len(k)] <= _CHUNK).sum()))
+            take = max(1, int((k * w_sorted[i : i + len(k)] <= _CHUNK).sum()))
             w = int(w_sorted[i + take - 1])
-            idx = torch.from_numpy(order[i:i + take])
+            idx = torch.from_numpy(order[i : i + take])
             i += take
             col = torch.arange(w)
             f = faces_t[start_t[idx, None] + col]
@@ -571,15 +590,14 @@ class SignedDistanceField:
         key = (device, dtype)
         if key not in self._cache:
             self._cache[key] = {
-                "coef": self._coef64.T.to(device=device, dtype=dtype).contiguous(),   # [8, cells]
+                "coef": self._coef64.T.to(device=device, dtype=dtype).contiguous(),  # [8, cells]
                 "tris": self._tris64.to(device=device, dtype=dtype),
                 "pn": self._pn64.to(device=device, dtype=dtype),
                 "table": self._table64.to(device=device, dtype=dtype).contiguous(),
                 "slot": self._slot.to(device),
                 "offs": self._offs.to(device),
                 # Padded so that a block may read up to its width past any list's start.
-                "cand": torch.cat([self._cand, self._cand.new_zeros(max(_WIDTHS) + self.candidates_max)]
-                                  ).to(device),
+                "cand": torch.cat([self._cand, self._cand.new_zeros(max(_WIDTHS) + self.candidates_max)]).to(device),
                 "keys": self._keys.to(device),
                 "cface": self._cface.to(device),
                 "pair": self._pair64.to(device=device, dtype=dtype).contiguous(),
@@ -613,9 +631,13 @@ class SignedDistanceField:
         c0, c1, c2, c3, c4, c5, c6, c7 = T["coef"].index_select(1, flat)
         x, y, z = f.T
         d = c0 + x * (c1 + y * c4 + z * (c5 + y * c7)) + y * (c2 + z * c6) + z * c3
-        g = torch.stack([c1 + y * c4 + z * (c5 + y * c7),
-                         c2 + x * c4 + z * (c6 + x * c7),
-                         c3 + x * c5 + y * (c6 + x * c7)], dim=1) / self.h
+        g = (
+            torch.stack(
+                [c1 + y * c4 + z * (c5 + y * c7), c2 + x * c4 + z * (c6 + x * c7), c3 + x * c5 + y * (c6 + x * c7)],
+                dim=1,
+            )
+            / self.h
+        )
         # Outside the grid: grid value at the clamped point plus the distance to the grid.
         off = u - uc
         out_vec = off * self.h
@@ -636,8 +658,9 @@ class SignedDistanceField:
             g = g.index_put((sel,), n_ref)
         return d, n, g
 
-    def _refine(self, ps: torch.Tensor, slot: torch.Tensor, cell: torch.Tensor, T: dict[str, torch.Tensor]
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def _refine(
+        self, ps: torch.Tensor, slot: torch.Tensor, cell: torch.Tensor, T: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Exact signed distance and normal from each cell's candidate faces (a list that cannot miss)."""
         offs, keys, table = T["offs"], T["keys"], T["table"]
         start = offs[slot]
@@ -648,7 +671,7 @@ class SignedDistanceField:
         u2 = _pair_dist2(pt[0], pt[1], pt[2], T["pair"].index_select(1, fc))
         centre = T["origin"] + (cell.to(ps.dtype) + 0.5) * self.h
         thr = u2.sqrt() + (ps - centre).norm(dim=1) + self._slack
-        tq = (thr / _KEY_QUANTUM).floor().clamp(max=2.0 ** 32 - 1).long()
+        tq = (thr / _KEY_QUANTUM).floor().clamp(max=2.0**32 - 1).long()
         cnt = torch.searchsorted(keys, (slot << 32) | tq, right=True) - start
         bface = self._closest_listed(ps, start, cnt, fc, T)
         q, reg = closest_on_faces(ps, table.index_select(1, bface))
@@ -662,8 +685,9 @@ class SignedDistanceField:
         # Envelope theorem: d's gradient is the unit vector to the closest point.
         return sign * dist, nrm
 
-    def _closest_listed(self, ps: torch.Tensor, start: torch.Tensor, cnt: torch.Tensor, fc: torch.Tensor,
-                        T: dict[str, torch.Tensor]) -> torch.Tensor:
+    def _closest_listed(
+        self, ps: torch.Tensor, start: torch.Tensor, cnt: torch.Tensor, fc: torch.Tensor, T: dict[str, torch.Tensor]
+    ) -> torch.Tensor:
         """Closest of the faces cand[start : start + cnt] to each point ps[M] (fc where the list is fc alone)."""
         # Points go in blocks of similar prefix length, as dense [points, width] matrices; a row's
         # entries past its prefix become fc, the list's first face, so that a point's answer does not
@@ -683,7 +707,7 @@ class SignedDistanceField:
             step = max(1, chunk // w)
             col = torch.arange(w, device=ps.device)
             for a in range(lo, hi, step):
-                idx = order[a:min(hi, a + step)]
+                idx = order[a : min(hi, a + step)]
                 f = torch.where(col < cnt[idx, None], cand[start[idx, None] + col], fc32[idx, None])
                 t = pair.index_select(1, f.reshape(-1)).view(-1, len(idx), w)
                 q = ps[idx].T[:, :, None]
@@ -692,8 +716,9 @@ class SignedDistanceField:
         return bface
 
 
-def _truncate_lists(offs: np.ndarray, cand: np.ndarray, keys: np.ndarray, margin: float
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _truncate_lists(
+    offs: np.ndarray, cand: np.ndarray, keys: np.ndarray, margin: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Drop the entries of sorted CSR lists that lie more than margin beyond their list's first entry."""
     if len(cand) == 0:
         return offs, cand, keys
@@ -710,13 +735,23 @@ def _trilinear_coefficients(d: np.ndarray) -> np.ndarray:
     nx, ny, nz = (s - 1 for s in d.shape)
 
     def v(i: int, j: int, k: int) -> np.ndarray:
-        return d[i:i + nx, j:j + ny, k:k + nz]
+        return d[i : i + nx, j : j + ny, k : k + nz]
 
     v000, v100, v010, v001 = v(0, 0, 0), v(1, 0, 0), v(0, 1, 0), v(0, 0, 1)
     v110, v101, v011, v111 = v(1, 1, 0), v(1, 0, 1), v(0, 1, 1), v(1, 1, 1)
-    coef = np.stack([v000, v100 - v000, v010 - v000, v001 - v000,
-                     v110 - v100 - v010 + v000, v101 - v100 - v001 + v000, v011 - v010 - v001 + v000,
-                     v111 - v110 - v101 - v011 + v100 + v010 + v001 - v000], axis=-1)
+    coef = np.stack(
+        [
+            v000,
+            v100 - v000,
+            v010 - v000,
+            v001 - v000,
+            v110 - v100 - v010 + v000,
+            v101 - v100 - v001 + v000,
+            v011 - v010 - v001 + v000,
+            v111 - v110 - v101 - v011 + v100 + v010 + v001 - v000,
+        ],
+        axis=-1,
+    )
     return np.ascontiguousarray(coef.reshape(-1, 8))
 
 
@@ -725,8 +760,7 @@ def _grid_points(origin: np.ndarray, h: float, shape: tuple[int, int, int]) -> n
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
-def _surface_samples(tris: np.ndarray, area: np.ndarray, spacing: float
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def _surface_samples(tris: np.ndarray, area: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """Deterministic surface samples: every face's centroid plus a lattice proportional to area."""
     n_extra = np.floor(area / (spacing * spacing)).astype(np.int64).clip(0, 200)
     face = np.concatenate([np.arange(len(tris)), np.repeat(np.arange(len(tris)), n_extra)])

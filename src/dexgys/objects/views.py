@@ -16,7 +16,7 @@ import trimesh
 
 from dexgys.errors import DexgysError
 
-MIN_POINTS = 16        # fewer points than this is no observation of an object
+MIN_POINTS = 16  # fewer points than this is no observation of an object
 MAX_POINTS = 2_000_000
 
 
@@ -24,8 +24,9 @@ class PointsError(DexgysError, ValueError):
     """A point-cloud file cannot be read, or a camera sees nothing of the object."""
 
 
-def random_camera(asset: Any, rng: np.random.Generator, distance: float = 3.0, min_elevation: float = -20.0
-                  ) -> np.ndarray:
+def random_camera(
+    asset: Any, rng: np.random.Generator, distance: float = 3.0, min_elevation: float = -20.0
+) -> np.ndarray:
     """A camera position `distance` bounding-box diagonals from the object's centre, direction uniform on the
     sphere above `min_elevation` degrees (a camera seldom looks from below the table)."""
     lo, hi = asset.mesh.bounds
@@ -60,8 +61,14 @@ def _zbuffer_visible(pts: np.ndarray, camera: np.ndarray, lookat: np.ndarray) ->
     return z <= near[pix] + tol
 
 
-def single_view_sample(asset: Any, camera: np.ndarray, n: int, seed: int | np.random.Generator = 0,
-                       method: str = "zbuffer", oversample: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def single_view_sample(
+    asset: Any,
+    camera: np.ndarray,
+    n: int,
+    seed: int | np.random.Generator = 0,
+    method: str = "zbuffer",
+    oversample: int = 4,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(points [n, 3], normals [n, 3], part ids [n]) of the surface visible from `camera` (m, object frame).
 
     `method` "zbuffer" keeps the points nearest the camera in each pixel of a coarse depth buffer (milliseconds,
@@ -90,14 +97,16 @@ def single_view_sample(asset: Any, camera: np.ndarray, n: int, seed: int | np.ra
         raise ValueError(f"method must be 'zbuffer' or 'rays', got {method!r}")
     idx = np.nonzero(keep)[0]
     if len(idx) < MIN_POINTS:
-        raise PointsError(f"object {asset.obj_id}: a camera at {np.round(camera, 3).tolist()} sees {len(idx)} "
-                          "surface points")
+        raise PointsError(
+            f"object {asset.obj_id}: a camera at {np.round(camera, 3).tolist()} sees {len(idx)} surface points"
+        )
     pick = idx[rng.choice(len(idx), size=n, replace=len(idx) < n)]
     return pts[pick].astype(np.float32), nrm[pick].astype(np.float32), np.asarray(part)[pick]
 
 
-def single_view_points(asset: Any, camera: np.ndarray, n: int, seed: int | np.random.Generator = 0,
-                       method: str = "zbuffer") -> np.ndarray:
+def single_view_points(
+    asset: Any, camera: np.ndarray, n: int, seed: int | np.random.Generator = 0, method: str = "zbuffer"
+) -> np.ndarray:
     """`n` points [n, 3] of the object's surface visible from `camera` (m, object frame); seeded."""
     return single_view_sample(asset, camera, n, seed, method)[0]
 
@@ -138,14 +147,23 @@ def _read_pcd(path: Path) -> np.ndarray:
         return arr
     if kind != "binary":
         raise PointsError(f"{path}: PCD DATA {kind} is not read (save it as ascii or binary)")
-    codes = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "<i1", ("I", 2): "<i2", ("I", 4): "<i4", ("U", 1): "<u1",
-             ("U", 2): "<u2", ("U", 4): "<u4"}
+    codes = {
+        ("F", 4): "<f4",
+        ("F", 8): "<f8",
+        ("I", 1): "<i1",
+        ("I", 2): "<i2",
+        ("I", 4): "<i4",
+        ("U", 1): "<u1",
+        ("U", 2): "<u2",
+        ("U", 4): "<u4",
+    }
     try:
-        dtype = np.dtype([(f, codes[(t.upper(), int(s))], (c,)) for f, s, t, c in
-                          zip(fields, header["SIZE"], header["TYPE"], count)])
+        dtype = np.dtype(
+            [(f, codes[(t.upper(), int(s))], (c,)) for f, s, t, c in zip(fields, header["SIZE"], header["TYPE"], count)]
+        )
     except KeyError:
         raise PointsError(f"{path}: PCD field types {header['TYPE']} / sizes {header['SIZE']} are not read") from None
-    body = raw[offset:offset + npts * dtype.itemsize]
+    body = raw[offset : offset + npts * dtype.itemsize]
     if len(body) < npts * dtype.itemsize:
         raise PointsError(f"{path}: PCD body holds fewer than its {npts} points")
     data = np.frombuffer(body, dtype=dtype, count=npts)

@@ -43,28 +43,50 @@ class Row:
 
     title: str
     model: str
-    stage: str                   # "idgc" (the generator's grasps) or "idgc+qgc"
+    stage: str  # "idgc" (the generator's grasps) or "idgc+qgc"
     paper: dict[str, float] = field(default_factory=dict)
 
 
-MODELS = {m.name: m for m in (
-    Model("dexgysgrasp", "cpu_default"),
-    Model("graspcvae", "graspcvae_cpu"),
-    Model("grasptta", "grasptta_cpu"),
-    Model("scenediffuser", "scenediffuser_cpu", sampler="ddpm"),   # the release's guided ancestral sampler
-    Model("dgtr", "dgtr_cpu"),
-    Model("idgc_pen100", "idgc_pen100_cpu"),
-    Model("idgc_tta", "idgc_tta_pretrained_cpu --init pretrained"),
-    Model("graspcvae_nopen_qgc", "graspcvae_nopen_qgc_cpu"),
-    Model("scenediffuser_nopen_qgc", "scenediffuser_nopen_qgc_cpu", sampler="ddpm"),
-)}
+MODELS = {
+    m.name: m
+    for m in (
+        Model("dexgysgrasp", "cpu_default"),
+        Model("graspcvae", "graspcvae_cpu"),
+        Model("grasptta", "grasptta_cpu"),
+        Model("scenediffuser", "scenediffuser_cpu", sampler="ddpm"),  # the release's guided ancestral sampler
+        Model("dgtr", "dgtr_cpu"),
+        Model("idgc_pen100", "idgc_pen100_cpu"),
+        Model("idgc_tta", "idgc_tta_pretrained_cpu --init pretrained"),
+        Model("graspcvae_nopen_qgc", "graspcvae_nopen_qgc_cpu"),
+        Model("scenediffuser_nopen_qgc", "scenediffuser_nopen_qgc_cpu", sampler="ddpm"),
+    )
+}
 
 # Our score keys, the paper's column names (its units: CD and Con. as published, Pen. in cm, dt cm, dr/dq deg).
-COLUMNS = (("fid_dexgys", "FID"), ("pfid_dexgys", "P-FID"), ("cd_cm2", "CD"), ("con", "Con."),
-           ("success", "Success"), ("q1", "Q1"), ("pen_cm", "Pen."), ("div_translation_cm", "dt"),
-           ("div_rotation_deg", "dr"), ("div_joints_deg", "dq"))
-_T1 = ("fid_dexgys", "pfid_dexgys", "cd_cm2", "con", "success", "q1", "pen_cm", "div_translation_cm",
-       "div_rotation_deg", "div_joints_deg")
+COLUMNS = (
+    ("fid_dexgys", "FID"),
+    ("pfid_dexgys", "P-FID"),
+    ("cd_cm2", "CD"),
+    ("con", "Con."),
+    ("success", "Success"),
+    ("q1", "Q1"),
+    ("pen_cm", "Pen."),
+    ("div_translation_cm", "dt"),
+    ("div_rotation_deg", "dr"),
+    ("div_joints_deg", "dq"),
+)
+_T1 = (
+    "fid_dexgys",
+    "pfid_dexgys",
+    "cd_cm2",
+    "con",
+    "success",
+    "q1",
+    "pen_cm",
+    "div_translation_cm",
+    "div_rotation_deg",
+    "div_joints_deg",
+)
 
 
 def _p(*values: float | None, keys: tuple[str, ...] = _T1) -> dict[str, float]:
@@ -76,34 +98,79 @@ _T2 = ("cd_cm2", "con", "q1", "pen_cm", "div_translation_cm", "div_rotation_deg"
 _T5 = ("cd_cm2", "con", "q1", "pen_cm", "div_translation_cm")
 # The paper's numbers (Tables 1, 2 and 5 of the NeurIPS 2024 paper; ../shared/NOTES.md section 6).
 TABLES: dict[str, tuple[str, tuple[str, ...], tuple[Row, ...]]] = {
-    "1": ("Table 1: comparison with the state of the art", _T1, (
-        Row("GraspCVAE", "graspcvae", "idgc",
-            _p(31.26, 29.02, 3.138, 0.096, 0.2912, 0.054, 0.551, 0.179, 1.762, 0.179)),
-        Row("GraspTTA", "grasptta", "idgc", _p(35.41, 33.15, 12.19, 0.111, 0.4346, 0.071, 0.188, 2.111, 6.150, 3.869)),
-        Row("SceneDiffuser", "scenediffuser", "idgc",
-            _p(20.44, 7.932, 1.679, 0.045, 0.6224, 0.083, 0.253, 0.346, 3.455, 0.387)),
-        Row("DGTR", "dgtr", "idgc", _p(23.31, 15.77, 2.895, 0.078, 0.5191, 0.078, 0.163, 2.037, 14.01, 4.299)),
-        Row("DexGYSGrasp", "dexgysgrasp", "idgc+qgc",
-            _p(6.538, 5.595, 1.198, 0.036, 0.6331, 0.083, 0.223, 6.118, 55.68, 6.118)),
-    )),
-    "2": ("Table 2: progressive components and losses", _T2, (
-        Row("IDGC (lambda_pen = 0)", "dexgysgrasp", "idgc",
-            _p(1.276, 0.028, 0.024, 0.534, 5.710, 54.75, 7.741, keys=_T2)),
-        Row("IDGC (lambda_pen = 100)", "idgc_pen100", "idgc",
-            _p(4.009, 0.067, 0.072, 0.175, 2.701, 38.27, 3.785, keys=_T2)),
-        Row("IDGC (lambda_pen = 0) + TTA", "idgc_tta", "idgc",
-            _p(20.09, 0.102, 0.057, 0.178, 4.849, 51.91, 8.479, keys=_T2)),
-        Row("IDGC (lambda_pen = 0) + QGC", "dexgysgrasp", "idgc+qgc",
-            _p(1.198, 0.036, 0.083, 0.223, 6.118, 55.68, 6.118, keys=_T2)),
-    )),
-    "5": ("Table 5: QGC as a plug-in", _T5, (
-        Row("GraspCVAE", "graspcvae", "idgc", _p(3.138, 0.096, 0.054, 0.551, 0.179, keys=_T5)),
-        Row("+ w/o L_pen", "graspcvae_nopen_qgc", "idgc", _p(2.638, 0.090, 0.005, 0.921, 0.266, keys=_T5)),
-        Row("+ QGC", "graspcvae_nopen_qgc", "idgc+qgc", _p(2.425, 0.056, 0.074, 0.261, 0.315, keys=_T5)),
-        Row("SceneDiffuser", "scenediffuser", "idgc", _p(1.679, 0.045, 0.083, 0.225, 0.346, keys=_T5)),
-        Row("+ w/o L_pen", "scenediffuser_nopen_qgc", "idgc", _p(1.511, 0.041, 0.019, 0.488, 6.323, keys=_T5)),
-        Row("+ QGC", "scenediffuser_nopen_qgc", "idgc+qgc", _p(1.495, 0.040, 0.082, 0.241, 6.015, keys=_T5)),
-    )),
+    "1": (
+        "Table 1: comparison with the state of the art",
+        _T1,
+        (
+            Row(
+                "GraspCVAE",
+                "graspcvae",
+                "idgc",
+                _p(31.26, 29.02, 3.138, 0.096, 0.2912, 0.054, 0.551, 0.179, 1.762, 0.179),
+            ),
+            Row(
+                "GraspTTA",
+                "grasptta",
+                "idgc",
+                _p(35.41, 33.15, 12.19, 0.111, 0.4346, 0.071, 0.188, 2.111, 6.150, 3.869),
+            ),
+            Row(
+                "SceneDiffuser",
+                "scenediffuser",
+                "idgc",
+                _p(20.44, 7.932, 1.679, 0.045, 0.6224, 0.083, 0.253, 0.346, 3.455, 0.387),
+            ),
+            Row("DGTR", "dgtr", "idgc", _p(23.31, 15.77, 2.895, 0.078, 0.5191, 0.078, 0.163, 2.037, 14.01, 4.299)),
+            Row(
+                "DexGYSGrasp",
+                "dexgysgrasp",
+                "idgc+qgc",
+                _p(6.538, 5.595, 1.198, 0.036, 0.6331, 0.083, 0.223, 6.118, 55.68, 6.118),
+            ),
+        ),
+    ),
+    "2": (
+        "Table 2: progressive components and losses",
+        _T2,
+        (
+            Row(
+                "IDGC (lambda_pen = 0)",
+                "dexgysgrasp",
+                "idgc",
+                _p(1.276, 0.028, 0.024, 0.534, 5.710, 54.75, 7.741, keys=_T2),
+            ),
+            Row(
+                "IDGC (lambda_pen = 100)",
+                "idgc_pen100",
+                "idgc",
+                _p(4.009, 0.067, 0.072, 0.175, 2.701, 38.27, 3.785, keys=_T2),
+            ),
+            Row(
+                "IDGC (lambda_pen = 0) + TTA",
+                "idgc_tta",
+                "idgc",
+                _p(20.09, 0.102, 0.057, 0.178, 4.849, 51.91, 8.479, keys=_T2),
+            ),
+            Row(
+                "IDGC (lambda_pen = 0) + QGC",
+                "dexgysgrasp",
+                "idgc+qgc",
+                _p(1.198, 0.036, 0.083, 0.223, 6.118, 55.68, 6.118, keys=_T2),
+            ),
+        ),
+    ),
+    "5": (
+        "Table 5: QGC as a plug-in",
+        _T5,
+        (
+            Row("GraspCVAE", "graspcvae", "idgc", _p(3.138, 0.096, 0.054, 0.551, 0.179, keys=_T5)),
+            Row("+ w/o L_pen", "graspcvae_nopen_qgc", "idgc", _p(2.638, 0.090, 0.005, 0.921, 0.266, keys=_T5)),
+            Row("+ QGC", "graspcvae_nopen_qgc", "idgc+qgc", _p(2.425, 0.056, 0.074, 0.261, 0.315, keys=_T5)),
+            Row("SceneDiffuser", "scenediffuser", "idgc", _p(1.679, 0.045, 0.083, 0.225, 0.346, keys=_T5)),
+            Row("+ w/o L_pen", "scenediffuser_nopen_qgc", "idgc", _p(1.511, 0.041, 0.019, 0.488, 6.323, keys=_T5)),
+            Row("+ QGC", "scenediffuser_nopen_qgc", "idgc+qgc", _p(1.495, 0.040, 0.082, 0.241, 6.015, keys=_T5)),
+        ),
+    ),
 }
 
 
@@ -150,8 +217,14 @@ def score_file(out: Path, model: Model) -> Path:
     return out / "scores" / f"{model.name}.json"
 
 
-def evaluate_all(data: Path, runs: Path, out: Path, base: Any, names: list[str] | None = None,
-                 log: Callable[[str], None] = lambda s: None) -> dict[str, dict[str, Any] | None]:
+def evaluate_all(
+    data: Path,
+    runs: Path,
+    out: Path,
+    base: Any,
+    names: list[str] | None = None,
+    log: Callable[[str], None] = lambda s: None,
+) -> dict[str, dict[str, Any] | None]:
     """Every needed model's scores (None where the model is missing); finished score files are reused.
 
     `base` is the EvalConfig every model is scored with (its sampler replaced by the model's own).
@@ -173,15 +246,22 @@ def evaluate_all(data: Path, runs: Path, out: Path, base: Any, names: list[str] 
             scores[name] = None
             log(f"{name}: missing ({runs / name}); train it with --config {model.config} and export it there")
             continue
-        cfg = replace(base, sampler=model.sampler, steps=None if model.sampler == "ddpm" else base.steps,
-                      eta=None if model.sampler == "ddpm" else base.eta)
+        cfg = replace(
+            base,
+            sampler=model.sampler,
+            steps=None if model.sampler == "ddpm" else base.steps,
+            eta=None if model.sampler == "ddpm" else base.eta,
+        )
         log(f"{name}: evaluating {path}")
         f.parent.mkdir(parents=True, exist_ok=True)
-        result = evaluate_model(load_generator(path), data, "test", cfg=cfg,
-                                checkpoint=partial_path(f))
-        result["model"] = {"name": name, "path": str(path), "config": model.config,
-                           "train_command": f"dexgys train all --config {model.config} --data {data} --out RUN",
-                           "training_s": training_seconds(path)}
+        result = evaluate_model(load_generator(path), data, "test", cfg=cfg, checkpoint=partial_path(f))
+        result["model"] = {
+            "name": name,
+            "path": str(path),
+            "config": model.config,
+            "train_command": f"dexgys train all --config {model.config} --data {data} --out RUN",
+            "training_s": training_seconds(path),
+        }
         write_json_atomic(f, result, indent=1)
         partial_path(f).unlink(missing_ok=True)
         scores[name] = result
@@ -199,12 +279,19 @@ def _cell(key: str, ours: float | None, paper: float | None) -> str:
 def format_tables(scores: dict[str, dict[str, Any] | None]) -> str:
     """The three tables in the paper's layout, ours with the paper's number in brackets."""
     names = dict(COLUMNS)
-    lines = ["Each cell: this project's number (the paper's). CD here is the mean-reduced hand chamfer in cm^2 and",
-             "FID / P-FID use this project's feature networks, so those columns compare only within this report;",
-             "success is the first protocol of the evaluation.", ""]
+    lines = [
+        "Each cell: this project's number (the paper's). CD here is the mean-reduced hand chamfer in cm^2 and",
+        "FID / P-FID use this project's feature networks, so those columns compare only within this report;",
+        "success is the first protocol of the evaluation.",
+        "",
+    ]
     for title, keys, rows in TABLES.values():
-        lines += [f"## {title}", "", "| method | " + " | ".join(names[k] for k in keys) + " |",
-                  "| --- |" + " --- |" * len(keys)]
+        lines += [
+            f"## {title}",
+            "",
+            "| method | " + " | ".join(names[k] for k in keys) + " |",
+            "| --- |" + " --- |" * len(keys),
+        ]
         for r in rows:
             res = scores.get(r.model)
             stage = (res or {}).get("stages", {}).get(r.stage) if res else None
@@ -219,8 +306,10 @@ def format_tables(scores: dict[str, dict[str, Any] | None]) -> str:
         m = res.get("model") or {}
         t = m.get("training_s")
         samp = res.get("sampling") or {}
-        lines.append(f"| {name} | `{m.get('config', MODELS[name].config)}` | {m.get('path', '?')} | "
-                     f"{'-' if t is None else f'{t / 3600:.2f}'} | {samp.get('sampler', '?')} |")
+        lines.append(
+            f"| {name} | `{m.get('config', MODELS[name].config)}` | {m.get('path', '?')} | "
+            f"{'-' if t is None else f'{t / 3600:.2f}'} | {samp.get('sampler', '?')} |"
+        )
     lines.append("")
     missing = sorted(n for n, s in scores.items() if s is None)
     if missing:
@@ -256,8 +345,9 @@ def cd_success_figure(scores: dict[str, dict[str, Any] | None], path: Path) -> P
     return path
 
 
-def paper_report(data: str | Path, runs: str | Path, out: str | Path, base: Any = None,
-                 log: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
+def paper_report(
+    data: str | Path, runs: str | Path, out: str | Path, base: Any = None, log: Callable[[str], None] = lambda s: None
+) -> dict[str, Any]:
     """Evaluate what the tables need (resumably) and write OUT/tables.md and OUT/cd_vs_success.png."""
     data, runs, out = Path(data), Path(runs), Path(out)
     if not (data / "test.json").is_file():
@@ -269,6 +359,10 @@ def paper_report(data: str | Path, runs: str | Path, out: str | Path, base: Any 
     text = format_tables(scores)
     write_text_atomic(out / "tables.md", f"# The paper's tables on {data}\n\n" + text + "\n")
     fig = cd_success_figure(scores, out / "cd_vs_success.png")
-    return {"tables": str(out / "tables.md"), "figure": str(fig) if fig else None,
-            "evaluated": sorted(n for n, s in scores.items() if s is not None),
-            "missing": sorted(n for n, s in scores.items() if s is None), "config": asdict(base)}
+    return {
+        "tables": str(out / "tables.md"),
+        "figure": str(fig) if fig else None,
+        "evaluated": sorted(n for n, s in scores.items() if s is not None),
+        "missing": sorted(n for n, s in scores.items() if s is None),
+        "config": asdict(base),
+    }

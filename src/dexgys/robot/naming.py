@@ -29,10 +29,10 @@ class RobotMap:
 
     hand: str
     naming: RobotNaming
-    joint_matrix: np.ndarray      # [R, J]: robot joints = joint_matrix @ q + joint_offset
-    joint_offset: np.ndarray      # [R]
-    actuator_matrix: np.ndarray   # [A, R]: actuator commands = actuator_matrix @ robot joints
-    lower: np.ndarray             # [R] the robot joints' limits: ours, mapped, within the robot's own range
+    joint_matrix: np.ndarray  # [R, J]: robot joints = joint_matrix @ q + joint_offset
+    joint_offset: np.ndarray  # [R]
+    actuator_matrix: np.ndarray  # [A, R]: actuator commands = actuator_matrix @ robot joints
+    lower: np.ndarray  # [R] the robot joints' limits: ours, mapped, within the robot's own range
     upper: np.ndarray
 
     @property
@@ -71,16 +71,20 @@ def robot_map(hand: HandModel) -> RobotMap:
     """The RobotMap of a hand from its config's `[robot]` table; TrajectoryError if it has none or it misfits."""
     naming = hand.config.robot
     if naming is None:
-        raise TrajectoryError(f"hand {hand.name!r} has no [robot] naming table in its config "
-                              f"({hand.config.source}): it is not a robot hand dexgys can export to")
+        raise TrajectoryError(
+            f"hand {hand.name!r} has no [robot] naming table in its config "
+            f"({hand.config.source}): it is not a robot hand dexgys can export to"
+        )
     names = list(hand.joint_names)
     ours = [j.joint for j in naming.joints]
     unknown = [j for j in ours if j not in names]
     missing = [j for j in names if j not in ours]
     if unknown or missing:
-        raise TrajectoryError(f"hand {hand.name!r}: its [robot] table does not name its joints one for one"
-                              + (f"; unknown: {unknown}" if unknown else "") + (f"; missing: {missing}" if missing
-                                                                               else ""))
+        raise TrajectoryError(
+            f"hand {hand.name!r}: its [robot] table does not name its joints one for one"
+            + (f"; unknown: {unknown}" if unknown else "")
+            + (f"; missing: {missing}" if missing else "")
+        )
     jm = np.zeros((len(ours), len(names)))
     off = np.zeros(len(ours))
     for r, j in enumerate(naming.joints):
@@ -98,8 +102,10 @@ def robot_map(hand: HandModel) -> RobotMap:
         if j.range is not None:
             lower[r], upper[r] = max(lower[r], j.range[0]), min(upper[r], j.range[1])
             if lower[r] > upper[r]:
-                raise TrajectoryError(f"hand {hand.name!r}: robot joint {j.name!r} range {list(j.range)} does not "
-                                      f"overlap the model's limits of {j.joint!r}")
+                raise TrajectoryError(
+                    f"hand {hand.name!r}: robot joint {j.name!r} range {list(j.range)} does not "
+                    f"overlap the model's limits of {j.joint!r}"
+                )
     return RobotMap(hand.name, naming, jm, off, am, lower, upper)
 
 
@@ -111,8 +117,8 @@ def control_map(rmap: RobotMap, hand: HandModel, actuation: Any) -> tuple[np.nda
     """
     names, rows = control_matrix(hand, actuation)
     # The robot actuator a's command, in our joints: sum_r am[a, r] * (sign_r q_j(r) + off_r).
-    per_act = rmap.actuator_matrix @ rmap.joint_matrix          # [A, J]
-    off = rmap.actuator_matrix @ rmap.joint_offset              # [A]
+    per_act = rmap.actuator_matrix @ rmap.joint_matrix  # [A, J]
+    off = rmap.actuator_matrix @ rmap.joint_offset  # [A]
     mat = np.zeros((len(names), per_act.shape[0]))
     bias = np.zeros(len(names))
     for k, (name, row) in enumerate(zip(names, rows)):

@@ -30,12 +30,12 @@ class PlaybackState:
 
     phase: str
     time: float
-    q: np.ndarray                    # [J] joint angles (rad), hand order
-    root_in_object: np.ndarray       # [4, 4] hand root pose in the object's frame
-    contacts: list[str] = field(default_factory=list)   # hand links touching the object at the waypoint
-    touched: list[str] = field(default_factory=list)    # hand links that touched it since the previous waypoint
-    object_moved: float = 0.0        # m the object has moved from where it was put
-    object_turned: float = 0.0       # deg it has turned
+    q: np.ndarray  # [J] joint angles (rad), hand order
+    root_in_object: np.ndarray  # [4, 4] hand root pose in the object's frame
+    contacts: list[str] = field(default_factory=list)  # hand links touching the object at the waypoint
+    touched: list[str] = field(default_factory=list)  # hand links that touched it since the previous waypoint
+    object_moved: float = 0.0  # m the object has moved from where it was put
+    object_turned: float = 0.0  # deg it has turned
 
 
 def _pose(qpos7: np.ndarray) -> np.ndarray:
@@ -45,9 +45,16 @@ def _pose(qpos7: np.ndarray) -> np.ndarray:
     return out
 
 
-def play(traj: GraspTrajectory, hand: HandModel, obj: Any, object_pose: np.ndarray, sim_cfg: Any,
-         decomposition: str | None = None, hold_until: str | None = "pregrasp",
-         on_step: Callable[[mujoco.MjModel, mujoco.MjData, str], None] | None = None) -> list[PlaybackState]:
+def play(
+    traj: GraspTrajectory,
+    hand: HandModel,
+    obj: Any,
+    object_pose: np.ndarray,
+    sim_cfg: Any,
+    decomposition: str | None = None,
+    hold_until: str | None = "pregrasp",
+    on_step: Callable[[mujoco.MjModel, mujoco.MjData, str], None] | None = None,
+) -> list[PlaybackState]:
     """Step the trajectory in MuJoCo; returns the state at each waypoint (the last one after the squeeze).
 
     Gravity is off, as in the evaluation. The object stays where it was put until the waypoint `hold_until`
@@ -84,8 +91,15 @@ def play(traj: GraspTrajectory, hand: HandModel, obj: Any, object_pose: np.ndarr
 class _Playback:
     """One trajectory being played: the scene, its data, and what the hand touched since the last waypoint."""
 
-    def __init__(self, traj: GraspTrajectory, hand: HandModel, obj: Any, world_obj: np.ndarray, sim_cfg: Any,
-                 decomposition: str | None) -> None:
+    def __init__(
+        self,
+        traj: GraspTrajectory,
+        hand: HandModel,
+        obj: Any,
+        world_obj: np.ndarray,
+        sim_cfg: Any,
+        decomposition: str | None,
+    ) -> None:
         act = sim_cfg.actuation_for(hand.name)
         self.traj = traj
         self.scene = scene = build_scene(hand, obj, sim_cfg, decomposition)
@@ -99,8 +113,9 @@ class _Playback:
             raise TrajectoryError(f"hand {hand.name!r}: the scene lacks some of the hand's actuators")
         self.rmap = traj.rmap
         self.cmat, self.cbias = control_map(self.rmap, hand, act)
-        self.obj_q = np.concatenate([world_obj[:3, 3],
-                                     Rotation.from_matrix(world_obj[:3, :3]).as_quat(scalar_first=True)])
+        self.obj_q = np.concatenate(
+            [world_obj[:3, 3], Rotation.from_matrix(world_obj[:3, :3]).as_quat(scalar_first=True)]
+        )
         self.hand_body = np.zeros(m.nbody, dtype=bool)
         self.hand_body[scene.hand_bodies] = True
         self.touched: set[str] = set()
@@ -116,10 +131,10 @@ class _Playback:
         """The hand at the trajectory's first sample, the object at its world pose."""
         d, s = self.data, self.scene
         pos, quat, q = self.traj.sample(0.0)
-        d.qpos[s.root_qadr:s.root_qadr + 3] = pos
-        d.qpos[s.root_qadr + 3:s.root_qadr + 7] = quat
+        d.qpos[s.root_qadr : s.root_qadr + 3] = pos
+        d.qpos[s.root_qadr + 3 : s.root_qadr + 7] = quat
         d.qpos[s.hand_qadr] = q
-        d.qpos[s.obj_qadr:s.obj_qadr + 7] = self.obj_q
+        d.qpos[s.obj_qadr : s.obj_qadr + 7] = self.obj_q
         self.command(pos, quat, q)
         mujoco.mj_forward(self.model, d)
 
@@ -130,8 +145,8 @@ class _Playback:
         self.command(*self.traj.sample(d.time + dt))
         mujoco.mj_step(m, d)
         if d.time < release - 0.5 * dt:  # held on its support: put back, at rest
-            d.qpos[s.obj_qadr:s.obj_qadr + 7] = self.obj_q
-            d.qvel[s.obj_dadr:s.obj_dadr + 6] = 0.0
+            d.qpos[s.obj_qadr : s.obj_qadr + 7] = self.obj_q
+            d.qvel[s.obj_dadr : s.obj_dadr + 6] = 0.0
             mujoco.mj_forward(m, d)
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             raise TrajectoryError("the simulation diverged while playing the trajectory")
@@ -151,13 +166,22 @@ class _Playback:
     def record(self, phase: str) -> None:
         """The state at waypoint `phase`; what was touched since the previous one starts afresh."""
         d, s, obj_q = self.data, self.scene, self.obj_q
-        now = d.qpos[s.obj_qadr:s.obj_qadr + 7]
+        now = d.qpos[s.obj_qadr : s.obj_qadr + 7]
         obj_pose = _pose(now)
-        root = _pose(d.qpos[s.root_qadr:s.root_qadr + 7])
-        turned = (Rotation.from_quat(now[3:7], scalar_first=True)
-                  * Rotation.from_quat(obj_q[3:7], scalar_first=True).inv()).magnitude()
-        self.states.append(PlaybackState(phase, float(d.time), d.qpos[s.hand_qadr].copy(),
-                                         np.linalg.inv(obj_pose) @ root, sorted(self.touching()),
-                                         sorted(self.touched), float(np.linalg.norm(now[:3] - obj_q[:3])),
-                                         float(np.degrees(turned))))
+        root = _pose(d.qpos[s.root_qadr : s.root_qadr + 7])
+        turned = (
+            Rotation.from_quat(now[3:7], scalar_first=True) * Rotation.from_quat(obj_q[3:7], scalar_first=True).inv()
+        ).magnitude()
+        self.states.append(
+            PlaybackState(
+                phase,
+                float(d.time),
+                d.qpos[s.hand_qadr].copy(),
+                np.linalg.inv(obj_pose) @ root,
+                sorted(self.touching()),
+                sorted(self.touched),
+                float(np.linalg.norm(now[:3] - obj_q[:3])),
+                float(np.degrees(turned)),
+            )
+        )
         self.touched.clear()

@@ -39,17 +39,24 @@ LIMIT_TOLERANCE = 1e-9  # rad: a grasp on its limit after map_onto_hand's clip i
 class TrajectoryConfig:
     """Timing and approach of the exported trajectories (SI: metres, seconds)."""
 
-    approach_distance: float = 0.10   # m behind the pregrasp, against the palm's facing direction
-    approach_time: float = 2.0        # s from the approach start to the reach (open hand at the grasp's wrist)
-    preshape_time: float = 1.0        # s from the reach to the pregrasp (the fingers shaped, not touching yet)
-    close_time: float = 1.0           # s from the pregrasp to the grasp
-    squeeze_time: float = 0.5         # s from the grasp to the squeeze
-    pregrasp_scale: float = 0.9       # joints of the pregrasp (dgb-fc's rule)
-    squeeze_scale: float = 1.1        # joints of the squeeze (dgb-fc's rule)
+    approach_distance: float = 0.10  # m behind the pregrasp, against the palm's facing direction
+    approach_time: float = 2.0  # s from the approach start to the reach (open hand at the grasp's wrist)
+    preshape_time: float = 1.0  # s from the reach to the pregrasp (the fingers shaped, not touching yet)
+    close_time: float = 1.0  # s from the pregrasp to the grasp
+    squeeze_time: float = 0.5  # s from the grasp to the squeeze
+    pregrasp_scale: float = 0.9  # joints of the pregrasp (dgb-fc's rule)
+    squeeze_scale: float = 1.1  # joints of the squeeze (dgb-fc's rule)
 
     def __post_init__(self) -> None:
-        for name in ("approach_distance", "approach_time", "preshape_time", "close_time", "squeeze_time",
-                     "pregrasp_scale", "squeeze_scale"):
+        for name in (
+            "approach_distance",
+            "approach_time",
+            "preshape_time",
+            "close_time",
+            "squeeze_time",
+            "pregrasp_scale",
+            "squeeze_scale",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise TrajectoryError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -60,8 +67,7 @@ class TrajectoryConfig:
     @classmethod
     def from_sim_config(cls, sim_cfg: Any, **kwargs: Any) -> TrajectoryConfig:
         """The config with dgb-fc's pregrasp and squeeze scales of a simulation config."""
-        return cls(pregrasp_scale=sim_cfg.dgb_fc.pregrasp_scale, squeeze_scale=sim_cfg.dgb_fc.squeeze_scale,
-                   **kwargs)
+        return cls(pregrasp_scale=sim_cfg.dgb_fc.pregrasp_scale, squeeze_scale=sim_cfg.dgb_fc.squeeze_scale, **kwargs)
 
 
 def pose_matrix(position: np.ndarray, quat_wxyz: np.ndarray) -> np.ndarray:
@@ -90,10 +96,10 @@ class Waypoint:
     """One phase's end: the wrist (hand root) in the world frame and the hand's joints."""
 
     phase: str
-    time: float                   # s from the trajectory's start
-    position: np.ndarray          # [3] m, world frame
-    quat_wxyz: np.ndarray         # [4] world frame
-    q: np.ndarray                 # [J] our joint angles (rad), hand order
+    time: float  # s from the trajectory's start
+    position: np.ndarray  # [3] m, world frame
+    quat_wxyz: np.ndarray  # [4] world frame
+    q: np.ndarray  # [J] our joint angles (rad), hand order
 
 
 @dataclass
@@ -128,8 +134,7 @@ class GraspTrajectory:
             if t <= b.time:
                 u = (t - a.time) / (b.time - a.time)
                 rot = Slerp([0.0, 1.0], Rotation.from_quat([a.quat_wxyz, b.quat_wxyz], scalar_first=True))(u)
-                return ((1 - u) * a.position + u * b.position, rot.as_quat(scalar_first=True),
-                        (1 - u) * a.q + u * b.q)
+                return ((1 - u) * a.position + u * b.position, rot.as_quat(scalar_first=True), (1 - u) * a.q + u * b.q)
         w = ws[-1]
         return w.position.copy(), w.quat_wxyz.copy(), w.q.copy()
 
@@ -138,30 +143,58 @@ class GraspTrajectory:
         points = []
         for w in self.waypoints:
             rq = self.rmap.joints(w.q)
-            points.append({"phase": w.phase, "time_from_start": round(float(w.time), 9),
-                           "wrist": {"position": [float(x) for x in w.position],
-                                     "quaternion_wxyz": [float(x) for x in w.quat_wxyz]},
-                           "joints": [float(x) for x in rq],
-                           "actuators": [float(x) for x in self.rmap.actuators(rq)]})
-        return {"index": self.index, **self.meta, "duration": float(self.duration), "clipped": self.clipped,
-                "points": points}
+            points.append(
+                {
+                    "phase": w.phase,
+                    "time_from_start": round(float(w.time), 9),
+                    "wrist": {
+                        "position": [float(x) for x in w.position],
+                        "quaternion_wxyz": [float(x) for x in w.quat_wxyz],
+                    },
+                    "joints": [float(x) for x in rq],
+                    "actuators": [float(x) for x in self.rmap.actuators(rq)],
+                }
+            )
+        return {
+            "index": self.index,
+            **self.meta,
+            "duration": float(self.duration),
+            "clipped": self.clipped,
+            "points": points,
+        }
 
 
-def _check_limits(rmap: RobotMap, q: np.ndarray, phase: str, lo: np.ndarray, hi: np.ndarray
-                  ) -> tuple[np.ndarray, list[dict[str, Any]]]:
+def _check_limits(
+    rmap: RobotMap, q: np.ndarray, phase: str, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, list[dict[str, Any]]]:
     """`q` clipped to the limits, and one note per joint that had to be clipped (robot names and convention)."""
     out = np.clip(q, lo, hi)
     notes = []
     for j in np.nonzero(np.abs(out - q) > LIMIT_TOLERANCE)[0]:
         r = int(np.nonzero(rmap.joint_matrix[:, j])[0][0])
         s, off = rmap.joint_matrix[r, j], rmap.joint_offset[r]
-        notes.append({"phase": phase, "joint": rmap.joint_names[r], "wanted": float(s * q[j] + off),
-                      "sent": float(s * out[j] + off), "lower": float(rmap.lower[r]), "upper": float(rmap.upper[r])})
+        notes.append(
+            {
+                "phase": phase,
+                "joint": rmap.joint_names[r],
+                "wanted": float(s * q[j] + off),
+                "sent": float(s * out[j] + off),
+                "lower": float(rmap.lower[r]),
+                "upper": float(rmap.upper[r]),
+            }
+        )
     return out, notes
 
 
-def build_trajectory(hand: HandModel, pose: np.ndarray, object_pose: np.ndarray, cfg: TrajectoryConfig,
-                     actuation: Any, index: int = 0, meta: dict[str, Any] | None = None) -> GraspTrajectory:
+def build_trajectory(
+    hand: HandModel,
+    pose: np.ndarray,
+    object_pose: np.ndarray,
+    cfg: TrajectoryConfig,
+    actuation: Any,
+    index: int = 0,
+    meta: dict[str, Any] | None = None,
+) -> GraspTrajectory:
     """The trajectory of one grasp pose [6 + J] (object frame) with the object at `object_pose` (4x4, world)."""
     rmap = robot_map(hand)
     pose = np.asarray(pose, dtype=float).reshape(-1)
@@ -193,19 +226,26 @@ def build_trajectory(hand: HandModel, pose: np.ndarray, object_pose: np.ndarray,
     t2 = t1 + cfg.preshape_time
     t3 = t2 + cfg.close_time
     t4 = t3 + cfg.squeeze_time
-    ws = [Waypoint("approach", 0.0, at - cfg.approach_distance * facing, quat, q_open.copy()),
-          Waypoint("reach", t1, at.copy(), quat, q_open.copy()),
-          Waypoint("pregrasp", t2, at.copy(), quat, q_pre),
-          Waypoint("grasp", t3, at.copy(), quat, q.copy()),
-          Waypoint("squeeze", t4, at.copy(), quat, q_sq)]
+    ws = [
+        Waypoint("approach", 0.0, at - cfg.approach_distance * facing, quat, q_open.copy()),
+        Waypoint("reach", t1, at.copy(), quat, q_open.copy()),
+        Waypoint("pregrasp", t2, at.copy(), quat, q_pre),
+        Waypoint("grasp", t3, at.copy(), quat, q.copy()),
+        Waypoint("squeeze", t4, at.copy(), quat, q_sq),
+    ]
     info = dict(meta or {})
     info["coupling_error_deg"] = float(np.degrees(coupling_error))
     return GraspTrajectory(rmap, ws, index=index, meta=info, clipped=clipped)
 
 
-def trajectory_document(hand: HandModel, trajectories: list[GraspTrajectory], object_pose: np.ndarray,
-                        cfg: TrajectoryConfig, source: str = "", skipped: list[dict[str, Any]] | None = None
-                        ) -> dict[str, Any]:
+def trajectory_document(
+    hand: HandModel,
+    trajectories: list[GraspTrajectory],
+    object_pose: np.ndarray,
+    cfg: TrajectoryConfig,
+    source: str = "",
+    skipped: list[dict[str, Any]] | None = None,
+) -> dict[str, Any]:
     """The JSON document of `dexgys export-trajectory`: the robot's names and limits, then one entry per grasp."""
     rmap = robot_map(hand)
     lo_a, hi_a = rmap.actuator_limits()
@@ -215,19 +255,28 @@ def trajectory_document(hand: HandModel, trajectories: list[GraspTrajectory], ob
         "source": source,
         "hand": hand.name,
         "units": {"position": "m", "angle": "rad", "time": "s", "quaternion": "w, x, y, z"},
-        "robot": {"description": rmap.naming.description, "naming_source": rmap.naming.source,
-                  "wrist_frame": rmap.naming.root_frame, "world_frame": "the frame --object-pose is given in",
-                  "joint_names": rmap.joint_names,
-                  "joint_limits": {"lower": rmap.lower.tolist(), "upper": rmap.upper.tolist()},
-                  "actuator_names": rmap.actuator_names,
-                  "actuator_joints": {a.name: list(a.joints) for a in rmap.naming.actuators},
-                  "actuator_limits": {"lower": lo_a.tolist(), "upper": hi_a.tolist()}},
-        "object_pose": {"position": [float(x) for x in object_pose[:3, 3]],
-                        "quaternion_wxyz": [float(x) for x in rot]},
-        "timing": {"approach_distance": cfg.approach_distance, "approach_time": cfg.approach_time,
-                   "preshape_time": cfg.preshape_time, "close_time": cfg.close_time, "squeeze_time": cfg.squeeze_time,
-                   "pregrasp_scale": cfg.pregrasp_scale, "squeeze_scale": cfg.squeeze_scale,
-                   "interpolation": "wrist: straight line and slerp; joints: linear (between waypoints)"},
+        "robot": {
+            "description": rmap.naming.description,
+            "naming_source": rmap.naming.source,
+            "wrist_frame": rmap.naming.root_frame,
+            "world_frame": "the frame --object-pose is given in",
+            "joint_names": rmap.joint_names,
+            "joint_limits": {"lower": rmap.lower.tolist(), "upper": rmap.upper.tolist()},
+            "actuator_names": rmap.actuator_names,
+            "actuator_joints": {a.name: list(a.joints) for a in rmap.naming.actuators},
+            "actuator_limits": {"lower": lo_a.tolist(), "upper": hi_a.tolist()},
+        },
+        "object_pose": {"position": [float(x) for x in object_pose[:3, 3]], "quaternion_wxyz": [float(x) for x in rot]},
+        "timing": {
+            "approach_distance": cfg.approach_distance,
+            "approach_time": cfg.approach_time,
+            "preshape_time": cfg.preshape_time,
+            "close_time": cfg.close_time,
+            "squeeze_time": cfg.squeeze_time,
+            "pregrasp_scale": cfg.pregrasp_scale,
+            "squeeze_scale": cfg.squeeze_scale,
+            "interpolation": "wrist: straight line and slerp; joints: linear (between waypoints)",
+        },
         "grasps": [t.to_dict() for t in trajectories],
         "skipped": skipped or [],
     }
@@ -247,9 +296,15 @@ def read_trajectory(doc: dict[str, Any], hand: HandModel, index: int = 0) -> Gra
             q = np.asarray(p["joints"], dtype=float)
             if q.shape != (len(rmap.joint_names),):
                 raise TrajectoryError(f"grasp {index}: a point has {q.size} joints, the hand {len(rmap.joint_names)}")
-            ws.append(Waypoint(p["phase"], float(p["time_from_start"]),
-                               np.asarray(p["wrist"]["position"], dtype=float),
-                               np.asarray(p["wrist"]["quaternion_wxyz"], dtype=float), rmap.ours(q)))
+            ws.append(
+                Waypoint(
+                    p["phase"],
+                    float(p["time_from_start"]),
+                    np.asarray(p["wrist"]["position"], dtype=float),
+                    np.asarray(p["wrist"]["quaternion_wxyz"], dtype=float),
+                    rmap.ours(q),
+                )
+            )
     except (KeyError, IndexError, TypeError, ValueError) as exc:
         raise TrajectoryError(f"not a readable {FORMAT} document: grasp {index}: {type(exc).__name__}: {exc}") from None
     if not ws:
@@ -270,8 +325,9 @@ def parse_object_pose(text: str) -> np.ndarray:
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise TrajectoryError(f"--object-pose {text}: not a readable JSON file ({exc})") from None
         if not isinstance(doc, dict):
-            raise TrajectoryError(f"--object-pose {text}: expected a JSON object with position and "
-                                  "quaternion_wxyz, or matrix")
+            raise TrajectoryError(
+                f"--object-pose {text}: expected a JSON object with position and quaternion_wxyz, or matrix"
+            )
         if "matrix" in doc:
             try:
                 m = np.asarray(doc["matrix"], dtype=float)
@@ -281,8 +337,10 @@ def parse_object_pose(text: str) -> np.ndarray:
         try:
             values = [*doc["position"], *doc.get("quaternion_wxyz", [1.0, 0.0, 0.0, 0.0])]
         except (KeyError, TypeError):
-            raise TrajectoryError(f"--object-pose {text}: needs position (3 numbers, m) and optionally "
-                                  "quaternion_wxyz (4 numbers), or matrix (4x4)") from None
+            raise TrajectoryError(
+                f"--object-pose {text}: needs position (3 numbers, m) and optionally "
+                "quaternion_wxyz (4 numbers), or matrix (4x4)"
+            ) from None
     else:
         values = [v for v in text.replace(" ", ",").split(",") if v.strip()]
     try:

@@ -207,17 +207,17 @@ class SimConfig:
 # change the test.
 _REPLACED_SECTIONS = {
     "fc": "[fc] is now [dexgys_fc]: dexgys's own pregrasp/squeeze rule with DexGraspBench's pushes is the "
-          "protocol 'dexgys-fc'; DexGraspBench's own evaluation is 'dgb-fc' ([dgb_fc])",
+    "protocol 'dexgys-fc'; DexGraspBench's own evaluation is 'dgb-fc' ([dgb_fc])",
     "gravity6": "[gravity6] is now [dexgys_gravity6] (protocol 'dexgys-gravity6'); DexGraspNet's validator "
-                "is 'dgn-gravity6' ([dgn_gravity6])",
+    "is 'dgn-gravity6' ([dgn_gravity6])",
     "hands": "[hands.<hand>] is now [actuation.<hand>] (kp, kv, forcerange, armature, damping, frictionloss, "
-             "coupled): every protocol drives the hand as built",
+    "coupled): every protocol drives the hand as built",
 }
 _REPLACED_KEYS: dict[tuple[str, str], str] = {
     # Before 2026-12-19 the push was force_factor x the weight, 10 x 9.81 x mass: ten times DexGraspBench's.
     ("dexgys_fc", "force_factor"): "force_factor (a multiple of the weight) was replaced by push_acceleration "
-                                   "(m/s^2; force = push_acceleration x mass): DexGraspBench's push is "
-                                   "push_acceleration = 10.0, i.e. 10 x mass newtons",
+    "(m/s^2; force = push_acceleration x mass): DexGraspBench's push is "
+    "push_acceleration = 10.0, i.e. 10 x mass newtons",
 }
 
 
@@ -243,24 +243,45 @@ def _check(cfg: SimConfig) -> None:
         raise SimConfigError(f"{src}: physics.integrator {p.integrator!r} is not euler/implicit/implicitfast/rk4")
     if p.cone not in ("pyramidal", "elliptic"):
         raise SimConfigError(f"{src}: physics.cone {p.cone!r} is not pyramidal/elliptic")
-    for where, deco in (("object", cfg.object.decomposition), ("dgb_fc", cfg.dgb_fc.decomposition),
-                        ("dgn_gravity6", cfg.dgn_gravity6.decomposition)):
+    for where, deco in (
+        ("object", cfg.object.decomposition),
+        ("dgb_fc", cfg.dgb_fc.decomposition),
+        ("dgn_gravity6", cfg.dgn_gravity6.decomposition),
+    ):
         if deco not in ("coacd", "hull"):
             raise SimConfigError(f"{src}: {where}.decomposition {deco!r} is not coacd/hull")
     _positive(src, "object", mass=cfg.object.mass)
     if cfg.dexgys_fc.push_acceleration < 0:
-        raise SimConfigError(f"{src}: dexgys_fc.push_acceleration must be >= 0, got "
-                             f"{cfg.dexgys_fc.push_acceleration}")
-    for where, agg in (("dexgys_gravity6", cfg.dexgys_gravity6.aggregate),
-                       ("dgn_gravity6", cfg.dgn_gravity6.aggregate)):
+        raise SimConfigError(f"{src}: dexgys_fc.push_acceleration must be >= 0, got {cfg.dexgys_fc.push_acceleration}")
+    for where, agg in (
+        ("dexgys_gravity6", cfg.dexgys_gravity6.aggregate),
+        ("dgn_gravity6", cfg.dgn_gravity6.aggregate),
+    ):
         if agg not in ("any", "all"):
             raise SimConfigError(f"{src}: {where}.aggregate {agg!r} is not any/all")
     d = cfg.dgb_fc
-    _positive(src, "dgb_fc", timestep=d.timestep, object_mass=d.object_mass, interp_steps=d.interp_steps,
-              interp_substeps=d.interp_substeps, push_checks=d.push_checks, push_check_steps=d.push_check_steps)
+    _positive(
+        src,
+        "dgb_fc",
+        timestep=d.timestep,
+        object_mass=d.object_mass,
+        interp_steps=d.interp_steps,
+        interp_substeps=d.interp_substeps,
+        push_checks=d.push_checks,
+        push_check_steps=d.push_check_steps,
+    )
     g = cfg.dgn_gravity6
-    _positive(src, "dgn_gravity6", frame_dt=g.frame_dt, substeps=g.substeps, steps_per_substep=g.steps_per_substep,
-              sim_steps=g.sim_steps, stiffness=g.stiffness, density=g.density, surface_points=g.surface_points)
+    _positive(
+        src,
+        "dgn_gravity6",
+        frame_dt=g.frame_dt,
+        substeps=g.substeps,
+        steps_per_substep=g.steps_per_substep,
+        sim_steps=g.sim_steps,
+        stiffness=g.stiffness,
+        density=g.density,
+        surface_points=g.surface_points,
+    )
     if g.penetration_check not in ("energy", "none"):
         raise SimConfigError(f"{src}: dgn_gravity6.penetration_check {g.penetration_check!r} is not energy/none")
     for name, a in cfg.actuation.items():
@@ -276,8 +297,15 @@ def default_config_path() -> Path:
 
 
 _SECTIONS: dict[str, type] = {
-    "physics": Physics, "object": ObjectSim, "base": Base, "grasp": GraspPhases, "dexgys_fc": DexgysFc,
-    "dexgys_gravity6": DexgysGravity6, "settle": Settle, "dgb_fc": DgbFc, "dgn_gravity6": DgnGravity6,
+    "physics": Physics,
+    "object": ObjectSim,
+    "base": Base,
+    "grasp": GraspPhases,
+    "dexgys_fc": DexgysFc,
+    "dexgys_gravity6": DexgysGravity6,
+    "settle": Settle,
+    "dgb_fc": DgbFc,
+    "dgn_gravity6": DgnGravity6,
 }
 
 

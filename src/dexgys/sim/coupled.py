@@ -36,8 +36,10 @@ UNCOUPLED_ABOVE = np.radians(3.0)  # rad: a failed pose this far off the couplin
 def mark_uncoupled(res: SimResult) -> None:
     """A failed grasp whose pose broke the hand's coupling says so in its failure reason (dexgys's rule)."""
     if res.failure_reason in (SLIP, NO_CONTACT) and res.coupling_error > UNCOUPLED_ABOVE:
-        res.detail = (f"the pose breaks the hand's joint coupling by {np.degrees(res.coupling_error):.1f} deg; its "
-                      f"coupled projection was tested and failed ({res.failure_reason}): " + res.detail)
+        res.detail = (
+            f"the pose breaks the hand's joint coupling by {np.degrees(res.coupling_error):.1f} deg; its "
+            f"coupled projection was tested and failed ({res.failure_reason}): " + res.detail
+        )
         res.failure_reason = UNCOUPLED
 
 
@@ -45,6 +47,9 @@ def coupling_summary(errors: list[float | None]) -> dict[str, float | int]:
     """How many poses break the hand's coupling (by more than 1e-6 rad) and by how much (degrees)."""
     vals = np.array([e for e in errors if e is not None], dtype=float)
     broken = vals[vals > 1e-6]
-    return {"poses": int(len(vals)), "broken": int(len(broken)),
-            "median_deg": float(np.degrees(np.median(broken))) if len(broken) else 0.0,
-            "max_deg": float(np.degrees(broken.max())) if len(broken) else 0.0}
+    return {
+        "poses": int(len(vals)),
+        "broken": int(len(broken)),
+        "median_deg": float(np.degrees(np.median(broken))) if len(broken) else 0.0,
+        "max_deg": float(np.degrees(broken.max())) if len(broken) else 0.0,
+    }

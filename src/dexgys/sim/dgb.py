@@ -29,11 +29,15 @@ from dexgys.sim.result import INVALID_POSE, NO_CONTACT, PENETRATION, SLIP, UNSTA
 from dexgys.sim.scene import SceneError, object_pieces
 
 PROTOCOL = "dgb-fc"
-PREFIX = "child-"                 # hand_util.py:15: MjHO.hand_prefix
+PREFIX = "child-"  # hand_util.py:15: MjHO.hand_prefix
 # fc_mocap.py:15-24: the push directions, in this order.
 PUSH_DIRECTIONS: tuple[tuple[str, tuple[float, float, float]], ...] = (
-    ("-x", (-1.0, 0.0, 0.0)), ("+x", (1.0, 0.0, 0.0)), ("-y", (0.0, -1.0, 0.0)),
-    ("+y", (0.0, 1.0, 0.0)), ("-z", (0.0, 0.0, -1.0)), ("+z", (0.0, 0.0, 1.0)),
+    ("-x", (-1.0, 0.0, 0.0)),
+    ("+x", (1.0, 0.0, 0.0)),
+    ("-y", (0.0, -1.0, 0.0)),
+    ("+y", (0.0, 1.0, 0.0)),
+    ("-z", (0.0, 0.0, -1.0)),
+    ("+z", (0.0, 0.0, 1.0)),
 )
 _MIN_PIECE_VOLUME = 1e-10
 
@@ -43,9 +47,9 @@ class DgbScene:
     """The compiled model and the addresses the test uses."""
 
     model: mujoco.MjModel
-    hand_qadr: np.ndarray        # qpos addresses of the hand joints, in hand.joint_names order
+    hand_qadr: np.ndarray  # qpos addresses of the hand joints, in hand.joint_names order
     obj_body: int
-    hand_body_ids: np.ndarray    # bodies counted as hand by base.py/hand_util.py (world < id < mocap)
+    hand_body_ids: np.ndarray  # bodies counted as hand by base.py/hand_util.py (world < id < mocap)
     n_pieces: int
 
 
@@ -58,58 +62,74 @@ def object_density(obj: Any, mass: float) -> float:
     return mass / vol
 
 
-def build_dgb_scene(hand: HandModel, obj: Any, cfg: SimConfig, act: Actuation,
-                    decomposition: str | None = None) -> DgbScene:
+def build_dgb_scene(
+    hand: HandModel, obj: Any, cfg: SimConfig, act: Actuation, decomposition: str | None = None
+) -> DgbScene:
     """The scene MjHO builds (hand_util.py:17-85), with dexgys's hand and object."""
     d = cfg.dgb_fc
     spec = mujoco.MjSpec()
-    spec.option.timestep = d.timestep                                   # hand_util.py:33
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST   # :34
-    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_GRAVITY    # :35
+    spec.option.timestep = d.timestep  # hand_util.py:33
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # :34
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_GRAVITY  # :35
     child = mujoco.MjSpec.from_string(hand_xml(hand, act))
-    for g in child.geoms:                                               # :106-111, hand geoms only
+    for g in child.geoms:  # :106-111, hand geoms only
         g.solimp[:3] = list(d.hand_solimp)
         g.solref[:2] = list(d.hand_solref)
-    frame = spec.worldbody.add_frame()                                  # :113-116
+    frame = spec.worldbody.add_frame()  # :113-116
     root = frame.attach_body(child.worldbody, PREFIX, "")
-    root.add_freejoint(name="hand_freejoint")                           # :119
-    spec.worldbody.add_body(name="mocap_body", mocap=True)              # :120
-    weld = spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1="mocap_body", name2=f"{PREFIX}world",  # :121-128
-                             objtype=mujoco.mjtObj.mjOBJ_BODY, solimp=list(d.weld_solimp))
+    root.add_freejoint(name="hand_freejoint")  # :119
+    spec.worldbody.add_body(name="mocap_body", mocap=True)  # :120
+    weld = spec.add_equality(
+        type=mujoco.mjtEq.mjEQ_WELD,
+        name1="mocap_body",
+        name2=f"{PREFIX}world",  # :121-128
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        solimp=list(d.weld_solimp),
+    )
     # anchor 0, relative pose 0 (taken from qpos0: the identity), torque scale 1; MuJoCo 4 has one more slot.
     weld.data = [0.0] * 10 + [1.0] + [0.0] * (len(weld.data) - 11)
-    body = spec.worldbody.add_body(name="object")                       # :131-168
+    body = spec.worldbody.add_body(name="object")  # :131-168
     body.add_freejoint(name="obj_freejoint")
     density = object_density(obj, d.object_mass)
-    pieces = [p for p in object_pieces(obj, decomposition or d.decomposition)
-              if len(p.vertices) >= 4 and p.convex_hull.volume > _MIN_PIECE_VOLUME]
+    pieces = [
+        p
+        for p in object_pieces(obj, decomposition or d.decomposition)
+        if len(p.vertices) >= 4 and p.convex_hull.volume > _MIN_PIECE_VOLUME
+    ]
     if not pieces:
         raise SceneError(f"object {getattr(obj, 'obj_id', '?')}: no convex piece with volume")
     for i, piece in enumerate(pieces):
         mesh = spec.add_mesh(name=f"convex_piece_{i:03d}")
         mesh.uservert = np.asarray(piece.vertices, dtype=np.float32).ravel()
         mesh.userface = np.asarray(piece.faces, dtype=np.int32).ravel()
-        body.add_geom(name=f"object_collision_{i:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
-                      density=density)
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC                   # :171-176
+        body.add_geom(
+            name=f"object_collision_{i:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, density=density
+        )
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # :171-176
     spec.option.noslip_iterations = d.noslip_iterations
     spec.option.impratio = d.impratio
     for g in spec.geoms:
         g.friction[:2] = list(d.friction)
         g.condim = d.condim
-    spec.add_key()                                                      # :57
+    spec.add_key()  # :57
     try:
         model = spec.compile()
     except ValueError as exc:
-        raise SceneError(f"MuJoCo could not compile hand {hand.name!r} with object "
-                         f"{getattr(obj, 'obj_id', '?')}: {exc}") from exc
+        raise SceneError(
+            f"MuJoCo could not compile hand {hand.name!r} with object {getattr(obj, 'obj_id', '?')}: {exc}"
+        ) from exc
     jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, PREFIX + n) for n in hand.joint_names]
     if min(jid) < 0:
         raise SceneError(f"hand {hand.name!r}: joints missing from the dgb-fc scene")
-    obj_body = model.nbody - 1                                          # hand_util.py:197 object_id
-    mocap = model.nbody - 2                                             # :198 hand_id (the mocap body)
-    return DgbScene(model=model, hand_qadr=model.jnt_qposadr[jid].copy(), obj_body=obj_body,
-                    hand_body_ids=np.arange(0, mocap), n_pieces=len(pieces))
+    obj_body = model.nbody - 1  # hand_util.py:197 object_id
+    mocap = model.nbody - 2  # :198 hand_id (the mocap body)
+    return DgbScene(
+        model=model,
+        hand_qadr=model.jnt_qposadr[jid].copy(),
+        obj_body=obj_body,
+        hand_body_ids=np.arange(0, mocap),
+        n_pieces=len(pieces),
+    )
 
 
 def root_qpos(pose: np.ndarray) -> np.ndarray:
@@ -126,17 +146,19 @@ def single_pose_qpos(hand: HandModel, pose: np.ndarray, cfg: SimConfig) -> dict[
     d = cfg.dgb_fc
     root = root_qpos(pose)
     q = np.asarray(pose[6:], dtype=float)
-    return {"pregrasp_qpos": np.concatenate([root, q * d.pregrasp_scale]),
-            "grasp_qpos": np.concatenate([root, q]),
-            "squeeze_qpos": np.concatenate([root, q * d.squeeze_scale])}
+    return {
+        "pregrasp_qpos": np.concatenate([root, q * d.pregrasp_scale]),
+        "grasp_qpos": np.concatenate([root, q]),
+        "squeeze_qpos": np.concatenate([root, q * d.squeeze_scale]),
+    }
 
 
 def delta_qpos(qpos1: np.ndarray, qpos2: np.ndarray) -> tuple[float, float]:
     """rot_util.py:46-55 `np_get_delta_qpos`: translation (m) and rotation (degrees) between two free poses."""
     delta_pos = float(np.linalg.norm(qpos1[:3] - qpos2[:3]))
-    w1, v1 = qpos1[3], -np.asarray(qpos1[4:7])       # transforms3d qinverse of a unit quaternion
+    w1, v1 = qpos1[3], -np.asarray(qpos1[4:7])  # transforms3d qinverse of a unit quaternion
     w2, v2 = qpos2[3], np.asarray(qpos2[4:7])
-    w = w2 * w1 - float(v2 @ v1)                      # scalar part of qmult(q2, q1^-1)
+    w = w2 * w1 - float(v2 @ v1)  # scalar part of qmult(q2, q1^-1)
     if abs(w) > 1:
         w = 1.0
     return delta_pos, float(np.degrees(2 * np.arccos(w)))
@@ -179,7 +201,7 @@ class DgbFcSimulator:
         qpos = np.zeros(m.nq)
         qpos[:7] = hand_qpos[:7]
         qpos[s.hand_qadr] = hand_qpos[7:]
-        qpos[-7:] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)    # obj_pose: dexgys objects sit at their origin
+        qpos[-7:] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)  # obj_pose: dexgys objects sit at their origin
         m.key_qpos[0] = qpos
         m.key_ctrl[0] = self._qpos2ctrl(hand_qpos)
         m.key_qvel[0] = 0
@@ -253,8 +275,10 @@ class DgbFcSimulator:
         res = SimResult(success=False, protocol=PROTOCOL)
         if pose.shape[0] != 6 + self.hand.dof or not np.isfinite(pose).all():
             res.failure_reason = INVALID_POSE
-            res.detail = (f"pose must be {6 + self.hand.dof} finite numbers for hand {self.hand.name!r}, "
-                          f"got {pose.shape[0]}" + ("" if np.isfinite(pose).all() else " with non-finite values"))
+            res.detail = (
+                f"pose must be {6 + self.hand.dof} finite numbers for hand {self.hand.name!r}, "
+                f"got {pose.shape[0]}" + ("" if np.isfinite(pose).all() else " with non-finite values")
+            )
             return res
         dgb = self.cfg.dgb_fc
         mapped, res.coupling_error = map_onto_hand(self.hand, pose, self.act)
@@ -269,10 +293,12 @@ class DgbFcSimulator:
         if ho_dist < -dgb.max_penetration or hh_dist < -dgb.max_penetration:
             res.failure_reason = PENETRATION
             what = "the object" if ho_dist <= hh_dist else "the hand itself"
-            res.detail = (f"pregrasp penetrates {what} by {100 * -min(ho_dist, hh_dist):.2f} cm "
-                          f"(> {100 * dgb.max_penetration:.2f} cm)")
+            res.detail = (
+                f"pregrasp penetrates {what} by {100 * -min(ho_dist, hh_dist):.2f} cm "
+                f"(> {100 * dgb.max_penetration:.2f} cm)"
+            )
             return res
-        pre_obj = self.data.qpos[-7:].copy()                          # base.py:127
+        pre_obj = self.data.qpos[-7:].copy()  # base.py:127
         m, d = self.model, self.data
         if not replay:
             self._close(q)
@@ -283,7 +309,7 @@ class DgbFcSimulator:
             res.contacts = self._touching()
             res.n_contacts = len(res.contacts)
         force = dgb.push_acceleration * dgb.object_mass
-        for name, direction in PUSH_DIRECTIONS:                       # fc_mocap.py:24-65
+        for name, direction in PUSH_DIRECTIONS:  # fc_mocap.py:24-65
             if replay:
                 self._close(q)
                 if name == PUSH_DIRECTIONS[0][0]:
@@ -314,8 +340,10 @@ class DgbFcSimulator:
         if not res.success:
             failed = next(k for k, v in res.direction_success.items() if not v)
             res.failure_reason = NO_CONTACT if not res.contacts else SLIP
-            res.detail = (f"object left the tolerance under the {failed} push ({100 * res.translation[failed]:.1f} cm, "
-                          f"{res.rotation[failed]:.1f} deg)")
+            res.detail = (
+                f"object left the tolerance under the {failed} push ({100 * res.translation[failed]:.1f} cm, "
+                f"{res.rotation[failed]:.1f} deg)"
+            )
             mark_uncoupled(res)
         return res
 

@@ -44,14 +44,23 @@ from dexgys.sim.scene import SceneError, object_pieces
 PROTOCOL = "dgn-gravity6"
 # isaac_validator.py:108-134, in this order: the scene turned by each rotation under world gravity -y is the
 # object under gravity R^-1 (0, -1, 0).
-_TEST_ROTATIONS = (Rotation.identity(), Rotation.from_rotvec([0, 0, np.pi]), Rotation.from_rotvec([0, 0, np.pi / 2]),
-                   Rotation.from_rotvec([0, 0, -np.pi / 2]), Rotation.from_rotvec([np.pi / 2, 0, 0]),
-                   Rotation.from_rotvec([-np.pi / 2, 0, 0]))
-GRAVITY_DIRECTIONS: tuple[tuple[str, tuple[float, float, float]], ...] = (
-    ("-y", (0.0, -1.0, 0.0)), ("+y", (0.0, 1.0, 0.0)), ("-x", (-1.0, 0.0, 0.0)),
-    ("+x", (1.0, 0.0, 0.0)), ("+z", (0.0, 0.0, 1.0)), ("-z", (0.0, 0.0, -1.0)),
+_TEST_ROTATIONS = (
+    Rotation.identity(),
+    Rotation.from_rotvec([0, 0, np.pi]),
+    Rotation.from_rotvec([0, 0, np.pi / 2]),
+    Rotation.from_rotvec([0, 0, -np.pi / 2]),
+    Rotation.from_rotvec([np.pi / 2, 0, 0]),
+    Rotation.from_rotvec([-np.pi / 2, 0, 0]),
 )
-ARMATURE_FLOOR = 0.001   # kg m^2: dexgys's floor for hands whose model has none (an explicit servo needs inertia)
+GRAVITY_DIRECTIONS: tuple[tuple[str, tuple[float, float, float]], ...] = (
+    ("-y", (0.0, -1.0, 0.0)),
+    ("+y", (0.0, 1.0, 0.0)),
+    ("-x", (-1.0, 0.0, 0.0)),
+    ("+x", (1.0, 0.0, 0.0)),
+    ("+z", (0.0, 0.0, 1.0)),
+    ("-z", (0.0, 0.0, -1.0)),
+)
+ARMATURE_FLOOR = 0.001  # kg m^2: dexgys's floor for hands whose model has none (an explicit servo needs inertia)
 _MIN_PIECE_VOLUME = 1e-10
 
 
@@ -72,19 +81,19 @@ def contraction(hand: HandModel, obj: Any, pose: np.ndarray, cfg: SimConfig, see
     link, local, _ = hand.surface_samples(g.surface_points, seed)
     pts = hand.surface_points(torch.cat([root, q])[None], n=g.surface_points, seed=seed)[0]  # [N, 3]
     d, normal = obj.signed_distance(pts.detach().to(torch.float64))
-    inside = -d.to(dtype)                                   # DexGraspNet's sign: inside positive
+    inside = -d.to(dtype)  # DexGraspNet's sign: inside positive
     normal = normal.to(dtype)
     loss = torch.zeros((), dtype=dtype)
     for lk in torch.unique(link):
         sel = torch.nonzero(link == lk).squeeze(1)
-        i = sel[int(torch.argmax(inside[sel]))]             # validate_grasps.py:106 argmax over the link's points
-        if bool(-inside[i] < g.thres_cont):                 # :113 admitted contact
+        i = sel[int(torch.argmax(inside[sel]))]  # validate_grasps.py:106 argmax over the link's points
+        if bool(-inside[i] < g.thres_cont):  # :113 admitted contact
             target = pts[i].detach() + normal[i] * g.dis_move  # :120 (normals point out of the object)
-            loss = loss + ((target - pts[i]) ** 2).sum()     # :121-122
+            loss = loss + ((target - pts[i]) ** 2).sum()  # :121-122
     if not loss.requires_grad:
         return pose[6:].copy()
     (grad,) = torch.autograd.grad(loss, q)
-    return (q + grad * g.grad_move).detach().numpy()        # :124-126, joints only
+    return (q + grad * g.grad_move).detach().numpy()  # :124-126, joints only
 
 
 def penetration_energy(hand: HandModel, obj: Any, pose: np.ndarray, cfg: SimConfig, seed: int = 0) -> float:
@@ -106,8 +115,8 @@ class DgnScene:
     obj_qadr: int
     obj_body: int
     obj_geoms: np.ndarray
-    hand_body: np.ndarray        # bool per body
-    ctrl: np.ndarray             # [nu, J]
+    hand_body: np.ndarray  # bool per body
+    ctrl: np.ndarray  # [nu, J]
 
 
 def _actuation(hand: HandModel, cfg: SimConfig) -> Actuation:
@@ -116,9 +125,15 @@ def _actuation(hand: HandModel, cfg: SimConfig) -> Actuation:
     has_armature = float(np.max(hand.mj_model.dof_armature, initial=0.0)) > 0
     # Isaac Gym keeps the model's joint armature and friction and drives every joint with stiffness 1000 and
     # damping 0 (isaac_validator.py:150-154); the coupled hand keeps its couplings (Isaac imports MJCF tendons).
-    return Actuation(kp=g.stiffness, kv=g.drive_damping, forcerange=None,
-                     armature=None if has_armature else ARMATURE_FLOOR, damping=0.0, frictionloss=None,
-                     coupled=base.coupled)
+    return Actuation(
+        kp=g.stiffness,
+        kv=g.drive_damping,
+        forcerange=None,
+        armature=None if has_armature else ARMATURE_FLOOR,
+        damping=0.0,
+        frictionloss=None,
+        coupled=base.coupled,
+    )
 
 
 def build_dgn_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | None = None) -> DgnScene:
@@ -136,27 +151,37 @@ def build_dgn_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: st
     mocap = spec.worldbody.add_body(name="dgn_mocap", mocap=True)
     root = mocap.add_frame().attach_body(child.worldbody, "hand-", "")
     stack = [root]
-    while stack:                                             # disable_gravity on the hand asset
+    while stack:  # disable_gravity on the hand asset
         b = stack.pop()
         b.gravcomp = 1.0
         stack.extend(b.bodies)
     body = spec.worldbody.add_body(name="dgn_object")
     body.add_freejoint(name="dgn_object_free")
-    pieces = [p for p in object_pieces(obj, decomposition or g.decomposition)
-              if len(p.vertices) >= 4 and p.convex_hull.volume > _MIN_PIECE_VOLUME]
+    pieces = [
+        p
+        for p in object_pieces(obj, decomposition or g.decomposition)
+        if len(p.vertices) >= 4 and p.convex_hull.volume > _MIN_PIECE_VOLUME
+    ]
     if not pieces:
         raise SceneError(f"object {getattr(obj, 'obj_id', '?')}: no convex piece with volume")
     for i, piece in enumerate(pieces):
         mesh = spec.add_mesh(name=f"dgn_piece{i}")
         mesh.uservert = np.asarray(piece.vertices, dtype=np.float32).ravel()
         mesh.userface = np.asarray(piece.faces, dtype=np.int32).ravel()
-        body.add_geom(name=f"dgn_piece{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
-                      density=g.density, friction=[g.friction, 0.005, 0.0001], condim=g.condim)
+        body.add_geom(
+            name=f"dgn_piece{i}",
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=mesh.name,
+            density=g.density,
+            friction=[g.friction, 0.005, 0.0001],
+            condim=g.condim,
+        )
     try:
         model = spec.compile()
     except ValueError as exc:
-        raise SceneError(f"MuJoCo could not compile hand {hand.name!r} with object "
-                         f"{getattr(obj, 'obj_id', '?')}: {exc}") from exc
+        raise SceneError(
+            f"MuJoCo could not compile hand {hand.name!r} with object {getattr(obj, 'obj_id', '?')}: {exc}"
+        ) from exc
     jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "hand-" + n) for n in hand.joint_names]
     ob = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "dgn_object")
     hand_body = np.zeros(model.nbody, dtype=bool)
@@ -173,10 +198,16 @@ def build_dgn_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: st
         for j, c in row:
             ctrl[k, j] = c
     fj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "dgn_object_free")
-    return DgnScene(model=model, hand_qadr=model.jnt_qposadr[jid].copy(), hand_dadr=model.jnt_dofadr[jid].copy(),
-                    obj_qadr=int(model.jnt_qposadr[fj]), obj_body=ob,
-                    obj_geoms=np.array([model.geom_bodyid[i] == ob for i in range(model.ngeom)]),
-                    hand_body=hand_body, ctrl=ctrl)
+    return DgnScene(
+        model=model,
+        hand_qadr=model.jnt_qposadr[jid].copy(),
+        hand_dadr=model.jnt_dofadr[jid].copy(),
+        obj_qadr=int(model.jnt_qposadr[fj]),
+        obj_body=ob,
+        obj_geoms=np.array([model.geom_bodyid[i] == ob for i in range(model.ngeom)]),
+        hand_body=hand_body,
+        ctrl=ctrl,
+    )
 
 
 class DgnGravity6Simulator:
@@ -198,7 +229,7 @@ class DgnGravity6Simulator:
         d.mocap_pos[0] = pose[:3]
         d.mocap_quat[0] = Rotation.from_rotvec(pose[3:6]).as_quat(scalar_first=True)
         d.qpos[s.hand_qadr] = q
-        d.qpos[s.obj_qadr:s.obj_qadr + 7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        d.qpos[s.obj_qadr : s.obj_qadr + 7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
         d.ctrl[:] = s.ctrl @ q
         m.opt.gravity[:] = self.cfg.dgn_gravity6.gravity * np.asarray(direction)
         mujoco.mj_forward(m, d)
@@ -223,8 +254,9 @@ class DgnGravity6Simulator:
             mujoco.mj_forward(m, d)
         return found
 
-    def run_direction(self, pose: np.ndarray, q: np.ndarray, direction: tuple[float, float, float],
-                      early: bool) -> tuple[bool | None, float]:
+    def run_direction(
+        self, pose: np.ndarray, q: np.ndarray, direction: tuple[float, float, float], early: bool
+    ) -> tuple[bool | None, float]:
         """One of the six runs: whether contact remains after `sim_steps` frames (None: diverged), and the drop (m)."""
         g = self.cfg.dgn_gravity6
         m, d, s = self.model, self.data, self.scene
@@ -242,7 +274,7 @@ class DgnGravity6Simulator:
                 lost = 0 if self.touching() else lost + 1
                 if lost >= 3:
                     break
-        drop = float(np.linalg.norm(d.qpos[s.obj_qadr:s.obj_qadr + 3]))
+        drop = float(np.linalg.norm(d.qpos[s.obj_qadr : s.obj_qadr + 3]))
         return (lost < 3 and self.touching()), drop
 
     def run(self, pose: np.ndarray | Any, stop_early: bool = False, early_end: bool = True) -> SimResult:
@@ -256,8 +288,10 @@ class DgnGravity6Simulator:
         res = SimResult(success=False, protocol=PROTOCOL)
         if pose.shape[0] != 6 + self.hand.dof or not np.isfinite(pose).all():
             res.failure_reason = INVALID_POSE
-            res.detail = (f"pose must be {6 + self.hand.dof} finite numbers for hand {self.hand.name!r}, "
-                          f"got {pose.shape[0]}" + ("" if np.isfinite(pose).all() else " with non-finite values"))
+            res.detail = (
+                f"pose must be {6 + self.hand.dof} finite numbers for hand {self.hand.name!r}, "
+                f"got {pose.shape[0]}" + ("" if np.isfinite(pose).all() else " with non-finite values")
+            )
             return res
         pose, res.coupling_error = map_onto_hand(self.hand, pose, self.act)
         e_pen = penetration_energy(self.hand, self.obj, pose, self.cfg)
@@ -284,8 +318,10 @@ class DgnGravity6Simulator:
         if not res.success:
             if not estimated:
                 res.failure_reason = PENETRATION
-                res.detail = (f"penetration energy E_pen {100 * e_pen:.2f} cm >= {100 * g.penetration_threshold:.2f} "
-                              f"cm (DexGraspNet's filter)")
+                res.detail = (
+                    f"penetration energy E_pen {100 * e_pen:.2f} cm >= {100 * g.penetration_threshold:.2f} "
+                    f"cm (DexGraspNet's filter)"
+                )
             else:
                 res.failure_reason = NO_CONTACT if not res.contacts else SLIP
                 lost = [k for k, v in res.direction_success.items() if not v]

@@ -13,9 +13,9 @@ import mujoco
 from dexgys.hands import HandModel, build_spec
 from dexgys.sim.config import Actuation
 
-SUM_TENDON = "dexgys_sum_"        # + the coupled pair's first joint: the tendon q_a + q_b one actuator drives
+SUM_TENDON = "dexgys_sum_"  # + the coupled pair's first joint: the tendon q_a + q_b one actuator drives
 COUPLING_TENDON = "dexgys_coupling_"  # + the pair's first joint: the hand's coupling, held within its range
-ACTUATOR = "dexgys_act_"          # + the joint (or the pair's first joint) it drives
+ACTUATOR = "dexgys_act_"  # + the joint (or the pair's first joint) it drives
 
 
 def _strip_visuals(spec: mujoco.MjSpec) -> None:
@@ -49,8 +49,16 @@ def hand_spec(hand: HandModel, act: Actuation, per_joint: bool = False) -> mujoc
     for t in list(spec.tendons):
         spec.delete(t)
     # User data (the OpenAI MJCF's joint/actuator ids) means nothing to a simulation and conflicts on attach.
-    for name in ("nuser_jnt", "nuser_actuator", "nuser_tendon", "nuser_sensor", "nuser_site", "nuser_body",
-                 "nuser_geom", "nuser_cam"):
+    for name in (
+        "nuser_jnt",
+        "nuser_actuator",
+        "nuser_tendon",
+        "nuser_sensor",
+        "nuser_site",
+        "nuser_body",
+        "nuser_geom",
+        "nuser_cam",
+    ):
         setattr(spec, name, -1)
     for el in list(spec.joints) + list(spec.bodies) + list(spec.geoms) + list(spec.sites):
         el.userdata = []
@@ -132,8 +140,9 @@ def hand_xml(hand: HandModel, act: Actuation, per_joint: bool = False) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def control_matrix(hand: HandModel, act: Actuation, per_joint: bool = False
-                   ) -> tuple[list[str], list[list[tuple[int, float]]]]:
+def control_matrix(
+    hand: HandModel, act: Actuation, per_joint: bool = False
+) -> tuple[list[str], list[list[tuple[int, float]]]]:
     """Actuator names and, per actuator, (joint index in hand order, coefficient): ctrl = sum coef * q."""
     pairs = dict(actuated_pairs(hand, act, per_joint))
     followers = set(pairs.values())

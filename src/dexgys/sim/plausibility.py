@@ -28,8 +28,10 @@ def implausible(pose: list[float]) -> str | None:
         return f"field `dex_grasp` holds a value of {big:.3g}; a grasp has metres and radians, far below that"
     wrist = math.sqrt(sum(x * x for x in pose[:3]))
     if wrist > MAX_WRIST_DISTANCE:
-        return (f"field `dex_grasp` puts the wrist {wrist:.1f} m from the object; its translation is in metres "
-                "(a file in millimetres?)")
+        return (
+            f"field `dex_grasp` puts the wrist {wrist:.1f} m from the object; its translation is in metres "
+            "(a file in millimetres?)"
+        )
     joint = max((abs(x) for x in pose[WRIST_VALUES:]), default=0.0)
     if joint > MAX_JOINT:
         return f"field `dex_grasp` has a joint angle of {joint:.3g}; joint angles are in radians (degrees?)"

@@ -24,10 +24,14 @@ from dexgys.sim.scene import Scene, build_scene
 
 DEXGYS_PROTOCOLS = ("dexgys-fc", "dexgys-gravity6")
 DIRECTIONS: dict[str, tuple[float, float, float]] = {
-    "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
-    "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
-    "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
 }
+
 
 def _quat_wxyz(rotvec: np.ndarray) -> np.ndarray:
     x, y, z, w = Rotation.from_rotvec(rotvec).as_quat()
@@ -79,7 +83,7 @@ class GraspSimulator:
         dq = self._opening(t, quat, q, facing)
         q_pre = np.clip(q + dq, self.lower, self.upper)
         if self.act.coupled and len(self.hand.couplings):
-            q_pre = self.hand.couplings.project(q_pre)   # the opening keeps each coupled pair on its coupling
+            q_pre = self.hand.couplings.project(q_pre)  # the opening keeps each coupled pair on its coupling
         q_squeeze = np.clip(2 * q - q_pre, self.lower, self.upper)  # pressing past a limit only loads the limit
         return {"t_pre": t_pre, "t": t, "quat": quat, "q_pre": q_pre, "q": q, "q_squeeze": q_squeeze}
 
@@ -100,7 +104,7 @@ class GraspSimulator:
             c = d.contact[i]
             b1, b2 = self._geom_body[c.geom[0]], self._geom_body[c.geom[1]]
             if b1 == ob and self._hand_body[b2]:
-                hb, normal = b2, np.array(c.frame[:3])       # MuJoCo's normal points from geom1 to geom2
+                hb, normal = b2, np.array(c.frame[:3])  # MuJoCo's normal points from geom1 to geom2
             elif b2 == ob and self._hand_body[b1]:
                 hb, normal = b1, -np.array(c.frame[:3])
             else:
@@ -115,18 +119,18 @@ class GraspSimulator:
         if not rows:
             return np.zeros_like(q)
         jm, r = np.asarray(rows), np.asarray(rhs)
-        lam = g.damping ** 2
+        lam = g.damping**2
         return jm.T @ np.linalg.solve(jm @ jm.T + lam * np.eye(len(r)), r)
 
     # ----- state helpers ------------------------------------------------------------------------------------
     def _set(self, t: np.ndarray, quat: np.ndarray, q: np.ndarray) -> None:
         s, d = self.scene, self.data
         mujoco.mj_resetData(self.model, d)
-        d.qpos[s.root_qadr:s.root_qadr + 3] = t
-        d.qpos[s.root_qadr + 3:s.root_qadr + 7] = quat
+        d.qpos[s.root_qadr : s.root_qadr + 3] = t
+        d.qpos[s.root_qadr + 3 : s.root_qadr + 7] = quat
         d.qpos[s.hand_qadr] = q
-        d.qpos[s.obj_qadr:s.obj_qadr + 3] = 0.0
-        d.qpos[s.obj_qadr + 3:s.obj_qadr + 7] = (1.0, 0.0, 0.0, 0.0)
+        d.qpos[s.obj_qadr : s.obj_qadr + 3] = 0.0
+        d.qpos[s.obj_qadr + 3 : s.obj_qadr + 7] = (1.0, 0.0, 0.0, 0.0)
         d.mocap_pos[s.mocap_id] = t
         d.mocap_quat[s.mocap_id] = quat
         d.ctrl[:] = self.scene.ctrl_matrix @ q
@@ -154,8 +158,8 @@ class GraspSimulator:
     def object_offset(self) -> tuple[float, float]:
         """The object's displacement from where a test puts it (origin, unrotated): translation (m), angle (deg)."""
         s, d = self.scene, self.data
-        pos = d.qpos[s.obj_qadr:s.obj_qadr + 3]
-        quat = d.qpos[s.obj_qadr + 3:s.obj_qadr + 7]
+        pos = d.qpos[s.obj_qadr : s.obj_qadr + 3]
+        quat = d.qpos[s.obj_qadr + 3 : s.obj_qadr + 7]
         return float(np.linalg.norm(pos)), _angle_deg(quat)
 
     def _finite(self) -> bool:
@@ -163,8 +167,7 @@ class GraspSimulator:
         bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
         return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()) and not bad
 
-    def _drive(self, steps: int, t0: np.ndarray | None, t1: np.ndarray | None,
-               q0: np.ndarray, q1: np.ndarray) -> bool:
+    def _drive(self, steps: int, t0: np.ndarray | None, t1: np.ndarray | None, q0: np.ndarray, q1: np.ndarray) -> bool:
         """Interpolate mocap position and joint targets linearly over `steps`; False if the run diverged."""
         m, d, mid = self.model, self.data, self.scene.mocap_id
         for k in range(steps):
@@ -199,8 +202,8 @@ class GraspSimulator:
             if dt >= max_t or dr >= max_r:
                 return False, dt, dr
             if st.enabled:
-                v = float(np.linalg.norm(d.qvel[s.obj_dadr:s.obj_dadr + 3]))
-                w = float(np.degrees(np.linalg.norm(d.qvel[s.obj_dadr + 3:s.obj_dadr + 6])))
+                v = float(np.linalg.norm(d.qvel[s.obj_dadr : s.obj_dadr + 3]))
+                w = float(np.degrees(np.linalg.norm(d.qvel[s.obj_dadr + 3 : s.obj_dadr + 6])))
                 calm = calm + 1 if (v < st.speed and w < st.angular_speed) else 0
                 left = (steps - done) * dt_step
                 if calm >= need and dt + v * left < max_t and dr + w * left < max_r:
@@ -223,8 +226,10 @@ class GraspSimulator:
         res = SimResult(success=False, protocol=protocol)
         if pose.shape[0] != 6 + self.hand.dof or not np.isfinite(pose).all():
             res.failure_reason = INVALID_POSE
-            res.detail = (f"pose must be {6 + self.hand.dof} finite numbers for hand {self.hand.name!r}, "
-                          f"got {pose.shape[0]}" + ("" if np.isfinite(pose).all() else " with non-finite values"))
+            res.detail = (
+                f"pose must be {6 + self.hand.dof} finite numbers for hand {self.hand.name!r}, "
+                f"got {pose.shape[0]}" + ("" if np.isfinite(pose).all() else " with non-finite values")
+            )
             return res
         cfg, m = self.cfg, self.model
         pose, res.coupling_error = map_onto_hand(self.hand, pose, self.act)
@@ -236,7 +241,9 @@ class GraspSimulator:
         if depth > limit or depth_pre > limit:
             res.failure_reason = PENETRATION
             which = "grasp" if depth >= depth_pre else "pregrasp"
-            res.detail = f"{which} penetrates the object by {100 * max(depth, depth_pre):.2f} cm (> {100 * limit:.2f} cm)"
+            res.detail = (
+                f"{which} penetrates the object by {100 * max(depth, depth_pre):.2f} cm (> {100 * limit:.2f} cm)"
+            )
             return res
 
         m.opt.gravity[:] = 0.0
@@ -269,7 +276,8 @@ class GraspSimulator:
             else:
                 res.failure_reason = NO_CONTACT if res.n_contacts == 0 and not touched else SLIP
                 res.detail = "object left the tolerance under " + ", ".join(
-                    f"{k} ({100 * res.translation[k]:.1f} cm, {res.rotation[k]:.1f} deg)" for k in failed)
+                    f"{k} ({100 * res.translation[k]:.1f} cm, {res.rotation[k]:.1f} deg)" for k in failed
+                )
                 mark_uncoupled(res)
         return res
 

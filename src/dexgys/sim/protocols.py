@@ -41,7 +41,8 @@ def check_protocol(name: str) -> str:
     if name in _RENAMED:
         raise ProtocolError(
             f"protocol {name!r} was renamed {_RENAMED[name]!r} (dexgys's own pregrasp/squeeze rule, not a "
-            f"reference's); DexGraspBench's own test is 'dgb-fc', DexGraspNet's validator 'dgn-gravity6'")
+            f"reference's); DexGraspBench's own test is 'dgb-fc', DexGraspNet's validator 'dgn-gravity6'"
+        )
     raise ProtocolError(f"unknown protocol {name!r}; choose from {list(PROTOCOLS)}")
 
 
@@ -87,8 +88,9 @@ class _Dexgys:
         return self.sim.run(pose, self.protocol, stop_early)
 
 
-def make_simulator(protocol: str, hand: HandModel, obj: Any, cfg: SimConfig,
-                   decomposition: str | None = None) -> Simulator:
+def make_simulator(
+    protocol: str, hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | None = None
+) -> Simulator:
     """The simulator of `protocol` for grasps of `hand` on `obj`."""
     check_protocol(protocol)
     if protocol == "dgb-fc":

@@ -23,12 +23,12 @@ from dexgys.metrics import hand_object_contacts, max_penetration, q1
 from dexgys.objects import ObjectAsset, make_object
 from dexgys.objects.generator import BUILDERS, object_id
 
-TOUCH = -0.0005      # m: a link touches when its deepest object point is this far inside
-STEP = 0.004         # rad per closing step
+TOUCH = -0.0005  # m: a link touches when its deepest object point is this far inside
+STEP = 0.004  # rad per closing step
 N_OBJECT_POINTS = 1000
 # Joints the closing leaves alone: the Shadow little finger's metacarpal cup folds it under the ring finger.
 SKIP_JOINTS = {"shadow": ("robot0:LFJ4",)}
-BOTTLE_SEED = 16     # a procedural bottle of radius 3.0 cm: every hand's fingers reach around it
+BOTTLE_SEED = 16  # a procedural bottle of radius 3.0 cm: every hand's fingers reach around it
 
 
 @dataclass
@@ -37,8 +37,8 @@ class Reference:
 
     hand: str
     obj_id: str
-    kind: str          # wrap | far | fingertip | penetrating | handle
-    expect: dict[str, bool | None]   # decomposition ("coacd" / "hull") -> expected fc success (None: no claim)
+    kind: str  # wrap | far | fingertip | penetrating | handle
+    expect: dict[str, bool | None]  # decomposition ("coacd" / "hull") -> expected fc success (None: no claim)
     pose: np.ndarray
     note: str = ""
 
@@ -48,20 +48,43 @@ def cylinder_object(radius: float = 0.03, height: float = 0.12, obj_id: str = "R
     """A closed cylinder standing on z, centred at the origin, as an ObjectAsset."""
     mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=64)
     mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)
-    return ObjectAsset(obj_id=obj_id, category="cylinder", mesh=mesh, part_names=["body"],
-                       face_part_ids=np.zeros(len(mesh.faces), dtype=np.int64), name="cylinder_r30_h120",
-                       source="reference")
+    return ObjectAsset(
+        obj_id=obj_id,
+        category="cylinder",
+        mesh=mesh,
+        part_names=["body"],
+        face_part_ids=np.zeros(len(mesh.faces), dtype=np.int64),
+        name="cylinder_r30_h120",
+        source="reference",
+    )
 
 
 def wide_handle_mug(obj_id: str = "R_mug") -> Any:
     """A tall mug (the procedural builder) whose loop handle is big enough for a robot hand to pass through."""
-    p = {"height": 0.26, "radius": 0.032, "top_scale": 1.0, "wall": 0.004, "bottom": 0.007,
-         "handle_center": 0.5, "handle_reach": 0.10, "handle_half_height": 0.115, "handle_thickness": 0.006}
+    p = {
+        "height": 0.26,
+        "radius": 0.032,
+        "top_scale": 1.0,
+        "wall": 0.004,
+        "bottom": 0.007,
+        "handle_center": 0.5,
+        "handle_reach": 0.10,
+        "handle_half_height": 0.115,
+        "handle_thickness": 0.006,
+    }
     mesh, names, labels = BUILDERS["mug"](p).to_mesh()
     lo, hi = mesh.bounds
     mesh = trimesh.Trimesh(mesh.vertices - (lo + hi) / 2.0, mesh.faces, process=False)
-    return ObjectAsset(obj_id=obj_id, category="mug", mesh=mesh, part_names=names, face_part_ids=labels,
-                       name="mug_wide_handle", source="reference", params=p)
+    return ObjectAsset(
+        obj_id=obj_id,
+        category="mug",
+        mesh=mesh,
+        part_names=names,
+        face_part_ids=labels,
+        name="mug_wide_handle",
+        source="reference",
+        params=p,
+    )
 
 
 def reference_objects() -> dict[str, Any]:
@@ -130,7 +153,7 @@ class _Closer:
         b = pose.shape[0]
         pos, rot = self.hand.forward_kinematics(pose)
         pts = self.points.expand(b, -1, -1)
-        d = self.hand.shapes.geom_distances(pts, pos, rot).amin(dim=2)   # [B, G]
+        d = self.hand.shapes.geom_distances(pts, pos, rot).amin(dim=2)  # [B, G]
         out = torch.full((b, self.n_links), float("inf"), dtype=d.dtype)
         return out.scatter_reduce(1, self.geom_link.expand(b, -1), d, reduce="amin")
 
@@ -167,7 +190,7 @@ class _Closer:
             d = self.link_distances(pose)
             # A joint stops when a link it carries meets the object or another part of the hand.
             blocked = (d < TOUCH) | self.self_contacts(pose)
-            touched = ((blocked.double() @ self.carries.double().T) > 0)
+            touched = (blocked.double() @ self.carries.double().T) > 0
             active &= ~touched & ~at_limit
         return pose
 
@@ -208,8 +231,15 @@ def _pose(rot: np.ndarray, t: np.ndarray, q: np.ndarray, dtype: torch.dtype) -> 
     return torch.tensor(np.concatenate([t, aa, q]), dtype=dtype)
 
 
-def _place(closer: _Closer, rot: np.ndarray, anchor_local: np.ndarray, target: np.ndarray, side: np.ndarray,
-           q: np.ndarray, gap: float = 0.001) -> torch.Tensor:
+def _place(
+    closer: _Closer,
+    rot: np.ndarray,
+    anchor_local: np.ndarray,
+    target: np.ndarray,
+    side: np.ndarray,
+    q: np.ndarray,
+    gap: float = 0.001,
+) -> torch.Tensor:
     """Root pose whose nearest link stands `gap` off the object, moving along `side` from `target`."""
     hand = closer.hand
     lo, hi = 0.0, 0.3
@@ -228,9 +258,15 @@ def _quality(hand: HandModel, poses: torch.Tensor, obj: Any, obj_pts: torch.Tens
     return torch.where(pen > 0.002, torch.full_like(score, -1.0), score)
 
 
-def build_wrap(hand: HandModel, obj: Any, side: tuple[float, float, float] = (0.0, -1.0, 0.0),
-               heights: tuple[float, ...] = (0.0,), thumb_grid: int = 3, seed: int = 0,
-               place_part: str | None = None) -> torch.Tensor:
+def build_wrap(
+    hand: HandModel,
+    obj: Any,
+    side: tuple[float, float, float] = (0.0, -1.0, 0.0),
+    heights: tuple[float, ...] = (0.0,),
+    thumb_grid: int = 3,
+    seed: int = 0,
+    place_part: str | None = None,
+) -> torch.Tensor:
     """A wrap grasp [6 + J] around the vertical object: palm on the `side`, fingers closed to contact.
 
     The palm is placed against `place_part` only (all of the object when None), so a hand can sit inside a
@@ -287,8 +323,13 @@ def build_wrap(hand: HandModel, obj: Any, side: tuple[float, float, float] = (0.
     return closed[int(score.argmax())]
 
 
-def build_fingertip(hand: HandModel, obj: Any, side: tuple[float, float, float] = (0.0, -1.0, 0.0),
-                    standoff: float = 0.03, seed: int = 0) -> torch.Tensor:
+def build_fingertip(
+    hand: HandModel,
+    obj: Any,
+    side: tuple[float, float, float] = (0.0, -1.0, 0.0),
+    standoff: float = 0.03,
+    seed: int = 0,
+) -> torch.Tensor:
     """One fingertip (index) touching one side of the object; palm `standoff` away, other fingers open."""
     pts, _, _ = obj.sample_points(N_OBJECT_POINTS, seed)
     closer = _Closer(hand, pts)
@@ -341,23 +382,68 @@ def make_references(hand: HandModel, objects: dict[str, Any] | None = None) -> l
     out: list[Reference] = []
     wrap = build_wrap(hand, cyl, tuple(side))
     out.append(Reference(hand.name, cyl.obj_id, "wrap", both, wrap.numpy(), "palm and fingers around a cylinder"))
-    out.append(Reference(hand.name, cyl.obj_id, "far", neither, moved_away(hand, wrap, cyl, side).numpy(),
-                         "the wrap moved back until the hand is 5 cm from the cylinder"))
-    out.append(Reference(hand.name, cyl.obj_id, "fingertip", neither, build_fingertip(hand, cyl, tuple(side)).numpy(),
-                         "only the index fingertip touches one side"))
-    out.append(Reference(hand.name, cyl.obj_id, "penetrating", neither, shift(wrap, -0.02 * side).numpy(),
-                         "the wrap pushed 2 cm into the cylinder along the palm normal"))
+    out.append(
+        Reference(
+            hand.name,
+            cyl.obj_id,
+            "far",
+            neither,
+            moved_away(hand, wrap, cyl, side).numpy(),
+            "the wrap moved back until the hand is 5 cm from the cylinder",
+        )
+    )
+    out.append(
+        Reference(
+            hand.name,
+            cyl.obj_id,
+            "fingertip",
+            neither,
+            build_fingertip(hand, cyl, tuple(side)).numpy(),
+            "only the index fingertip touches one side",
+        )
+    )
+    out.append(
+        Reference(
+            hand.name,
+            cyl.obj_id,
+            "penetrating",
+            neither,
+            shift(wrap, -0.02 * side).numpy(),
+            "the wrap pushed 2 cm into the cylinder along the palm normal",
+        )
+    )
     lo, hi = bottle.mesh.bounds
     # The bottle's hull is a cone over the shoulder that the upper fingers of wide hands meet: no claim there.
-    out.append(Reference(hand.name, bottle.obj_id, "wrap", {"coacd": True, "hull": None},
-                         build_wrap(hand, bottle, tuple(side), heights=(lo[2] + 0.3 * (hi[2] - lo[2]),)).numpy(),
-                         "wrap around the bottle's body"))
+    out.append(
+        Reference(
+            hand.name,
+            bottle.obj_id,
+            "wrap",
+            {"coacd": True, "hull": None},
+            build_wrap(hand, bottle, tuple(side), heights=(lo[2] + 0.3 * (hi[2] - lo[2]),)).numpy(),
+            "wrap around the bottle's body",
+        )
+    )
     body_z = 0.0
     # With the hull the loop becomes a solid wedge that the far fingertips meet: no claim there.
-    out.append(Reference(hand.name, mug.obj_id, "wrap", {"coacd": True, "hull": None},
-                         build_wrap(hand, mug, (-1.0, 0.0, 0.0), heights=(body_z,), place_part="body").numpy(),
-                         "wrap around the mug's body, opposite the handle"))
-    out.append(Reference(hand.name, mug.obj_id, "handle", {"coacd": True, "hull": False},
-                         build_wrap(hand, mug, (1.0, 0.0, 0.0), heights=(body_z,), place_part="body").numpy(),
-                         "hand through the handle loop, wrapping the body: the hull fills the loop"))
+    out.append(
+        Reference(
+            hand.name,
+            mug.obj_id,
+            "wrap",
+            {"coacd": True, "hull": None},
+            build_wrap(hand, mug, (-1.0, 0.0, 0.0), heights=(body_z,), place_part="body").numpy(),
+            "wrap around the mug's body, opposite the handle",
+        )
+    )
+    out.append(
+        Reference(
+            hand.name,
+            mug.obj_id,
+            "handle",
+            {"coacd": True, "hull": False},
+            build_wrap(hand, mug, (1.0, 0.0, 0.0), heights=(body_z,), place_part="body").numpy(),
+            "hand through the handle loop, wrapping the body: the hull fills the loop",
+        )
+    )
     return out

@@ -32,12 +32,12 @@ DEFAULT_ROUNDS = 3  # relaxations tried after the first closing (chosen on held-
 class Closing:
     """What closing the hand on the free object did: object offset, contacts left, and the relaxed grasp."""
 
-    translation: float              # m, the object's displacement at the end of the squeeze
-    rotation: float                 # degrees
-    contacts: list[str]             # hand links touching the object after the squeeze
-    penetration: float              # m, deepest hand-object contact of the grasp or its pregrasp (static)
-    relaxed: np.ndarray | None      # [6 + J] the end state in the object's frame (None: diverged or too deep)
-    score: float                    # max(translation / tolerance, rotation / tolerance); inf: not keepable
+    translation: float  # m, the object's displacement at the end of the squeeze
+    rotation: float  # degrees
+    contacts: list[str]  # hand links touching the object after the squeeze
+    penetration: float  # m, deepest hand-object contact of the grasp or its pregrasp (static)
+    relaxed: np.ndarray | None  # [6 + J] the end state in the object's frame (None: diverged or too deep)
+    score: float  # max(translation / tolerance, rotation / tolerance); inf: not keepable
 
 
 @dataclass
@@ -76,10 +76,10 @@ def close_grasp(sim: GraspSimulator, pose: np.ndarray) -> Closing:
         return Closing(inf, inf, [], depth, None, inf)
     dt, dr = sim.object_offset()
     contacts, _ = sim.hand_object_contacts()
-    r_obj = _wxyz_rotation(d.qpos[s.obj_qadr + 3:s.obj_qadr + 7])
-    p_obj = d.qpos[s.obj_qadr:s.obj_qadr + 3]
-    r_root = _wxyz_rotation(d.qpos[s.root_qadr + 3:s.root_qadr + 7])
-    p_root = d.qpos[s.root_qadr:s.root_qadr + 3]
+    r_obj = _wxyz_rotation(d.qpos[s.obj_qadr + 3 : s.obj_qadr + 7])
+    p_obj = d.qpos[s.obj_qadr : s.obj_qadr + 3]
+    r_root = _wxyz_rotation(d.qpos[s.root_qadr + 3 : s.root_qadr + 7])
+    p_root = d.qpos[s.root_qadr : s.root_qadr + 3]
     q = np.clip(d.qpos[s.hand_qadr], sim.lower, sim.upper)
     relaxed = np.concatenate([r_obj.inv().apply(p_root - p_obj), (r_obj.inv() * r_root).as_rotvec(), q])
     score = max(dt / cfg.dexgys_fc.max_translation, dr / cfg.dexgys_fc.max_rotation) if contacts else inf
@@ -103,8 +103,14 @@ def relax_grasp(sim: GraspSimulator, pose: np.ndarray, rounds: int = DEFAULT_ROU
     return RelaxResult(pose=candidates[chosen].copy(), chosen=chosen, closings=closings)
 
 
-def relax_grasps(hand: Any, obj: Any, poses: np.ndarray, rounds: int = DEFAULT_ROUNDS, cfg: Any = None,
-                 decomposition: str | None = None) -> tuple[np.ndarray, list[RelaxResult]]:
+def relax_grasps(
+    hand: Any,
+    obj: Any,
+    poses: np.ndarray,
+    rounds: int = DEFAULT_ROUNDS,
+    cfg: Any = None,
+    decomposition: str | None = None,
+) -> tuple[np.ndarray, list[RelaxResult]]:
     """Relaxed grasps [M, 6 + J] of `obj` (an ObjectAsset) and each one's RelaxResult; one model for all."""
     poses = np.asarray(poses, dtype=float)
     if poses.ndim != 2 or poses.shape[1] != 6 + hand.dof:

@@ -39,10 +39,25 @@ class GraspTask:
 
 def failed_record(index: int, obj_id: str | None, reason: str, detail: str, protocol: str) -> dict[str, Any]:
     """A result row for a grasp that could not be simulated at all."""
-    return {"index": index, "obj_id": obj_id, "success": False, "q1": 0.0, "max_penetration": None,
-            "failure_reason": reason, "detail": detail, "protocol": protocol, "success_any": False,
-            "success_all": False, "direction_success": {}, "translation": {}, "rotation": {}, "contacts": [],
-            "n_contacts": 0, "sim_penetration": None, "coupling_error": None}
+    return {
+        "index": index,
+        "obj_id": obj_id,
+        "success": False,
+        "q1": 0.0,
+        "max_penetration": None,
+        "failure_reason": reason,
+        "detail": detail,
+        "protocol": protocol,
+        "success_any": False,
+        "success_all": False,
+        "direction_success": {},
+        "translation": {},
+        "rotation": {},
+        "contacts": [],
+        "n_contacts": 0,
+        "sim_penetration": None,
+        "coupling_error": None,
+    }
 
 
 # ----- worker side -----------------------------------------------------------------------------------------
@@ -66,8 +81,15 @@ def _load(source: Any, obj_id: str) -> Any:
     return source
 
 
-_MISSING_HINTS = ("not in metaV2", "meta files", "no .obj/.ply mesh", "not among", "neither a mesh file",
-                  "no mesh file", "not an OakInk shape folder")
+_MISSING_HINTS = (
+    "not in metaV2",
+    "meta files",
+    "no .obj/.ply mesh",
+    "not among",
+    "neither a mesh file",
+    "no mesh file",
+    "not an OakInk shape folder",
+)
 
 
 def _is_missing(message: str) -> bool:
@@ -81,9 +103,18 @@ def _is_missing(message: str) -> bool:
 Prepare = Callable[[Any, Any, np.ndarray], np.ndarray]
 
 
-def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTask], protocol: str,
-              config_path: str | None, decomposition: str | None, metrics: bool,
-              stop_early: bool = False, prepare: Prepare | None = None) -> list[dict[str, Any]]:
+def run_group(
+    hand_name: str,
+    source: Any,
+    obj_id: str,
+    tasks: Sequence[GraspTask],
+    protocol: str,
+    config_path: str | None,
+    decomposition: str | None,
+    metrics: bool,
+    stop_early: bool = False,
+    prepare: Prepare | None = None,
+) -> list[dict[str, Any]]:
     """Simulate the grasps of one object; every failure becomes a record, none escapes.
 
     With `prepare`, each grasp is first replaced by its output (the row keeps the input as `input_pose`).
@@ -93,15 +124,25 @@ def run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTas
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _run_group(hand_name, source, obj_id, tasks, protocol, config_path, decomposition, metrics,
-                          stop_early, prepare)
+        return _run_group(
+            hand_name, source, obj_id, tasks, protocol, config_path, decomposition, metrics, stop_early, prepare
+        )
     finally:
         torch.set_num_threads(threads)
 
 
-def _run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTask], protocol: str,
-               config_path: str | None, decomposition: str | None, metrics: bool,
-               stop_early: bool, prepare: Prepare | None) -> list[dict[str, Any]]:
+def _run_group(
+    hand_name: str,
+    source: Any,
+    obj_id: str,
+    tasks: Sequence[GraspTask],
+    protocol: str,
+    config_path: str | None,
+    decomposition: str | None,
+    metrics: bool,
+    stop_early: bool,
+    prepare: Prepare | None,
+) -> list[dict[str, Any]]:
     """run_group's body, at one torch thread."""
     cfg = load_sim_config(config_path)
     try:
@@ -123,8 +164,12 @@ def _run_group(hand_name: str, source: Any, obj_id: str, tasks: Sequence[GraspTa
             if poses.shape != (len(tasks), 6 + hand.dof):
                 raise ValueError(f"returned shape {poses.shape}, expected {(len(tasks), 6 + hand.dof)}")
         except Exception as exc:  # the object's grasps fail, the batch goes on
-            rows = [failed_record(t.index, obj_id, ERROR, f"preparing the grasps failed: {type(exc).__name__}: "
-                                  f"{exc}", protocol) for t in tasks]
+            rows = [
+                failed_record(
+                    t.index, obj_id, ERROR, f"preparing the grasps failed: {type(exc).__name__}: {exc}", protocol
+                )
+                for t in tasks
+            ]
             for row, pose in zip(rows, inputs):
                 row["input_pose"] = pose
             return rows
@@ -166,7 +211,7 @@ def _chunks(tasks: Sequence[GraspTask], workers: int) -> list[tuple[str, list[Gr
     for obj_id, group in by_obj.items():
         n = max(1, math.ceil(len(group) / max(target, 8))) if workers > 1 else 1
         size = math.ceil(len(group) / n)
-        out.extend((obj_id, group[i:i + size]) for i in range(0, len(group), size))
+        out.extend((obj_id, group[i : i + size]) for i in range(0, len(group), size))
     return out
 
 
@@ -175,11 +220,20 @@ def _only(source: Any, obj_id: str) -> Any:
     return {obj_id: source[obj_id]} if isinstance(source, dict) and obj_id in source else source
 
 
-def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, protocol: str = "dgb-fc",
-                   workers: int | None = None, config_path: str | Path | None = None,
-                   decomposition: str | None = None, metrics: bool = True,
-                   progress: Callable[[int], None] | None = None, stop_early: bool = False,
-                   prepare: Prepare | None = None, pool: Any | None = None) -> list[dict[str, Any]]:
+def evaluate_tasks(
+    hand_name: str,
+    tasks: Sequence[GraspTask],
+    source: Any,
+    protocol: str = "dgb-fc",
+    workers: int | None = None,
+    config_path: str | Path | None = None,
+    decomposition: str | None = None,
+    metrics: bool = True,
+    progress: Callable[[int], None] | None = None,
+    stop_early: bool = False,
+    prepare: Prepare | None = None,
+    pool: Any | None = None,
+) -> list[dict[str, Any]]:
     """Results for every task, in the order given; `source` is an objects folder, {obj_id: asset} or an asset.
 
     `pool`: a `dexgys.cluster.RayPool`; each object's grasps (split as for `workers` processes) run as one of
@@ -195,8 +249,21 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
     pieces = _chunks(tasks, workers)
     results: dict[int, dict[str, Any]] = {}
     if pool is not None:
-        jobs = [(hand_name, _only(source, obj_id), obj_id, group, protocol, cfg, decomposition, metrics, stop_early,
-                 prepare) for obj_id, group in pieces]
+        jobs = [
+            (
+                hand_name,
+                _only(source, obj_id),
+                obj_id,
+                group,
+                protocol,
+                cfg,
+                decomposition,
+                metrics,
+                stop_early,
+                prepare,
+            )
+            for obj_id, group in pieces
+        ]
         for i, rows in pool.map_unordered(run_group, jobs):
             for row in rows:
                 results[row["index"]] = row
@@ -204,8 +271,9 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
                 progress(len(pieces[i][1]))
     elif workers <= 1 or len(pieces) <= 1:
         for obj_id, group in pieces:
-            for row in run_group(hand_name, source, obj_id, group, protocol, cfg, decomposition, metrics, stop_early,
-                                 prepare):
+            for row in run_group(
+                hand_name, source, obj_id, group, protocol, cfg, decomposition, metrics, stop_early, prepare
+            ):
                 results[row["index"]] = row
             if progress:
                 progress(len(group))
@@ -213,9 +281,22 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             # Each job gets only its own object: the whole {obj_id: asset} map would be pickled once per job.
-            pending = {pool.submit(run_group, hand_name, _only(source, obj_id), obj_id, group, protocol, cfg,
-                                   decomposition, metrics, stop_early, prepare): (obj_id, group)
-                       for obj_id, group in pieces}
+            pending = {
+                pool.submit(
+                    run_group,
+                    hand_name,
+                    _only(source, obj_id),
+                    obj_id,
+                    group,
+                    protocol,
+                    cfg,
+                    decomposition,
+                    metrics,
+                    stop_early,
+                    prepare,
+                ): (obj_id, group)
+                for obj_id, group in pieces
+            }
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
@@ -223,8 +304,7 @@ def evaluate_tasks(hand_name: str, tasks: Sequence[GraspTask], source: Any, prot
                     try:
                         rows = fut.result()
                     except Exception as exc:  # a crashed worker fails its own grasps only
-                        rows = [failed_record(t.index, obj_id, ERROR, f"worker failed: {exc}", protocol)
-                                for t in group]
+                        rows = [failed_record(t.index, obj_id, ERROR, f"worker failed: {exc}", protocol) for t in group]
                     for row in rows:
                         results[row["index"]] = row
                     if progress:

@@ -30,16 +30,16 @@ class Scene:
 
     model: mujoco.MjModel
     hand: HandModel
-    hand_qadr: np.ndarray        # qpos addresses of the hand joints, in hand.joint_names order
-    hand_dadr: np.ndarray        # qvel addresses of the same joints
-    root_qadr: int               # qpos address of the hand's free joint (7 numbers)
-    obj_qadr: int                # qpos address of the object's free joint
-    obj_dadr: int                # qvel address of the object's free joint (linear, then angular velocity)
+    hand_qadr: np.ndarray  # qpos addresses of the hand joints, in hand.joint_names order
+    hand_dadr: np.ndarray  # qvel addresses of the same joints
+    root_qadr: int  # qpos address of the hand's free joint (7 numbers)
+    obj_qadr: int  # qpos address of the object's free joint
+    obj_dadr: int  # qvel address of the object's free joint (linear, then angular velocity)
     obj_body: int
     mocap_id: int
-    hand_bodies: np.ndarray      # body ids of the hand
+    hand_bodies: np.ndarray  # body ids of the hand
     n_pieces: int
-    ctrl_matrix: np.ndarray      # [nu, J]: actuator targets = ctrl_matrix @ joint angles (a coupled pair: its sum)
+    ctrl_matrix: np.ndarray  # [nu, J]: actuator targets = ctrl_matrix @ joint angles (a coupled pair: its sum)
 
 
 def object_pieces(obj: Any, decomposition: str) -> list[trimesh.Trimesh]:
@@ -88,8 +88,9 @@ def build_scene(hand: HandModel, obj: Any, cfg: SimConfig, decomposition: str | 
     try:
         model = spec.compile()
     except ValueError as exc:
-        raise SceneError(f"MuJoCo could not compile hand {hand.name!r} with object "
-                         f"{getattr(obj, 'obj_id', '?')}: {exc}") from exc
+        raise SceneError(
+            f"MuJoCo could not compile hand {hand.name!r} with object {getattr(obj, 'obj_id', '?')}: {exc}"
+        ) from exc
     return _index_scene(model, hand, act, n_pieces)
 
 
@@ -135,8 +136,11 @@ def _float_hand(spec: mujoco.MjSpec, hand: HandModel, cfg: SimConfig) -> None:
 
 def _add_object(spec: mujoco.MjSpec, obj: Any, cfg: SimConfig, decomposition: str) -> int:
     """The object as a free body of convex mesh pieces with the inertia of its solid mesh; the piece count."""
-    pieces = [m for m in object_pieces(obj, decomposition)
-              if len(m.vertices) >= 4 and m.convex_hull.volume > _MIN_PIECE_VOLUME]
+    pieces = [
+        m
+        for m in object_pieces(obj, decomposition)
+        if len(m.vertices) >= 4 and m.convex_hull.volume > _MIN_PIECE_VOLUME
+    ]
     if not pieces:
         raise SceneError(f"object {getattr(obj, 'obj_id', '?')}: no convex piece with volume")
     body = spec.worldbody.add_body(name=OBJECT)
@@ -170,13 +174,18 @@ def _index_scene(model: mujoco.MjModel, hand: HandModel, act: Actuation, n_piece
     root_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, hand.config.root)
     hand_bodies = [b for b in range(model.nbody) if _has_ancestor(model, b, root_id)]
     return Scene(
-        model=model, hand=hand,
-        hand_qadr=model.jnt_qposadr[jnt].copy(), hand_dadr=model.jnt_dofadr[jnt].copy(),
+        model=model,
+        hand=hand,
+        hand_qadr=model.jnt_qposadr[jnt].copy(),
+        hand_dadr=model.jnt_dofadr[jnt].copy(),
         root_qadr=int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "dexgys_root")]),
         obj_qadr=int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "dexgys_object_free")]),
         obj_dadr=int(model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "dexgys_object_free")]),
-        obj_body=obj_body, mocap_id=int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, MOCAP)]),
-        hand_bodies=np.array(hand_bodies), n_pieces=n_pieces, ctrl_matrix=_ctrl_matrix(model, hand, act),
+        obj_body=obj_body,
+        mocap_id=int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, MOCAP)]),
+        hand_bodies=np.array(hand_bodies),
+        n_pieces=n_pieces,
+        ctrl_matrix=_ctrl_matrix(model, hand, act),
     )
 
 

@@ -18,12 +18,6 @@ def contact_map_from_distance(d: Tensor, sharpness: float = CMAP_SHARPNESS) -> T
     return 1.0 - 2.0 * (torch.sigmoid(sharpness * d) - 0.5)
 
 
-
-
-
-
-
-
 def normal_opposition(normals: Tensor, weights: Tensor | None = None) -> Tensor:
     """Force-closure proxy [B]: squared norm of the mean of contact normals [B, K, 3] (0 when they cancel)."""
     if weights is None:

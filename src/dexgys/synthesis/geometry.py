@@ -34,11 +34,11 @@ class RoundedBoxSDF(torch.nn.Module):
     """
 
     # Buffers (register_buffer), declared so that they read as tensors rather than `Tensor | Module`.
-    link: Tensor        # [G] link index of each geom
-    pos: Tensor         # [G, 3] geom centre in its link's frame
-    rot: Tensor         # [G, 3, 3] geom rotation in its link's frame
-    half_ext: Tensor    # [G, 3] half extents of the inner box
-    radius_: Tensor     # [G] rounding radius
+    link: Tensor  # [G] link index of each geom
+    pos: Tensor  # [G, 3] geom centre in its link's frame
+    rot: Tensor  # [G, 3, 3] geom rotation in its link's frame
+    half_ext: Tensor  # [G, 3] half extents of the inner box
+    radius_: Tensor  # [G] rounding radius
 
     def __init__(self, hand: HandModel) -> None:
         super().__init__()
@@ -58,8 +58,10 @@ class RoundedBoxSDF(torch.nn.Module):
                 half.append(list(s[:3]))
                 rad.append(0.0)
             else:
-                raise ValueError(f"hand {hand.name!r}: geom {m.geom(g).name or g} has type "
-                                 f"{mujoco.mjtGeom(t).name}, which the fast SDF does not cover")
+                raise ValueError(
+                    f"hand {hand.name!r}: geom {m.geom(g).name or g} has type "
+                    f"{mujoco.mjtGeom(t).name}, which the fast SDF does not cover"
+                )
             link.append(int(m.geom_bodyid[g]) - 1)
             pos.append(m.geom_pos[g])
             quat.append(m.geom_quat[g])
@@ -114,8 +116,15 @@ class RoundedBoxSDF(torch.nn.Module):
         c, r = self.frames(link_pos, link_rot)
         out = []
         if len(caps):
-            out.append(self._capsules(points, c[:, caps], r[:, caps, :, 2], self.half_ext[caps, 2].to(points),
-                                      self.radius_[caps].to(points)))
+            out.append(
+                self._capsules(
+                    points,
+                    c[:, caps],
+                    r[:, caps, :, 2],
+                    self.half_ext[caps, 2].to(points),
+                    self.radius_[caps].to(points),
+                )
+            )
         if len(boxes):
             cb, rb = c[:, boxes], r[:, boxes]
             b, g = cb.shape[:2]
@@ -129,13 +138,13 @@ class RoundedBoxSDF(torch.nn.Module):
         """Capsule distances [B, P, G] with [B, P, G] arithmetic only (dot products by matmul)."""
         a = centre - axis * half[None, :, None]
         ab = axis * (2.0 * half)[None, :, None]
-        xa = x @ a.transpose(1, 2)                        # [B, P, G]
+        xa = x @ a.transpose(1, 2)  # [B, P, G]
         xab = x @ ab.transpose(1, 2)
-        aa = (a * a).sum(-1)[:, None]                     # [B, 1, G]
+        aa = (a * a).sum(-1)[:, None]  # [B, 1, G]
         aab = (a * ab).sum(-1)[:, None]
         abab = (ab * ab).sum(-1)[:, None].clamp_min(1e-12)
         xx = (x * x).sum(-1, keepdim=True)
-        s = xab - aab                                     # (x - a) . ab
+        s = xab - aab  # (x - a) . ab
         t = (s / abab).clamp(0.0, 1.0)
         d2 = xx - 2.0 * xa + aa - 2.0 * t * s + t * t * abab
         return torch.sqrt(d2.clamp_min(1e-14)) - radius
@@ -161,8 +170,9 @@ class RoundedBoxSDF(torch.nn.Module):
             k = min(k, d.shape[-1])
             return d.topk(k, dim=-1, largest=False).indices
 
-    def signed_distance_candidates(self, points: Tensor, link_pos: Tensor, link_rot: Tensor,
-                                   candidates: Tensor) -> Tensor:
+    def signed_distance_candidates(
+        self, points: Tensor, link_pos: Tensor, link_rot: Tensor, candidates: Tensor
+    ) -> Tensor:
         """Signed distance [B, P] using only the candidate geoms [B, P, C] of each point."""
         c, r = self.frames(link_pos, link_rot)
         b, p, k = candidates.shape
@@ -217,14 +227,15 @@ class FingerSurfaces:
                 raise ValueError(f"hand {hand.name!r}: finger {f.name!r} has no collision geometry")
             self.geoms.append(torch.as_tensor(g, device=self.sdf.link.device))
 
-    def part_distances(self, pos: Tensor, rot: Tensor, cloud_points: Tensor, cloud_parts: Tensor,
-                       n_parts: int) -> Tensor:
+    def part_distances(
+        self, pos: Tensor, rot: Tensor, cloud_points: Tensor, cloud_parts: Tensor, n_parts: int
+    ) -> Tensor:
         """Distance [B, F, n_parts] (>= 0) from each finger to each part of per-grasp clouds [B, N, 3]."""
-        d_all = self.sdf.geom_distances(cloud_points, pos, rot).clamp_min(0.0)   # [B, N, G]
+        d_all = self.sdf.geom_distances(cloud_points, pos, rot).clamp_min(0.0)  # [B, N, G]
         b = pos.shape[0]
         out = torch.full((b, len(self.geoms), n_parts), float("inf"), dtype=pos.dtype, device=pos.device)
         for fi, g in enumerate(self.geoms):
-            d = d_all[:, :, g].amin(-1)                                            # [B, N]
+            d = d_all[:, :, g].amin(-1)  # [B, N]
             for p in range(n_parts):
                 out[:, fi, p] = torch.where(cloud_parts == p, d, torch.full_like(d, float("inf"))).amin(1)
         return out
@@ -240,12 +251,22 @@ class ObjectCloud:
     part_names: list[str]
 
     @classmethod
-    def sample(cls, obj: ObjectAsset, n: int, seed: int = 0, device: str | torch.device = "cpu",
-               dtype: torch.dtype = torch.float32) -> ObjectCloud:
+    def sample(
+        cls,
+        obj: ObjectAsset,
+        n: int,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> ObjectCloud:
         """n area-uniform samples of obj fixed by seed."""
         p, nr, pid = obj.sample_points(n, seed)
-        return cls(torch.as_tensor(p, dtype=dtype, device=device), torch.as_tensor(nr, dtype=dtype, device=device),
-                   torch.as_tensor(pid, dtype=torch.long, device=device), list(obj.part_names))
+        return cls(
+            torch.as_tensor(p, dtype=dtype, device=device),
+            torch.as_tensor(nr, dtype=dtype, device=device),
+            torch.as_tensor(pid, dtype=torch.long, device=device),
+            list(obj.part_names),
+        )
 
     def part_index(self, part: str) -> int:
         """Index of a part name."""
@@ -270,6 +291,6 @@ class ObjectCloud:
             pts = self.points[m]
             rows = []
             for s in range(0, q.shape[0], chunk):
-                rows.append(torch.cdist(q[s:s + chunk], pts).amin(1))
+                rows.append(torch.cdist(q[s : s + chunk], pts).amin(1))
             out[:, i] = torch.cat(rows)
         return out.reshape(*lead, n_parts)

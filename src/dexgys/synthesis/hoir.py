@@ -66,8 +66,10 @@ class JointMapping:
         else:
             res = resources.files("dexgys.synthesis").joinpath("configs", f"{name_or_path}.toml")
             if not res.is_file():
-                raise MappingError(f"no retargeting table for hand {name_or_path!r} "
-                                   f"(expected dexgys/synthesis/configs/{name_or_path}.toml)")
+                raise MappingError(
+                    f"no retargeting table for hand {name_or_path!r} "
+                    f"(expected dexgys/synthesis/configs/{name_or_path}.toml)"
+                )
             src = f"dexgys/synthesis/configs/{name_or_path}.toml"
             doc = parse_toml(res.read_text(), src, MappingError)
         check_keys(doc, ("hand", "calibrate", "fingers", "joints", "hoir"), "", src, MappingError)
@@ -109,15 +111,15 @@ class HOIRConfig:
     lambda_spen: float = 10.0
     lambda_joint: float = 10.0
     lambda_cmap: float = 10.0
-    lambda_tip: float = 1.0              # fingertip loss weight when it joins step 3 (all-in-one-stage)
-    object_points: int = 1024            # object samples per grasp for the step-3 losses
-    near_points: int = 128               # of which the nearest to the step-2 hand enter the losses
-    candidate_geoms: int = 2             # nearest hand geoms kept per object point
-    refresh_every: int = 100             # re-pick near points and geoms (the hand moves millimetres)
+    lambda_tip: float = 1.0  # fingertip loss weight when it joins step 3 (all-in-one-stage)
+    object_points: int = 1024  # object samples per grasp for the step-3 losses
+    near_points: int = 128  # of which the nearest to the step-2 hand enter the losses
+    candidate_geoms: int = 2  # nearest hand geoms kept per object point
+    refresh_every: int = 100  # re-pick near points and geoms (the hand moves millimetres)
     batch_size: int = 256
-    clamp_step2: bool = True             # project joint angles into the limits during step 2
-    couple: bool = True                  # keep the hand's coupled joints on their couplings (the Shadow's distal
-                                         # pairs; False: DexGYSNet's 22 free joints)
+    clamp_step2: bool = True  # project joint angles into the limits during step 2
+    couple: bool = True  # keep the hand's coupled joints on their couplings (the Shadow's distal
+    # pairs; False: DexGYSNet's 22 free joints)
 
 
 @dataclass
@@ -164,8 +166,14 @@ def _palm_reference(hand: HandModel, knuckles: np.ndarray) -> np.ndarray:
 class HOIR:
     """Retargets human grasps (poses + keypoints) onto one robot hand."""
 
-    def __init__(self, hand: str | HandModel, config: HOIRConfig | None = None, mapping: JointMapping | None = None,
-                 human: HandModel | None = None, device: str = "cpu") -> None:
+    def __init__(
+        self,
+        hand: str | HandModel,
+        config: HOIRConfig | None = None,
+        mapping: JointMapping | None = None,
+        human: HandModel | None = None,
+        device: str = "cpu",
+    ) -> None:
         self.robot = load_hand(hand, device=device) if isinstance(hand, str) else hand
         self.human = human if human is not None else load_hand("human", device=self.robot.device)
         self.mapping = mapping or JointMapping.load(self.robot.name)
@@ -193,8 +201,13 @@ class HOIR:
         c_h = _palm_reference(h, hk[list(MANO_MCP.values())])
         pos, _ = r.forward_kinematics(r.open_pose(1, dtype=torch.float64))
         fingers = {f.name: f for f in r.config.fingers}
-        kn = np.stack([pos[0, r.link_index(fingers[rf].links[0])].cpu().numpy()
-                       for rf, hf in self.mapping.fingers.items() if hf in MANO_MCP])
+        kn = np.stack(
+            [
+                pos[0, r.link_index(fingers[rf].links[0])].cpu().numpy()
+                for rf, hf in self.mapping.fingers.items()
+                if hf in MANO_MCP
+            ]
+        )
         c_r = _palm_reference(r, kn)
         self._c_h = torch.tensor(c_h, dtype=self.dtype, device=self.device)
         self._c_r = torch.tensor(c_r, dtype=self.dtype, device=self.device)
@@ -252,8 +265,9 @@ class HOIR:
         tips = self.robot.fingertips(pose)[:, self._tip_r]
         return ((tips - targets) ** 2).sum((1, 2))
 
-    def align_fingertips(self, init: Tensor, targets: Tensor, iterations: int | None = None,
-                         lr: float | None = None) -> Tensor:
+    def align_fingertips(
+        self, init: Tensor, targets: Tensor, iterations: int | None = None, lr: float | None = None
+    ) -> Tensor:
         """Step 2: Adam over (r, t, q) on the fingertip loss."""
         cfg = self.cfg
         x = init.clone().requires_grad_()
@@ -291,9 +305,15 @@ class HOIR:
             cand = self.fast_sdf.nearest_geoms(pts, pos, rot, cfg.candidate_geoms)
         return pts, cand
 
-    def refine(self, init: Tensor, object_points: Tensor, target_pose: Tensor | None = None,
-               fix_translation: bool = True, tip_targets: Tensor | None = None,
-               schedule: list[tuple[int, float]] | None = None) -> Tensor:
+    def refine(
+        self,
+        init: Tensor,
+        object_points: Tensor,
+        target_pose: Tensor | None = None,
+        fix_translation: bool = True,
+        tip_targets: Tensor | None = None,
+        schedule: list[tuple[int, float]] | None = None,
+    ) -> Tensor:
         """Step 3 (and its ablations): Adam over (r, q) (or (r, t, q)) on pen, spen, joint and cmap losses.
 
         object_points [B, N, 3]: each grasp's object cloud. The contact-map target is `target_pose`'s map
@@ -306,7 +326,8 @@ class HOIR:
         with torch.no_grad():
             pos, rot = robot.forward_kinematics(target_pose)
             target_map = contact_map_from_distance(
-                self.fast_sdf.signed_distance_candidates(pts, pos, rot, cand).clamp_min(0.0))
+                self.fast_sdf.signed_distance_candidates(pts, pos, rot, cand).clamp_min(0.0)
+            )
         t = init[:, :3].clone().requires_grad_(not fix_translation)
         rq = init[:, 3:].clone().requires_grad_()
         params = [rq] if fix_translation else [t, rq]
@@ -324,11 +345,13 @@ class HOIR:
                             p2, r2 = robot.forward_kinematics(target_pose)
                             c2 = self.fast_sdf.nearest_geoms(new_pts, p2, r2, cfg.candidate_geoms)
                             target_map = contact_map_from_distance(
-                                self.fast_sdf.signed_distance_candidates(new_pts, p2, r2, c2).clamp_min(0.0))
+                                self.fast_sdf.signed_distance_candidates(new_pts, p2, r2, c2).clamp_min(0.0)
+                            )
                         pts = new_pts
                     else:
-                        cand = self.fast_sdf.nearest_geoms(pts, *robot.forward_kinematics(pose_now),
-                                                           cfg.candidate_geoms)
+                        cand = self.fast_sdf.nearest_geoms(
+                            pts, *robot.forward_kinematics(pose_now), cfg.candidate_geoms
+                        )
                 pose = torch.cat([t, rq], 1)
                 pos, rot = robot.forward_kinematics(pose)
                 d = self.fast_sdf.signed_distance_candidates(pts, pos, rot, cand)
@@ -336,15 +359,19 @@ class HOIR:
                 l_cmap = ((contact_map_from_distance(d.clamp_min(0.0)) - target_map) ** 2).sum(1)
                 l_spen = robot.self_penetration_from_points(self._pen_points.transform(pos, rot))
                 l_joint = joint_limit_energy(pose[:, 6:], lo, hi)
-                loss = (cfg.lambda_pen * l_pen + cfg.lambda_spen * l_spen + cfg.lambda_joint * l_joint
-                        + cfg.lambda_cmap * l_cmap)
+                loss = (
+                    cfg.lambda_pen * l_pen
+                    + cfg.lambda_spen * l_spen
+                    + cfg.lambda_joint * l_joint
+                    + cfg.lambda_cmap * l_cmap
+                )
                 if tip_targets is not None:
                     loss = loss + cfg.lambda_tip * self.fingertip_loss(pose, tip_targets)
                 opt.zero_grad(set_to_none=True)
                 loss.sum().backward()
                 opt.step()
                 if cfg.couple and len(robot.couplings):
-                    with torch.no_grad():   # projected steps: the coupled pair moves as one degree of freedom
+                    with torch.no_grad():  # projected steps: the coupled pair moves as one degree of freedom
                         rq[:, 3:] = robot.couplings.project(rq[:, 3:])
                 it += 1
         out = torch.cat([t, rq], 1).detach()
@@ -352,8 +379,14 @@ class HOIR:
         return out
 
     # ------------------------------------------------------------------ the pipeline
-    def retarget(self, human_pose: Tensor, keypoints: Tensor, object_points: Tensor | None = None,
-                 steps: tuple[int, ...] = (1, 2, 3), mode: str = "three_stage") -> HOIRResult:
+    def retarget(
+        self,
+        human_pose: Tensor,
+        keypoints: Tensor,
+        object_points: Tensor | None = None,
+        steps: tuple[int, ...] = (1, 2, 3),
+        mode: str = "three_stage",
+    ) -> HOIRResult:
         """Run HOIR on a batch: human poses [B, 27], MANO keypoints [B, 21, 3], object clouds [B, N, 3].
 
         steps: any of (1,), (2,), (1, 2), (1, 2, 3); mode: "three_stage" (paper), "one_stage" (all losses at
@@ -368,10 +401,14 @@ class HOIR:
             if object_points is None:
                 raise ValueError("one_stage needs object_points")
             cfg = self.cfg
-            res.step3 = self.refine(p1, object_points.to(self.device, self.dtype), target_pose=None,
-                                    fix_translation=False, tip_targets=targets,
-                                    schedule=[(cfg.step2_iterations, cfg.step2_lr),
-                                              (cfg.step3_iterations, cfg.step3_lr)])
+            res.step3 = self.refine(
+                p1,
+                object_points.to(self.device, self.dtype),
+                target_pose=None,
+                fix_translation=False,
+                tip_targets=targets,
+                schedule=[(cfg.step2_iterations, cfg.step2_lr), (cfg.step3_iterations, cfg.step3_lr)],
+            )
             return res
         if 2 in steps:
             res.step2 = self.align_fingertips(p1, targets)
@@ -379,27 +416,33 @@ class HOIR:
             if object_points is None:
                 raise ValueError("step 3 needs object_points")
             base = res.step2 if res.step2 is not None else p1
-            res.step3 = self.refine(base, object_points.to(self.device, self.dtype),
-                                    fix_translation=(mode == "three_stage"))
+            res.step3 = self.refine(
+                base, object_points.to(self.device, self.dtype), fix_translation=(mode == "three_stage")
+            )
         return res
 
-    def retarget_batched(self, human_pose: Tensor, keypoints: Tensor, object_points: Tensor | None = None,
-                         steps: tuple[int, ...] = (1, 2, 3), mode: str = "three_stage",
-                         progress: Callable[[int], object] | None = None) -> Tensor:
+    def retarget_batched(
+        self,
+        human_pose: Tensor,
+        keypoints: Tensor,
+        object_points: Tensor | None = None,
+        steps: tuple[int, ...] = (1, 2, 3),
+        mode: str = "three_stage",
+        progress: Callable[[int], object] | None = None,
+    ) -> Tensor:
         """`retarget` in chunks of `batch_size`; returns the final poses [B, 6 + J]."""
         out = []
         bs = self.cfg.batch_size
         for s in range(0, human_pose.shape[0], bs):
-            op = None if object_points is None else object_points[s:s + bs]
-            out.append(self.retarget(human_pose[s:s + bs], keypoints[s:s + bs], op, steps, mode).final)
+            op = None if object_points is None else object_points[s : s + bs]
+            out.append(self.retarget(human_pose[s : s + bs], keypoints[s : s + bs], op, steps, mode).final)
             if progress is not None:
                 progress(min(bs, human_pose.shape[0] - s))
         return torch.cat(out) if out else torch.zeros(0, 6 + self.robot.dof)
 
     # ------------------------------------------------------------------ contacts
     @torch.no_grad()
-    def finger_part_distances(self, pose: Tensor, cloud_points: Tensor, cloud_parts: Tensor,
-                              n_parts: int) -> Tensor:
+    def finger_part_distances(self, pose: Tensor, cloud_points: Tensor, cloud_parts: Tensor, n_parts: int) -> Tensor:
         """Distance [B, F, n_parts] from each robot finger's surface to each part (cloud [B, N, 3] + part ids)."""
         if self._fingers is None:
             self._fingers = FingerSurfaces(self.robot, self.fast_sdf)

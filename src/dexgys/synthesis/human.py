@@ -27,37 +27,37 @@ HUMAN_FINGERS = ("thumb", "index", "middle", "ring", "little")
 class SynthesisConfig:
     """Settings of human grasp synthesis (SI units)."""
 
-    candidates: int = 64                 # largest batch per (object, variant)
-    candidates_per_grasp: float = 3.0    # batch size per wanted grasp (about half pass; 4 cost a quarter more time
-                                         # and kept fewer grasps in the `default` build: docs/data.md)
-    min_candidates: int = 4              # smallest batch synthesize_object runs for one variant
+    candidates: int = 64  # largest batch per (object, variant)
+    candidates_per_grasp: float = 3.0  # batch size per wanted grasp (about half pass; 4 cost a quarter more time
+    # and kept fewer grasps in the `default` build: docs/data.md)
+    min_candidates: int = 4  # smallest batch synthesize_object runs for one variant
     iterations: int = 100
     lr_translation: float = 3e-3
     lr_rotation: float = 2e-2
-    lr_joints: float = 8e-2             # in the sigmoid-reparametrised joint space
-    w_contact: float = 5.0              # strong enough that the specified contacts close to < 5 mm
-    w_penetration: float = 60.0          # hand points inside the object and object points inside the hand
-    w_force_closure: float = 0.1         # opposing contact normals (see docs/synthesis.md)
-    fc_tau: float = 0.004                # m: softness of the contact normal in the force-closure term
+    lr_joints: float = 8e-2  # in the sigmoid-reparametrised joint space
+    w_contact: float = 5.0  # strong enough that the specified contacts close to < 5 mm
+    w_penetration: float = 60.0  # hand points inside the object and object points inside the hand
+    w_force_closure: float = 0.1  # opposing contact normals (see docs/synthesis.md)
+    fc_tau: float = 0.004  # m: softness of the contact normal in the force-closure term
     w_prior: float = 0.01
     w_self_penetration: float = 3.0
-    energy_anchors_per_link: int = 5     # contact anchors per finger link in the energy (all in acceptance)
-    energy_part_points: int = 512        # part samples for the contact energy
-    contact_tau: float = 0.002           # soft-min temperature over a finger's anchors (m)
-    hand_points: int = 384               # hand surface samples for the penetration energy
-    object_points: int = 1024            # object surface samples for the penetration energy
-    near_points: int = 160               # of which the nearest to each hand enter the energy (refreshed)
-    near_hand_points: int = 96           # hand samples nearest the object whose exact SDF enters the energy
-    candidate_geoms: int = 3             # nearest hand geoms kept per near object point (refreshed)
+    energy_anchors_per_link: int = 5  # contact anchors per finger link in the energy (all in acceptance)
+    energy_part_points: int = 512  # part samples for the contact energy
+    contact_tau: float = 0.002  # soft-min temperature over a finger's anchors (m)
+    hand_points: int = 384  # hand surface samples for the penetration energy
+    object_points: int = 1024  # object surface samples for the penetration energy
+    near_points: int = 160  # of which the nearest to each hand enter the energy (refreshed)
+    near_hand_points: int = 96  # hand samples nearest the object whose exact SDF enters the energy
+    candidate_geoms: int = 3  # nearest hand geoms kept per near object point (refreshed)
     refresh_every: int = 10
-    pen_ramp_start: float = 0.1          # penetration weight grows from this fraction to 1 over the first half
+    pen_ramp_start: float = 0.1  # penetration weight grows from this fraction to 1 over the first half
     check_hand_points: int = 1024
     check_object_points: int = 4096
-    dense_points: int = 8192             # object samples for part distances (contacts)
+    dense_points: int = 8192  # object samples for part distances (contacts)
     accept_penetration: float = 0.003
     accept_contact: float = 0.005
-    touch_threshold: float = 0.01        # a finger "touches" a part when an anchor is this close (DexGraspNet's 1 cm)
-    dedup_distance: float = 0.01         # accepted grasps whose mean keypoint distance is below this are duplicates
+    touch_threshold: float = 0.01  # a finger "touches" a part when an anchor is this close (DexGraspNet's 1 cm)
+    dedup_distance: float = 0.01  # accepted grasps whose mean keypoint distance is below this are duplicates
     max_rounds: int = 4
 
 
@@ -83,13 +83,22 @@ class HumanGrasp:
     def to_record(self) -> dict[str, Any]:
         """The JSON record (schema in docs/synthesis.md)."""
         return {
-            "obj_id": self.obj_id, "cate_id": self.cate_id, "action_id": self.action_id,
-            "intent": self.intent, "intent_words": INTENT_WORDS[self.intent], "variant": self.variant,
-            "grasp_type": self.grasp_type, "hand": "human", "pose": [round(float(v), 6) for v in self.pose],
+            "obj_id": self.obj_id,
+            "cate_id": self.cate_id,
+            "action_id": self.action_id,
+            "intent": self.intent,
+            "intent_words": INTENT_WORDS[self.intent],
+            "variant": self.variant,
+            "grasp_type": self.grasp_type,
+            "hand": "human",
+            "pose": [round(float(v), 6) for v in self.pose],
             "keypoints": [[round(float(c), 6) for c in p] for p in self.keypoints],
-            "contacts": self.contacts, "specified": self.specified,
+            "contacts": self.contacts,
+            "specified": self.specified,
             "contact_distance": {k: round(v, 6) for k, v in self.contact_distance.items()},
-            "penetration": round(self.penetration, 6), "contact_map": self.contact_map, "seed": self.seed,
+            "penetration": round(self.penetration, 6),
+            "contact_map": self.contact_map,
+            "seed": self.seed,
         }
 
 
@@ -119,11 +128,12 @@ class _ObjectData:
         return pts, nrm
 
 
-def contact_energy(anchors: Tensor, tables: tuple[Tensor, Tensor, Tensor, Tensor], fc: bool,
-                   cfg: SynthesisConfig) -> Tensor:
+def contact_energy(
+    anchors: Tensor, tables: tuple[Tensor, Tensor, Tensor, Tensor], fc: bool, cfg: SynthesisConfig
+) -> Tensor:
     """Contact (+ force-closure) energy [b] of anchors [b, N, 3] for one variant's padded contact tables."""
     aidx, amask, ppts, pnrm = tables
-    a = anchors[:, aidx]                                           # [b, G, A, 3]
+    a = anchors[:, aidx]  # [b, G, A, 3]
     nb, ng, na = a.shape[:3]
     # The nearest part sample is found without a graph; the distance to it carries the same gradient as the
     # min over all samples, without cdist's backward over [b, G, A, P].
@@ -132,15 +142,15 @@ def contact_energy(anchors: Tensor, tables: tuple[Tensor, Tensor, Tensor, Tensor
         arg = torch.cdist(flat, ppts).argmin(2).reshape(ng, nb, na).permute(1, 0, 2)  # [b, G, A]
     gi = torch.arange(ng, device=a.device)[None, :, None]
     dmin = (a - ppts[gi, arg]).norm(dim=-1)
-    dmin = torch.where(amask, dmin, torch.ones_like(dmin))         # padded anchors lie 1 m away
+    dmin = torch.where(amask, dmin, torch.ones_like(dmin))  # padded anchors lie 1 m away
     e = cfg.w_contact * soft_min(dmin, cfg.contact_tau).sum(1)
     if fc:
         # Each finger's contact normal: the object normals near its closest anchor, weighted by a softmax of
         # the distance. The weights carry the gradient; the normal of one picked sample would be a constant
         # and leave force closure unoptimised.
         best = dmin.argmin(2, keepdim=True)[..., None].expand(-1, -1, 1, 3)
-        closest = a.gather(2, best).squeeze(2)                     # [b, G, 3]
-        dist = (closest[:, :, None] - ppts[None]).norm(dim=-1)      # [b, G, P]
+        closest = a.gather(2, best).squeeze(2)  # [b, G, 3]
+        dist = (closest[:, :, None] - ppts[None]).norm(dim=-1)  # [b, G, P]
         wts = torch.softmax(-dist / cfg.fc_tau, dim=-1)
         normals = torch.nn.functional.normalize((wts[..., None] * pnrm[None]).sum(2), dim=-1)
         e = e + cfg.w_force_closure * normal_opposition(normals)
@@ -150,8 +160,9 @@ def contact_energy(anchors: Tensor, tables: tuple[Tensor, Tensor, Tensor, Tensor
 class HumanGraspSynthesizer:
     """Optimises the `human` hand onto objects for intent variants; keeps grasps that pass acceptance."""
 
-    def __init__(self, config: SynthesisConfig | None = None, hand: HandModel | None = None,
-                 device: str = "cpu") -> None:
+    def __init__(
+        self, config: SynthesisConfig | None = None, hand: HandModel | None = None, device: str = "cpu"
+    ) -> None:
         self.cfg = config or SynthesisConfig()
         self.hand = hand if hand is not None else load_hand("human", device=device)
         self.device = self.hand.device
@@ -181,8 +192,11 @@ class HumanGraspSynthesizer:
         fingers, segs = self.hand.anchor_fingers, self.hand.anchor_segments
         for c in variant.contacts:
             for f in c.fingers:
-                idx = [i for i, (af, s) in enumerate(zip(fingers, segs))
-                       if af == f and (not c.segments or s in c.segments or f == "palm")]
+                idx = [
+                    i
+                    for i, (af, s) in enumerate(zip(fingers, segs))
+                    if af == f and (not c.segments or s in c.segments or f == "palm")
+                ]
                 if per_link is not None:
                     count: dict[int, int] = {}
                     sub = []
@@ -200,8 +214,9 @@ class HumanGraspSynthesizer:
         """`HandModel.self_penetration` [B] from link frames already computed."""
         return self.hand.self_penetration_from_points(self._pen_points.transform(pos, rot))
 
-    def _contact_tables(self, data: _ObjectData, groups: list[tuple[str, str, list[int]]]
-                        ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    def _contact_tables(
+        self, data: _ObjectData, groups: list[tuple[str, str, list[int]]]
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """Padded per-group tables: anchor ids [G, A], their mask, part samples [G, P, 3] and normals."""
         na = max(len(idx) for _, _, idx in groups)
         samples = [data.part_samples(part, self.cfg.energy_part_points) for _, part, _ in groups]
@@ -212,9 +227,9 @@ class HumanGraspSynthesizer:
         ppts = torch.full((len(groups), npts, 3), 1e3, dtype=self.dtype, device=self.device)
         pnrm = torch.zeros(len(groups), npts, 3, dtype=self.dtype, device=self.device)
         for g, ((_, _, idx), (pts, nrm)) in enumerate(zip(groups, samples)):
-            aidx[g, :len(idx)] = torch.as_tensor(idx, device=self.device)
-            amask[g, :len(idx)] = True
-            ppts[g, :len(pts)], pnrm[g, :len(pts)] = pts, nrm
+            aidx[g, : len(idx)] = torch.as_tensor(idx, device=self.device)
+            amask[g, : len(idx)] = True
+            ppts[g, : len(pts)], pnrm[g, : len(pts)] = pts, nrm
         return aidx, amask[None], ppts, pnrm
 
     # ------------------------------------------------------------------ optimisation
@@ -245,9 +260,13 @@ class HumanGraspSynthesizer:
         t = init[:, :3].clone().requires_grad_()
         aa = init[:, 3:6].clone().requires_grad_()
         q_prior = torch.cat([template_q(hand, TEMPLATES[v.grasp]).expand(n, -1) for (v, _), n in zip(jobs, sizes)])
-        opt = torch.optim.Adam([{"params": [t], "lr": cfg.lr_translation},
-                                {"params": [aa], "lr": cfg.lr_rotation},
-                                {"params": [z], "lr": cfg.lr_joints}])
+        opt = torch.optim.Adam(
+            [
+                {"params": [t], "lr": cfg.lr_translation},
+                {"params": [aa], "lr": cfg.lr_rotation},
+                {"params": [z], "lr": cfg.lr_joints},
+            ]
+        )
         base = [g["lr"] for g in opt.param_groups]
         b = init.shape[0]
         op_all = data.opt.points[None].expand(b, -1, -1)
@@ -307,8 +326,11 @@ class HumanGraspSynthesizer:
             m = data.dense.part_mask(part)
             dists.append(torch.cdist(anchors[:, idx], data.dense.points[m]).amin((1, 2)))
         contact = torch.stack(dists, 1)
-        return {"penetration": torch.maximum(pen_h, pen_o), "contact": contact,
-                "self_penetration": hand.self_penetration(poses)}
+        return {
+            "penetration": torch.maximum(pen_h, pen_o),
+            "contact": contact,
+            "self_penetration": hand.self_penetration(poses),
+        }
 
     @torch.no_grad()
     def finger_part_distances(self, obj: ObjectAsset, poses: Tensor) -> Tensor:
@@ -316,8 +338,13 @@ class HumanGraspSynthesizer:
         data = self._data(obj)
         pos, rot = self.hand.forward_kinematics(poses)
         b = poses.shape[0]
-        d = self._fingers.part_distances(pos, rot, data.dense.points[None].expand(b, -1, -1),
-                                         data.dense.part_ids[None].expand(b, -1), len(data.dense.part_names))
+        d = self._fingers.part_distances(
+            pos,
+            rot,
+            data.dense.points[None].expand(b, -1, -1),
+            data.dense.part_ids[None].expand(b, -1),
+            len(data.dense.part_names),
+        )
         order = [self.hand.finger_names.index(f) for f in HUMAN_FINGERS]
         return d[:, order]
 
@@ -335,8 +362,10 @@ class HumanGraspSynthesizer:
             for i, name in enumerate(data.check.part_names):
                 m = data.check.part_ids == i
                 if bool(m.any()):
-                    parts[name] = {"max": round(float(cmap[b, m].max()), 4),
-                                   "touch_fraction": round(float((d[b, m] < 0.005).float().mean()), 4)}
+                    parts[name] = {
+                        "max": round(float(cmap[b, m].max()), 4),
+                        "touch_fraction": round(float((d[b, m] < 0.005).float().mean()), 4),
+                    }
             out.append({"points": data.check.points.shape[0], "seed": 2, "parts": parts})
         return out
 
@@ -350,24 +379,28 @@ class HumanGraspSynthesizer:
         if ok.sum() < 4:
             ok = mask
         rng = np.random.default_rng(_seed(obj.obj_id, variant.key, seed))
-        return place_templates(self.hand, TEMPLATES[variant.grasp], data.np_points[ok], data.np_normals[ok],
-                               data.np_points[mask], n, rng)
+        return place_templates(
+            self.hand, TEMPLATES[variant.grasp], data.np_points[ok], data.np_normals[ok], data.np_points[mask], n, rng
+        )
 
-    def synthesize(self, obj: ObjectAsset, variant: IntentVariant, n: int | None = None, seed: int = 0,
-                   limit: int | None = None) -> list[HumanGrasp]:
+    def synthesize(
+        self, obj: ObjectAsset, variant: IntentVariant, n: int | None = None, seed: int = 0, limit: int | None = None
+    ) -> list[HumanGrasp]:
         """Optimise `n` candidates for one variant on one object; return the accepted, deduplicated grasps."""
         return self.synthesize_many(obj, [(variant, n or self.cfg.candidates, seed, limit)])[0]
 
-    def synthesize_many(self, obj: ObjectAsset, jobs: list[tuple[IntentVariant, int, int, int | None]]
-                        ) -> list[list[HumanGrasp]]:
+    def synthesize_many(
+        self, obj: ObjectAsset, jobs: list[tuple[IntentVariant, int, int, int | None]]
+    ) -> list[list[HumanGrasp]]:
         """`synthesize` for several (variant, n, seed, limit) of one object, optimised as one batch."""
         inits = [self._initial(obj, v, n, seed) for v, n, seed, _ in jobs]
         torch.manual_seed(_seed("torch", obj.obj_id, *[(v.key, seed) for v, _, seed, _ in jobs]))
         finals = self.optimise_many(obj, [(v, init) for (v, *_), init in zip(jobs, inits)])
         return [self._accepted(obj, v, poses, seed, limit) for (v, _, seed, limit), poses in zip(jobs, finals)]
 
-    def _accepted(self, obj: ObjectAsset, variant: IntentVariant, poses: Tensor, seed: int,
-                  limit: int | None) -> list[HumanGrasp]:
+    def _accepted(
+        self, obj: ObjectAsset, variant: IntentVariant, poses: Tensor, seed: int, limit: int | None
+    ) -> list[HumanGrasp]:
         """The optimised poses that pass acceptance, best first, deduplicated, as HumanGrasps."""
         cfg, hand = self.cfg, self.hand
         data = self._data(obj)
@@ -399,13 +432,29 @@ class HumanGraspSynthesizer:
                 contacts[f] = data.dense.part_names[int(p)] if float(dmin) <= cfg.touch_threshold else None
             spec = {f: part for f, part, _ in groups}
             cd = {f: float(ev["contact"][b, gi]) for gi, (f, _, _) in enumerate(groups)}
-            out.append(HumanGrasp(obj.obj_id, obj.category, variant.action_id, variant.intent, variant.name,
-                                  variant.grasp, poses_k[j].tolist(), kps_k[j].tolist(), contacts, spec, cd,
-                                  float(ev["penetration"][b]), summaries[j], seed))
+            out.append(
+                HumanGrasp(
+                    obj.obj_id,
+                    obj.category,
+                    variant.action_id,
+                    variant.intent,
+                    variant.name,
+                    variant.grasp,
+                    poses_k[j].tolist(),
+                    kps_k[j].tolist(),
+                    contacts,
+                    spec,
+                    cd,
+                    float(ev["penetration"][b]),
+                    summaries[j],
+                    seed,
+                )
+            )
         return out
 
-    def synthesize_object(self, obj: ObjectAsset, grasps: int, seed: int = 0,
-                          variants: list[IntentVariant] | None = None) -> list[HumanGrasp]:
+    def synthesize_object(
+        self, obj: ObjectAsset, grasps: int, seed: int = 0, variants: list[IntentVariant] | None = None
+    ) -> list[HumanGrasp]:
         """Up to `grasps` accepted grasps for one object, spread over its category's intent variants."""
         vs = variants if variants is not None else variants_for(obj.category, parts=list(obj.part_names))
         if not vs:
@@ -431,8 +480,14 @@ class HumanGraspSynthesizer:
                 if wants[v]:
                     n = math.ceil(wants[v] * self.cfg.candidates_per_grasp)
                     # A batch may return up to twice its share: the surplus covers other variants' shortfalls.
-                    jobs.append((order[v], int(min(self.cfg.candidates, max(self.cfg.min_candidates, n))),
-                                 seed * 1000 + r, 2 * wants[v]))
+                    jobs.append(
+                        (
+                            order[v],
+                            int(min(self.cfg.candidates, max(self.cfg.min_candidates, n))),
+                            seed * 1000 + r,
+                            2 * wants[v],
+                        )
+                    )
                     wanted.append(wants[v])
             start = (start + min(need, len(order))) % len(order)
             got = self.synthesize_many(obj, jobs)
@@ -441,5 +496,5 @@ class HumanGraspSynthesizer:
             for g, w in zip(got, wanted):
                 out.extend(g[: min(w, max(0, grasps - len(out)))])
             for g, w in zip(got, wanted):
-                out.extend(g[w: w + max(0, grasps - len(out))])
+                out.extend(g[w : w + max(0, grasps - len(out))])
         return out

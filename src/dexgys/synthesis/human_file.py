@@ -27,11 +27,17 @@ class HumanFileError(RecordError):
         self.reason = reason
 
 
-def human_settings(grasps_per_object: int, seed: int, config: SynthesisConfig,
-                   intents: str | Path | None = None) -> dict[str, Any]:
+def human_settings(
+    grasps_per_object: int, seed: int, config: SynthesisConfig, intents: str | Path | None = None
+) -> dict[str, Any]:
     """The settings a human-grasp file records: a file resumes only under the same ones."""
-    return {"grasps_per_object": grasps_per_object, "seed": seed, "candidates": config.candidates,
-            "iterations": config.iterations, "intents": str(intents) if intents else None}
+    return {
+        "grasps_per_object": grasps_per_object,
+        "seed": seed,
+        "candidates": config.candidates,
+        "iterations": config.iterations,
+        "intents": str(intents) if intents else None,
+    }
 
 
 class HumanGraspFile:
@@ -78,10 +84,17 @@ class HumanGraspFile:
         write_json_atomic(self.path, self.doc)
 
 
-def synthesize_into(file: HumanGraspFile, todo: list[tuple[str, str]], objects_dir: str | Path,
-                    grasps_per_object: int, seed: int = 0, config: SynthesisConfig | None = None, workers: int = 1,
-                    intents: str | Path | None = None,
-                    on_saved: Callable[[HumanGraspFile], None] | None = None) -> None:
+def synthesize_into(
+    file: HumanGraspFile,
+    todo: list[tuple[str, str]],
+    objects_dir: str | Path,
+    grasps_per_object: int,
+    seed: int = 0,
+    config: SynthesisConfig | None = None,
+    workers: int = 1,
+    intents: str | Path | None = None,
+    on_saved: Callable[[HumanGraspFile], None] | None = None,
+) -> None:
     """Human grasps for the objects of `todo` (from `file.todo`), each saved to `file` as soon as it is done."""
     saved = on_saved or (lambda f: None)
 
@@ -90,5 +103,6 @@ def synthesize_into(file: HumanGraspFile, todo: list[tuple[str, str]], objects_d
         saved(file)
 
     specs = [ObjectSpec(o, root=str(objects_dir), category=c) for o, c in todo]
-    synthesize_objects(specs, grasps_per_object, seed=seed, config=config, workers=workers, intents=intents,
-                       on_done=save)
+    synthesize_objects(
+        specs, grasps_per_object, seed=seed, config=config, workers=workers, intents=intents, on_done=save
+    )

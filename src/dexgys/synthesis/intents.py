@@ -60,8 +60,7 @@ class IntentVariant:
         return {f: c.part for c in self.contacts for f in c.fingers}
 
 
-def _parse_variant(src: str, category: str, intent: str, i: int, entry: dict,
-                   parts: list[str] | None) -> IntentVariant:
+def _parse_variant(src: str, category: str, intent: str, i: int, entry: dict, parts: list[str] | None) -> IntentVariant:
     where = f"{src}: {category}.{intent}[{i}]"
     if not isinstance(entry, dict):
         raise IntentError(f"{where}: expected a table, got {type(entry).__name__}")
@@ -101,12 +100,21 @@ def _parse_variant(src: str, category: str, intent: str, i: int, entry: dict,
     if parts is not None and place not in parts:
         raise IntentError(f"{where}: place {place!r} is not a part of {category} ({parts})")
     known = {"name", "grasp", "contacts", "place", "approach"}
-    return IntentVariant(category, intent, str(entry["name"]), grasp, tuple(contacts), place, approach,
-                         {k: v for k, v in entry.items() if k not in known})
+    return IntentVariant(
+        category,
+        intent,
+        str(entry["name"]),
+        grasp,
+        tuple(contacts),
+        place,
+        approach,
+        {k: v for k, v in entry.items() if k not in known},
+    )
 
 
-def parse_library(text: str, source: str = "<intents>", category_parts: dict[str, list[str]] | None = None
-                  ) -> dict[str, dict[str, list[IntentVariant]]]:
+def parse_library(
+    text: str, source: str = "<intents>", category_parts: dict[str, list[str]] | None = None
+) -> dict[str, dict[str, list[IntentVariant]]]:
     """Parse an intent-library TOML text into {category: {intent: [variants]}}; errors name the entry."""
     doc = parse_toml(text, source, IntentError)  # variants keep unknown fields in `extra`: checked by hand below
     lib: dict[str, dict[str, list[IntentVariant]]] = {}
@@ -150,8 +158,9 @@ def load_intents(path: str | Path | None = None) -> dict[str, dict[str, list[Int
     return _load(None if path is None else str(path))
 
 
-def variants_for(category: str, intent: str | None = None, library: dict | None = None,
-                 parts: list[str] | None = None) -> list[IntentVariant]:
+def variants_for(
+    category: str, intent: str | None = None, library: dict | None = None, parts: list[str] | None = None
+) -> list[IntentVariant]:
     """All variants for a category (optionally one intent), keeping those whose parts the object has."""
     lib = library if library is not None else load_intents()
     if category not in lib:

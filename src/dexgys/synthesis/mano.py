@@ -36,20 +36,47 @@ N_JOINTS = 16
 N_BETAS = 10
 #: Parent of each of MANO's 16 joints: wrist, index 1-3, middle 1-3, little 1-3, ring 1-3, thumb 1-3.
 MANO_PARENTS = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14)
-MANO_JOINT_NAMES = ("wrist", "index1", "index2", "index3", "middle1", "middle2", "middle3", "little1",
-                    "little2", "little3", "ring1", "ring2", "ring3", "thumb1", "thumb2", "thumb3")
+MANO_JOINT_NAMES = (
+    "wrist",
+    "index1",
+    "index2",
+    "index3",
+    "middle1",
+    "middle2",
+    "middle3",
+    "little1",
+    "little2",
+    "little3",
+    "ring1",
+    "ring2",
+    "ring3",
+    "thumb1",
+    "thumb2",
+    "thumb3",
+)
 #: Right-hand fingertip vertex ids (the common choice of manopth / manotorch / OakInk).
 FINGERTIP_VERTICES = {"thumb": 745, "index": 317, "middle": 444, "ring": 556, "little": 673}
-_FINGER_JOINTS = {"thumb": (13, 14, 15), "index": (1, 2, 3), "middle": (4, 5, 6), "ring": (10, 11, 12),
-                  "little": (7, 8, 9)}
+_FINGER_JOINTS = {
+    "thumb": (13, 14, 15),
+    "index": (1, 2, 3),
+    "middle": (4, 5, 6),
+    "ring": (10, 11, 12),
+    "little": (7, 8, 9),
+}
 _FINGERS = ("thumb", "index", "middle", "ring", "little")
-_TIP_ROW = {f: N_JOINTS + i for i, f in enumerate(_FINGERS)}      # rows 16..20 of [joints; tips]
+_TIP_ROW = {f: N_JOINTS + i for i, f in enumerate(_FINGERS)}  # rows 16..20 of [joints; tips]
 #: Row of [16 MANO joints; 5 tips] for each of the 21 keypoints (wrist, then thumb..little, base to tip).
 KEYPOINT_ORDER = (0,) + tuple(j for f in _FINGERS for j in (*_FINGER_JOINTS[f], _TIP_ROW[f]))
 KEYPOINT_NAMES = ("wrist",) + tuple(f"{f}{k}" for f in _FINGERS for k in range(1, 5))
 
-_REQUIRED = {"v_template": (N_VERTS, 3), "shapedirs": (N_VERTS, 3, N_BETAS), "posedirs": (N_VERTS, 3, 135),
-             "J_regressor": (N_JOINTS, N_VERTS), "weights": (N_VERTS, N_JOINTS), "kintree_table": (2, N_JOINTS)}
+_REQUIRED = {
+    "v_template": (N_VERTS, 3),
+    "shapedirs": (N_VERTS, 3, N_BETAS),
+    "posedirs": (N_VERTS, 3, 135),
+    "J_regressor": (N_JOINTS, N_VERTS),
+    "weights": (N_VERTS, N_JOINTS),
+    "kintree_table": (2, N_JOINTS),
+}
 _OPTIONAL = {"hands_components": (45, 45), "hands_mean": (45,)}
 
 
@@ -62,8 +89,8 @@ class _StandIn:
     """Stand-in for a pickled chumpy / scipy.sparse object: keeps the constructor args and the pickled state."""
 
     qualname = "?"
-    args: tuple[Any, ...]   # the constructor's arguments
-    state: Any              # what __setstate__ received (None until then)
+    args: tuple[Any, ...]  # the constructor's arguments
+    state: Any  # what __setstate__ received (None until then)
 
     def __new__(cls, *args: Any, **kwargs: Any) -> _StandIn:
         obj = super().__new__(cls)
@@ -88,8 +115,13 @@ class _StandIn:
 
 _STANDINS: dict[str, type] = {}
 
-_NUMPY_MODULES = {"numpy", "numpy.core.multiarray", "numpy._core.multiarray", "numpy.core.numeric",
-                  "numpy._core.numeric"}
+_NUMPY_MODULES = {
+    "numpy",
+    "numpy.core.multiarray",
+    "numpy._core.multiarray",
+    "numpy.core.numeric",
+    "numpy._core.numeric",
+}
 _NUMPY_NAMES = {"_reconstruct", "scalar", "ndarray", "dtype", "_frombuffer"}
 _BUILTINS = {"object", "set", "frozenset", "list", "dict", "tuple", "bytearray", "complex", "slice"}
 
@@ -110,15 +142,19 @@ class _ManoUnpickler(pickle.Unpickler):
             return _STANDINS[key]
         if module in _NUMPY_MODULES and name in _NUMPY_NAMES:
             if module.startswith("numpy.core") and hasattr(np, "_core"):
-                module = "numpy._core" + module[len("numpy.core"):]   # numpy 2 renamed numpy.core
+                module = "numpy._core" + module[len("numpy.core") :]  # numpy 2 renamed numpy.core
             return super().find_class(module, name)
-        if (module in ("copy_reg", "copyreg") and name in ("_reconstructor", "__newobj__")) or \
-                (module == "_codecs" and name == "encode") or \
-                (module in ("__builtin__", "builtins") and name in _BUILTINS) or \
-                (module == "collections" and name == "OrderedDict"):
+        if (
+            (module in ("copy_reg", "copyreg") and name in ("_reconstructor", "__newobj__"))
+            or (module == "_codecs" and name == "encode")
+            or (module in ("__builtin__", "builtins") and name in _BUILTINS)
+            or (module == "collections" and name == "OrderedDict")
+        ):
             return super().find_class(module, name)
-        raise ManoError(f"{self.source}: unexpected object {module}.{name} in the pickle (only numpy arrays, "
-                        "chumpy and scipy.sparse objects are read)")
+        raise ManoError(
+            f"{self.source}: unexpected object {module}.{name} in the pickle (only numpy arrays, "
+            "chumpy and scipy.sparse objects are read)"
+        )
 
 
 def _sparse_to_dense(obj: _StandIn, source: str, key: str) -> np.ndarray:
@@ -138,14 +174,15 @@ def _sparse_to_dense(obj: _StandIn, source: str, key: str) -> np.ndarray:
             coords = st.get("coords", (st.get("row"), st.get("col")))
             rows, cols = (np.asarray(c, dtype=np.int64) for c in coords)
         else:
-            raise ManoError(f"{source}: key {key!r}: sparse format {obj.qualname} is not supported "
-                            "(csc, csr or coo)")
+            raise ManoError(f"{source}: key {key!r}: sparse format {obj.qualname} is not supported (csc, csr or coo)")
         np.add.at(out, (rows, cols), data)
     except ManoError:
         raise
     except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise ManoError(f"{source}: key {key!r}: cannot recover a matrix from the pickled {obj.qualname} "
-                        f"(state keys {sorted(st)}; {exc})") from exc
+        raise ManoError(
+            f"{source}: key {key!r}: cannot recover a matrix from the pickled {obj.qualname} "
+            f"(state keys {sorted(st)}; {exc})"
+        ) from exc
     return out
 
 
@@ -156,12 +193,14 @@ def _recover(obj: Any, source: str, key: str, depth: int = 0) -> np.ndarray:
             return _sparse_to_dense(obj, source, key)
         st = obj.state
         if isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], dict):
-            st = st[0]                      # (dict state, slot state)
+            st = st[0]  # (dict state, slot state)
         if isinstance(st, dict) and "x" in st and depth < 8:
             return _recover(st["x"], source, key, depth + 1)
         keys = sorted(st) if isinstance(st, dict) else type(st).__name__
-        raise ManoError(f"{source}: key {key!r}: cannot recover an array from the pickled {obj.qualname} "
-                        f"(no 'x' in its state: {keys}); save the model as .npz with plain arrays")
+        raise ManoError(
+            f"{source}: key {key!r}: cannot recover an array from the pickled {obj.qualname} "
+            f"(no 'x' in its state: {keys}); save the model as .npz with plain arrays"
+        )
     try:
         return np.asarray(obj, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -170,8 +209,10 @@ def _recover(obj: Any, source: str, key: str, depth: int = 0) -> np.ndarray:
 
 def _read_arrays(path: Path) -> dict[str, Any]:
     if not path.is_file():
-        raise ManoError(f"{path}: MANO model file not found (dexgys ships none: download MANO_RIGHT.pkl from "
-                        "https://mano.is.tue.mpg.de and pass its path)")
+        raise ManoError(
+            f"{path}: MANO model file not found (dexgys ships none: download MANO_RIGHT.pkl from "
+            "https://mano.is.tue.mpg.de and pass its path)"
+        )
     if path.suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -211,13 +252,18 @@ def _parents(kintree: np.ndarray, source: str) -> list[int]:
         p = int(kintree[0][i])
         parents[j] = p if p in pos and p != j else -1
     if tuple(parents) != MANO_PARENTS:
-        raise ManoError(f"{source}: key 'kintree_table' is not MANO's hand tree: parents {parents}, "
-                        f"expected {list(MANO_PARENTS)}")
+        raise ManoError(
+            f"{source}: key 'kintree_table' is not MANO's hand tree: parents {parents}, expected {list(MANO_PARENTS)}"
+        )
     return parents
 
 
-def load_mano_model(path: str | Path, flat_hand_mean: bool = True, dtype: torch.dtype = torch.float32,
-                    device: str | torch.device | None = None) -> ManoModel:
+def load_mano_model(
+    path: str | Path,
+    flat_hand_mean: bool = True,
+    dtype: torch.dtype = torch.float32,
+    device: str | torch.device | None = None,
+) -> ManoModel:
     """Read a MANO right-hand model: the official MANO_RIGHT.pkl (no chumpy needed) or an .npz, same keys."""
     p = Path(path)
     doc = _read_arrays(p)
@@ -234,18 +280,24 @@ class ManoModel(torch.nn.Module):
     linear blend skinning. `forward` returns vertices [B, 778, 3] and keypoints [B, 21, 3] (KEYPOINT_NAMES)."""
 
     # Buffers (register_buffer), declared so that they read as tensors rather than `Tensor | Module`.
-    v_template: Tensor                  # [778, 3]
-    shapedirs: Tensor                   # [778, 3, 10]
-    posedirs: Tensor                    # [778, 3, 135]
-    J_regressor: Tensor                 # [16, 778]
-    weights: Tensor                     # [778, 16]
-    hands_components: Tensor | None     # [45, 45] (optional key)
-    hands_mean: Tensor | None           # [45] (optional key)
-    tip_ids: Tensor                     # [5] fingertip vertices
-    order: Tensor                       # [21] keypoint rows of [joints; tips]
+    v_template: Tensor  # [778, 3]
+    shapedirs: Tensor  # [778, 3, 10]
+    posedirs: Tensor  # [778, 3, 135]
+    J_regressor: Tensor  # [16, 778]
+    weights: Tensor  # [778, 16]
+    hands_components: Tensor | None  # [45, 45] (optional key)
+    hands_mean: Tensor | None  # [45] (optional key)
+    tip_ids: Tensor  # [5] fingertip vertices
+    order: Tensor  # [21] keypoint rows of [joints; tips]
 
-    def __init__(self, arrays: dict[str, np.ndarray], flat_hand_mean: bool = True, source: str = "<arrays>",
-                 dtype: torch.dtype = torch.float32, device: str | torch.device | None = None) -> None:
+    def __init__(
+        self,
+        arrays: dict[str, np.ndarray],
+        flat_hand_mean: bool = True,
+        source: str = "<arrays>",
+        dtype: torch.dtype = torch.float32,
+        device: str | torch.device | None = None,
+    ) -> None:
         super().__init__()
         self.source = source
         self.flat_hand_mean = flat_hand_mean
@@ -287,9 +339,14 @@ class ManoModel(torch.nn.Module):
             raise ValueError(f"{name} must be [B, {n}] (or [{n}]) with B = {b}, got {tuple(x.shape)}")
         return x.expand(b, n)
 
-    def forward(self, global_orient: Tensor | None = None, hand_pose: Tensor | None = None,
-                betas: Tensor | None = None, transl: Tensor | None = None,
-                wrist_at_transl: bool = False) -> tuple[Tensor, Tensor]:
+    def forward(
+        self,
+        global_orient: Tensor | None = None,
+        hand_pose: Tensor | None = None,
+        betas: Tensor | None = None,
+        transl: Tensor | None = None,
+        wrist_at_transl: bool = False,
+    ) -> tuple[Tensor, Tensor]:
         """Vertices [B, 778, 3] and keypoints [B, 21, 3], metres.
 
         global_orient [B, 3] and hand_pose [B, 45] are axis-angle (hand_pose relative to the flat hand, or to
@@ -298,8 +355,14 @@ class ManoModel(torch.nn.Module):
         manotorch ``center_idx=0``), is where the wrist joint ends up. Missing inputs are zeros; [n] or [1, n]
         inputs are shared by the batch.
         """
-        b = max((torch.as_tensor(x).shape[0] for x in (global_orient, hand_pose, betas, transl)
-                 if x is not None and torch.as_tensor(x).ndim > 1), default=1)
+        b = max(
+            (
+                torch.as_tensor(x).shape[0]
+                for x in (global_orient, hand_pose, betas, transl)
+                if x is not None and torch.as_tensor(x).ndim > 1
+            ),
+            default=1,
+        )
         go = self._batch(global_orient, 3, "global_orient", b)
         hp = self._batch(hand_pose, 45, "hand_pose", b)
         be = self._batch(betas, N_BETAS, "betas", b)
@@ -307,7 +370,7 @@ class ManoModel(torch.nn.Module):
         z = torch.zeros(b, 45, dtype=self.dtype, device=self.device)
         hp = z if hp is None else hp
         if not self.flat_hand_mean:
-            assert self.hands_mean is not None      # __init__ refuses flat_hand_mean=False without it
+            assert self.hands_mean is not None  # __init__ refuses flat_hand_mean=False without it
             hp = hp + self.hands_mean
         go = z[:, :3] if go is None else go
         pose = torch.cat([go, hp], 1).reshape(b, N_JOINTS, 3)
@@ -315,8 +378,8 @@ class ManoModel(torch.nn.Module):
         v = self.v_template.expand(b, -1, -1)
         if be is not None:
             v = v + torch.einsum("vck,bk->bvc", self.shapedirs, be)
-        joints = torch.einsum("jv,bvc->bjc", self.J_regressor, v)                  # rest joints [B, 16, 3]
-        rot = axis_angle_to_matrix(pose)                                            # [B, 16, 3, 3]
+        joints = torch.einsum("jv,bvc->bjc", self.J_regressor, v)  # rest joints [B, 16, 3]
+        rot = axis_angle_to_matrix(pose)  # [B, 16, 3, 3]
         eye = torch.eye(3, dtype=self.dtype, device=self.device)
         feat = (rot[:, 1:] - eye).reshape(b, 135)
         v = v + torch.einsum("vck,bk->bvc", self.posedirs, feat)
@@ -330,9 +393,9 @@ class ManoModel(torch.nn.Module):
             else:
                 g_rot.append(g_rot[p] @ rot[:, j])
                 g_pos.append(g_pos[p] + (g_rot[p] @ (joints[:, j] - joints[:, p])[..., None])[..., 0])
-        r_world = torch.stack(g_rot, 1)                                             # [B, 16, 3, 3]
-        j_world = torch.stack(g_pos, 1)                                             # [B, 16, 3]
-        t_skin = j_world - (r_world @ joints[..., None])[..., 0]                    # x -> R x + t per joint
+        r_world = torch.stack(g_rot, 1)  # [B, 16, 3, 3]
+        j_world = torch.stack(g_pos, 1)  # [B, 16, 3]
+        t_skin = j_world - (r_world @ joints[..., None])[..., 0]  # x -> R x + t per joint
         r_v = torch.einsum("vj,bjxy->bvxy", self.weights, r_world)
         t_v = torch.einsum("vj,bjx->bvx", self.weights, t_skin)
         verts = (r_v @ v[..., None])[..., 0] + t_v
@@ -340,7 +403,7 @@ class ManoModel(torch.nn.Module):
         kp = torch.cat([j_world, verts[:, self.tip_ids]], 1)[:, self.order]
         shift = None
         if wrist_at_transl:
-            shift = -joints[:, :1]                      # the posed wrist is the rest wrist (root rotates about it)
+            shift = -joints[:, :1]  # the posed wrist is the rest wrist (root rotates about it)
         if tr is not None:
             shift = tr[:, None] if shift is None else shift + tr[:, None]
         if shift is not None:
@@ -387,8 +450,9 @@ def _params(rec: dict, where: str, use_pca: bool) -> tuple[np.ndarray, np.ndarra
     if side not in ("right", "r", "rh", "rhand"):
         raise RecordError(f"{where}: only right hands are supported (side {side!r})")
     if rec.get("hand_pose") is None:
-        raise RecordError(f"{where}: missing field 'hand_pose' (48 numbers: global 3 + hand 45; or 45 with "
-                          "'global_orient')")
+        raise RecordError(
+            f"{where}: missing field 'hand_pose' (48 numbers: global 3 + hand 45; or 45 with 'global_orient')"
+        )
     pose = _vec(rec, "hand_pose", None, where)
     if rec.get("global_orient") is not None:
         go, hand, what = _vec(rec, "global_orient", 3, where), pose, "with 'global_orient'"
@@ -396,13 +460,12 @@ def _params(rec: dict, where: str, use_pca: bool) -> tuple[np.ndarray, np.ndarra
         go, hand, what = pose[:3], pose[3:], "without 'global_orient' (global 3 first)"
     if use_pca and not 1 <= hand.size <= 45 or not use_pca and hand.size != 45:
         need = "1 to 45 PCA coefficients" if use_pca else "45 axis-angle numbers"
-        raise RecordError(f"{where}: field 'hand_pose' has {pose.size} numbers; {what} the hand part must be "
-                          f"{need}")
+        raise RecordError(f"{where}: field 'hand_pose' has {pose.size} numbers; {what} the hand part must be {need}")
     if len(go) != 3:
         raise RecordError(f"{where}: field 'hand_pose' has {pose.size} numbers, too few")
     betas = _one_of(rec, _SHAPE_KEYS, N_BETAS, where, required=False)
     tsl = _one_of(rec, _TSL_KEYS, 3, where, required=True)
-    assert tsl is not None      # required: _one_of raises rather than answer None
+    assert tsl is not None  # required: _one_of raises rather than answer None
     return go, hand, np.zeros(N_BETAS) if betas is None else betas, tsl
 
 
@@ -411,15 +474,22 @@ def _stack(chunk: list, model: ManoModel) -> tuple[Tensor, ...]:
     k = max(c[1].size for c in chunk)
     hp = np.zeros((len(chunk), k))
     for i, c in enumerate(chunk):
-        hp[i, :c[1].size] = c[1]
+        hp[i, : c[1].size] = c[1]
     cols = [np.array([c[0] for c in chunk]), hp, np.array([c[2] for c in chunk]), np.array([c[3] for c in chunk])]
     return tuple(torch.tensor(c, dtype=model.dtype, device=model.device) for c in cols)
 
 
-def mano_records(params: str | Path | Iterable[dict[str, Any]], model: ManoModel, *,
-                 translation: str = "wrist", use_pca: bool = False, only_missing: bool = False,
-                 source: str | Path | None = None, batch_size: int = 1024,
-                 decimals: int = 6) -> list[dict[str, Any]]:
+def mano_records(
+    params: str | Path | Iterable[dict[str, Any]],
+    model: ManoModel,
+    *,
+    translation: str = "wrist",
+    use_pca: bool = False,
+    only_missing: bool = False,
+    source: str | Path | None = None,
+    batch_size: int = 1024,
+    decimals: int = 6,
+) -> list[dict[str, Any]]:
     """Records with MANO parameters -> the same records plus `keypoints` [21][3] and `vertices` [778][3].
 
     Each record needs obj_id, cate_id, action_id and MANO parameters in either naming:
@@ -452,15 +522,14 @@ def mano_records(params: str | Path | Iterable[dict[str, Any]], model: ManoModel
         inputs.append(_params(r, where, use_pca))
     out = [dict(r) for r in recs]
     for s in range(0, len(todo), batch_size):
-        chunk = inputs[s:s + batch_size]
+        chunk = inputs[s : s + batch_size]
         go, hp, be, tr = _stack(chunk, model)
         if use_pca:
             hp = model.pca_to_hand_pose(hp)
         with torch.no_grad():
             verts, kp = model(go, hp, be, tr, wrist_at_transl=translation == "wrist")
         kp_np, v_np = kp.double().cpu().numpy(), verts.double().cpu().numpy()
-        for k, i in enumerate(todo[s:s + batch_size]):
+        for k, i in enumerate(todo[s : s + batch_size]):
             out[i]["keypoints"] = np.round(kp_np[k], decimals).tolist()
             out[i]["vertices"] = np.round(v_np[k], decimals).tolist()
     return out
-

@@ -51,9 +51,15 @@ def _one(spec: ObjectSpec, grasps: int, seed: int) -> list[dict[str, Any]]:
     return human_records(_STATE["synth"], spec.load(), grasps, seed, library=_STATE["library"])
 
 
-def synthesize_objects(specs: Sequence[ObjectSpec], grasps: int, seed: int = 0,
-                       config: SynthesisConfig | None = None, workers: int = 1, intents: str | Path | None = None,
-                       on_done: Callable[[int, list[dict[str, Any]]], None] | None = None) -> list[list[dict[str, Any]]]:
+def synthesize_objects(
+    specs: Sequence[ObjectSpec],
+    grasps: int,
+    seed: int = 0,
+    config: SynthesisConfig | None = None,
+    workers: int = 1,
+    intents: str | Path | None = None,
+    on_done: Callable[[int, list[dict[str, Any]]], None] | None = None,
+) -> list[list[dict[str, Any]]]:
     """Up to `grasps` accepted human grasp records per object, in input order; `on_done(i, records)` as each ends."""
     cfg = config or SynthesisConfig()
     lib = str(intents) if intents is not None else None
@@ -65,9 +71,10 @@ def synthesize_objects(specs: Sequence[ObjectSpec], grasps: int, seed: int = 0,
             out[i] = _one(spec, grasps, seed)
             done(i, out[i])
         return out
-    ctx = mp.get_context("spawn")   # fork after torch has threads is unsafe
-    with ProcessPoolExecutor(max_workers=min(workers, len(specs)), mp_context=ctx, initializer=_init,
-                             initargs=(cfg, lib)) as pool:
+    ctx = mp.get_context("spawn")  # fork after torch has threads is unsafe
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(specs)), mp_context=ctx, initializer=_init, initargs=(cfg, lib)
+    ) as pool:
         pending = {pool.submit(_one, spec, grasps, seed): i for i, spec in enumerate(specs)}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)

@@ -24,7 +24,7 @@ from dexgys.synthesis.intents import IntentError, IntentVariant, variants_for
 from dexgys.synthesis.mano import ManoError, has_mano_params, load_mano_model, mano_records
 from dexgys.synthesis.records import HumanBatch, human_batch, robot_record
 
-CONTACT_CLOUD = 4096   # object samples for per-finger part contacts
+CONTACT_CLOUD = 4096  # object samples for per-finger part contacts
 CLOUD_SEED = 11
 
 
@@ -33,8 +33,13 @@ def object_ids(root: str | Path) -> list[str]:
     return oakink_ids(root)
 
 
-def human_records(synth: HumanGraspSynthesizer, obj: Any, grasps: int, seed: int,
-                  library: dict[str, dict[str, list[IntentVariant]]] | None = None) -> list[dict[str, Any]]:
+def human_records(
+    synth: HumanGraspSynthesizer,
+    obj: Any,
+    grasps: int,
+    seed: int,
+    library: dict[str, dict[str, list[IntentVariant]]] | None = None,
+) -> list[dict[str, Any]]:
     """Up to `grasps` human grasp records on one object, over its intent variants (none if it has none)."""
     try:
         vs = variants_for(obj.category, library=library, parts=list(obj.part_names))
@@ -72,8 +77,15 @@ class ObjectStore:
         return self._clouds[key]
 
 
-def finger_contacts(hoir: HOIR, poses: Tensor, obj_ids: list[str], store: ObjectStore,
-                    threshold: float = 0.01, seed: int = CLOUD_SEED, chunk: int = 8) -> list[dict[str, str | None]]:
+def finger_contacts(
+    hoir: HOIR,
+    poses: Tensor,
+    obj_ids: list[str],
+    store: ObjectStore,
+    threshold: float = 0.01,
+    seed: int = CLOUD_SEED,
+    chunk: int = 8,
+) -> list[dict[str, str | None]]:
     """Per grasp, the part each robot finger touches (nearest part within `threshold`, else None)."""
     out: list[dict[str, str | None]] = []
     dist = finger_part_distance_list(hoir, poses, obj_ids, store, seed, chunk)
@@ -87,19 +99,20 @@ def finger_contacts(hoir: HOIR, poses: Tensor, obj_ids: list[str], store: Object
     return out
 
 
-def finger_part_distance_list(hoir: HOIR, poses: Tensor, obj_ids: list[str], store: ObjectStore,
-                              seed: int = CLOUD_SEED, chunk: int = 8) -> list[Tensor]:
+def finger_part_distance_list(
+    hoir: HOIR, poses: Tensor, obj_ids: list[str], store: ObjectStore, seed: int = CLOUD_SEED, chunk: int = 8
+) -> list[Tensor]:
     """Per grasp, distances [F, n_parts] from each robot finger's anchors to each part."""
     res: list[Tensor] = []
     for s in range(0, len(obj_ids), chunk):
-        ids = obj_ids[s:s + chunk]
+        ids = obj_ids[s : s + chunk]
         clouds = [store.cloud(o, CONTACT_CLOUD, seed) for o in ids]
         n_parts = max(len(c.part_names) for c in clouds)
         pts = torch.stack([c.points for c in clouds]).to(poses)
         pid = torch.stack([c.part_ids for c in clouds]).to(poses.device)
-        d = hoir.finger_part_distances(poses[s:s + chunk], pts, pid, n_parts)
+        d = hoir.finger_part_distances(poses[s : s + chunk], pts, pid, n_parts)
         for k, c in enumerate(clouds):
-            res.append(d[k, :, :len(c.part_names)])
+            res.append(d[k, :, : len(c.part_names)])
     return res
 
 
@@ -108,9 +121,15 @@ def object_points(obj_ids: list[str], store: ObjectStore, n: int, seed: int) -> 
     return torch.stack([store.cloud(o, n, seed).points for o in obj_ids])
 
 
-def retarget_batch(hoir: HOIR, batch: HumanBatch, store: ObjectStore, seed: int = 0,
-                   steps: tuple[int, ...] = (1, 2, 3), mode: str = "three_stage",
-                   progress: Callable[[int], None] | None = None) -> Tensor:
+def retarget_batch(
+    hoir: HOIR,
+    batch: HumanBatch,
+    store: ObjectStore,
+    seed: int = 0,
+    steps: tuple[int, ...] = (1, 2, 3),
+    mode: str = "three_stage",
+    progress: Callable[[int], None] | None = None,
+) -> Tensor:
     """HOIR over every grasp of a human batch (any mix of objects); returns robot poses [B, 6 + J]."""
     ids = [r["obj_id"] for r in batch.records]
     for r in batch.records:
@@ -124,8 +143,9 @@ def mano_missing(recs: list[Any]) -> list[int]:
     return [i for i, r in enumerate(recs) if has_mano_params(r) and r.get("keypoints") is None]
 
 
-def human_batch_with_mano(recs: list[Any], source: str | Path, mano_model: str | Path | None = None,
-                          translation: str = "wrist") -> HumanBatch:
+def human_batch_with_mano(
+    recs: list[Any], source: str | Path, mano_model: str | Path | None = None, translation: str = "wrist"
+) -> HumanBatch:
     """Human grasp records ready for HOIR; those with MANO parameters but no keypoints get them from `mano_model`.
 
     `translation`: "wrist" (OakInk: MANO's translation is the wrist's position) or "raw" (smplx: added to the
@@ -134,10 +154,13 @@ def human_batch_with_mano(recs: list[Any], source: str | Path, mano_model: str |
     need = mano_missing(recs)
     if need:
         if mano_model is None:
-            raise ManoError(f"{source}: {len(need)} record(s) (first: record {need[0]}) carry MANO parameters but "
-                            "no 'keypoints'; a MANO model (MANO_RIGHT.pkl or .npz) is needed to compute them")
-        recs = mano_records(recs, load_mano_model(mano_model), translation=translation, only_missing=True,
-                            source=source)
+            raise ManoError(
+                f"{source}: {len(need)} record(s) (first: record {need[0]}) carry MANO parameters but "
+                "no 'keypoints'; a MANO model (MANO_RIGHT.pkl or .npz) is needed to compute them"
+            )
+        recs = mano_records(
+            recs, load_mano_model(mano_model), translation=translation, only_missing=True, source=source
+        )
     return human_batch(recs, source)
 
 

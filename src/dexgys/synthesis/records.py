@@ -73,8 +73,12 @@ def load_human_records(path: str | Path, human: HandModel | None = None, fit_ite
     return human_batch(read_json_list(path), path, human, fit_iterations)
 
 
-def human_batch(recs: list[dict[str, Any]], source: str | Path = "records", human: HandModel | None = None,
-                fit_iterations: int = 300) -> HumanBatch:
+def human_batch(
+    recs: list[dict[str, Any]],
+    source: str | Path = "records",
+    human: HandModel | None = None,
+    fit_iterations: int = 300,
+) -> HumanBatch:
     """Human grasp records (as `load_human_records` reads them) checked and stacked for HOIR; errors name `source`."""
     human = human if human is not None else load_hand("human")
     poses, kps, verts, missing = [], [], [], []
@@ -126,8 +130,13 @@ def fit_human_pose(human: HandModel, keypoints: Tensor, iterations: int = 300, l
     mid = ((0.0 - lo) / (hi - lo)).clamp(0.05, 0.95)
     z += torch.logit(mid)
     params = [t.clone().requires_grad_(), aa.clone().requires_grad_(), z.requires_grad_()]
-    opt = torch.optim.Adam([{"params": [params[0]], "lr": lr * 0.1}, {"params": [params[1]], "lr": lr},
-                            {"params": [params[2]], "lr": lr * 4}])
+    opt = torch.optim.Adam(
+        [
+            {"params": [params[0]], "lr": lr * 0.1},
+            {"params": [params[1]], "lr": lr},
+            {"params": [params[2]], "lr": lr * 4},
+        ]
+    )
     for it in range(iterations):
         q = lo + (hi - lo) * torch.sigmoid(params[2])
         pose = torch.cat([params[0], params[1], q], 1)
@@ -142,11 +151,19 @@ def fit_human_pose(human: HandModel, keypoints: Tensor, iterations: int = 300, l
         return torch.cat([params[0], params[1], q], 1)
 
 
-def robot_record(human_rec: dict[str, Any], hand: str, pose: list[float], contacts: dict[str, str | None],
-                 index: int) -> dict[str, Any]:
+def robot_record(
+    human_rec: dict[str, Any], hand: str, pose: list[float], contacts: dict[str, str | None], index: int
+) -> dict[str, Any]:
     """A DexGYSNet-format record of a retargeted grasp (guidance left empty for the annotation step)."""
     return {
-        "cate_id": human_rec["cate_id"], "obj_id": human_rec["obj_id"], "action_id": human_rec["action_id"],
-        "guidance": "", "dex_grasp": [round(float(v), 6) for v in pose], "hand": hand, "contacts": contacts,
-        "human_index": index, "intent": human_rec.get("intent"), "variant": human_rec.get("variant"),
+        "cate_id": human_rec["cate_id"],
+        "obj_id": human_rec["obj_id"],
+        "action_id": human_rec["action_id"],
+        "guidance": "",
+        "dex_grasp": [round(float(v), 6) for v in pose],
+        "hand": hand,
+        "contacts": contacts,
+        "human_index": index,
+        "intent": human_rec.get("intent"),
+        "variant": human_rec.get("variant"),
     }

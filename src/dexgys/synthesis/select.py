@@ -14,7 +14,7 @@ import torch
 
 from dexgys.metrics.grasp import grasp_q1
 
-if TYPE_CHECKING:   # annotations only: this module loads neither package
+if TYPE_CHECKING:  # annotations only: this module loads neither package
     from dexgys.hands import HandModel
     from dexgys.objects import ObjectAsset
 

@@ -47,47 +47,47 @@ class SettleConfig:
     """Weights and sizes of contact settling (SI units)."""
 
     iterations: int = 60
-    lr_t: float = 8e-4              # m per step (Adam)
-    lr_r: float = 3e-3              # rad per step, axis-angle
-    lr_q: float = 1.5e-2            # rad per step, joints
-    object_points: int = 4096       # object surface samples checked against the hand's collision geometry
-    near_points: int = 384          # of which the nearest to the hand enter the penetration loss
-    refresh_every: int = 6          # re-pick the near points as the hand moves
-    plane_every: int = 3            # re-pick the active plane of each core point (and collision sample)
+    lr_t: float = 8e-4  # m per step (Adam)
+    lr_r: float = 3e-3  # rad per step, axis-angle
+    lr_q: float = 1.5e-2  # rad per step, joints
+    object_points: int = 4096  # object surface samples checked against the hand's collision geometry
+    near_points: int = 384  # of which the nearest to the hand enter the penetration loss
+    refresh_every: int = 6  # re-pick the near points as the hand moves
+    plane_every: int = 3  # re-pick the active plane of each core point (and collision sample)
     # Samples on the hand's collision surfaces checked against the pieces (0: off). The geoms' cores
     # (collision_skeleton) see the same overlaps, walls included, at a sixth of the time; kept for comparison.
     collision_points: int = 0
     near_collision_points: int = 384  # of which the nearest to the pieces enter the penetration loss
-    skeleton_spacing: float = 0.5   # spacing of each collision geom's core points, in units of its radius
-    contact: str = "core"           # what touches: the finger's gap to the pieces ("core") or its anchor ("anchor")
+    skeleton_spacing: float = 0.5  # spacing of each collision geom's core points, in units of its radius
+    contact: str = "core"  # what touches: the finger's gap to the pieces ("core") or its anchor ("anchor")
     contact_threshold: float = 0.02  # m: a finger within this of a part at the start is put onto it
-    thumb_threshold: float = 0.02   # m: the thumb joins from this far (raise it to force opposition)
-    clearance: float = 0.0          # m: object samples should stay this far outside the hand
-    press: float = 0.0              # m: settled fingers sink this deep (a grip from the first step of a squeeze)
+    thumb_threshold: float = 0.02  # m: the thumb joins from this far (raise it to force opposition)
+    clearance: float = 0.0  # m: object samples should stay this far outside the hand
+    press: float = 0.0  # m: settled fingers sink this deep (a grip from the first step of a squeeze)
     lambda_pen: float = 300.0
     lambda_contact: float = 30.0
-    lambda_part: float = 3.0        # keeps a contact on its part (distance to the part's samples)
-    part_slack: float = 0.005       # m: the part term only acts beyond this (samples lie on the mesh, not the hulls)
+    lambda_part: float = 3.0  # keeps a contact on its part (distance to the part's samples)
+    part_slack: float = 0.005  # m: the part term only acts beyond this (samples lie on the mesh, not the hulls)
     lambda_spen: float = 10.0
     # Finger-finger overlap of the simulator's collision geoms (their cores, as for the object): DexGYS's
     # keypoint spheres (lambda_spen) miss most of it, and MuJoCo then pushes neighbouring fingers apart during
     # the test. 0 keeps the dataset builds as they were; generated grasps use it (dexgys.inference.contact).
     lambda_self: float = 0.0
-    self_clearance: float = 0.0     # m: geoms of different fingers should stay this far apart
-    lambda_fc: float = 10.0         # 0.3 -> 10 with soft normals: gravity6 yield 39 -> 50 % (docs/synthesis.md)
-    fc_tau: float = 0.004           # m: > 0 takes contact normals as a softmax over part samples (with a gradient)
+    self_clearance: float = 0.0  # m: geoms of different fingers should stay this far apart
+    lambda_fc: float = 10.0  # 0.3 -> 10 with soft normals: gravity6 yield 39 -> 50 % (docs/synthesis.md)
+    fc_tau: float = 0.004  # m: > 0 takes contact normals as a softmax over part samples (with a gradient)
     # How the balance term weighs each finger's normal: "unit" (every contact pushes alike) or "squeeze" (as
     # the simulator's squeeze will: a joint-servoed contact pressed a fixed depth pushes with kp x depth /
     # (|J_n|^2 + fc_damping^2), J_n the contact normal's row of the finger Jacobian; fingertips push softer
     # than proximal phalanges).
     fc_weights: str = "unit"
-    fc_damping: float = 0.01        # m: the simulator's pregrasp damping (grasp.damping), bounds the weights
+    fc_damping: float = 0.01  # m: the simulator's pregrasp damping (grasp.damping), bounds the weights
     lambda_joint: float = 10.0
-    lambda_reg_t: float = 1.0       # per cm^2 of root displacement
-    lambda_reg_r: float = 1.0       # per rad^2 of axis-angle change
-    lambda_reg_q: float = 0.1       # per rad^2 of joint change
+    lambda_reg_t: float = 1.0  # per cm^2 of root displacement
+    lambda_reg_r: float = 1.0  # per rad^2 of axis-angle change
+    lambda_reg_q: float = 0.1  # per rad^2 of joint change
     part_points: int = 2048
-    couple: bool = True             # keep the hand's coupled joints on their couplings (projected steps)
+    couple: bool = True  # keep the hand's coupled joints on their couplings (projected steps)
     # Since issue 31 (speed of generated grasps). Their defaults run the optimisation exactly as before, and at
     # those defaults they are left out of `key()`, so the dataset builder's stage keys stay what they were.
     # The learning rates decay by a cosine from lr_* at the first step to lr_* x lr_final at the last: large
@@ -132,8 +132,7 @@ def collision_surface_points(hand: HandModel, n: int, seed: int = 0) -> LinkPoin
     rad = sdf.radius_.double().cpu().numpy()
     # Rounded-box area: box faces + quarter-cylinder edges + sphere corners (exact for all three shapes).
     e = 2.0 * half
-    area = (2 * (e[:, 0] * e[:, 1] + e[:, 1] * e[:, 2] + e[:, 0] * e[:, 2]) + np.pi * rad * e.sum(1)
-            + 4 * np.pi * rad ** 2)
+    area = 2 * (e[:, 0] * e[:, 1] + e[:, 1] * e[:, 2] + e[:, 0] * e[:, 2]) + np.pi * rad * e.sum(1) + 4 * np.pi * rad**2
     rng = np.random.default_rng(seed)
     counts = rng.multinomial(n, area / area.sum())
     links, local = [], []
@@ -164,8 +163,9 @@ def collision_surface_points(hand: HandModel, n: int, seed: int = 0) -> LinkPoin
     return link_points(hand, link, off)
 
 
-def collision_skeleton(hand: HandModel, spacing: float = 0.5, min_step: float = 0.003
-                       ) -> tuple[LinkPoints, Tensor, Tensor]:
+def collision_skeleton(
+    hand: HandModel, spacing: float = 0.5, min_step: float = 0.003
+) -> tuple[LinkPoints, Tensor, Tensor]:
     """Points on each collision geom's core (a capsule's segment, a box's medial box) and its radius there.
 
     A rounded box is its core grown by its radius, so it overlaps a piece by (radius - the core point's signed
@@ -195,8 +195,11 @@ def collision_skeleton(hand: HandModel, spacing: float = 0.5, min_step: float = 
         geom.append(np.full(len(grid), g))
     link = torch.as_tensor(np.concatenate(links), dtype=torch.long)
     off = torch.as_tensor(np.concatenate(local), dtype=hand.dtype)
-    return (link_points(hand, link, off), torch.as_tensor(np.concatenate(radius), dtype=hand.dtype, device=hand.device),
-            torch.as_tensor(np.concatenate(geom), dtype=torch.long, device=hand.device))
+    return (
+        link_points(hand, link, off),
+        torch.as_tensor(np.concatenate(radius), dtype=hand.dtype, device=hand.device),
+        torch.as_tensor(np.concatenate(geom), dtype=torch.long, device=hand.device),
+    )
 
 
 def soft_normals(points: Tensor, samples: Tensor, normals: Tensor, tau: float, dist: Tensor | None = None) -> Tensor:
@@ -217,8 +220,9 @@ class ConvexUnion:
     wherever the nearest feature is a face, which is what contacts and shallow penetrations need.
     """
 
-    def __init__(self, pieces: Iterable[trimesh.Trimesh], dtype: torch.dtype = torch.float32,
-                 device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self, pieces: Iterable[trimesh.Trimesh], dtype: torch.dtype = torch.float32, device: str | torch.device = "cpu"
+    ) -> None:
         normals, offsets = [], []
         for piece in pieces:
             hull = piece.convex_hull
@@ -252,15 +256,15 @@ class ConvexUnion:
         values = torch.empty(flat.shape[0], len(self._blocks), dtype=flat.dtype, device=flat.device)
         with torch.no_grad():
             for c0 in range(0, flat.shape[0], self.CHUNK):
-                f = flat[c0:c0 + self.CHUNK]
-                plane = torch.cat([f, f.new_ones(len(f), 1)], 1) @ self._planes_h                   # [P, K]
+                f = flat[c0 : c0 + self.CHUNK]
+                plane = torch.cat([f, f.new_ones(len(f), 1)], 1) @ self._planes_h  # [P, K]
                 # Per piece its largest plane value (the piece's distance) and which plane gives it.
-                best = [plane[:, s:s + n].max(1) for s, n in self._blocks]
-                vals = torch.stack([b.values for b in best], 1)                                # [P, pieces]
+                best = [plane[:, s : s + n].max(1) for s, n in self._blocks]
+                vals = torch.stack([b.values for b in best], 1)  # [P, pieces]
                 idx = torch.stack([b.indices for b in best], 1)
-                piece = vals.argmin(1)                                                         # the nearest piece
-                out[c0:c0 + self.CHUNK] = self._starts[piece] + idx.gather(1, piece[:, None]).squeeze(1)
-                values[c0:c0 + self.CHUNK] = vals
+                piece = vals.argmin(1)  # the nearest piece
+                out[c0 : c0 + self.CHUNK] = self._starts[piece] + idx.gather(1, piece[:, None]).squeeze(1)
+                values[c0 : c0 + self.CHUNK] = vals
         return out, values
 
     def plane_distance(self, points: Tensor, planes: Tensor) -> Tensor:
@@ -302,9 +306,9 @@ class PlaneTracker:
 
     def __init__(self, union: ConvexUnion) -> None:
         self.union = union
-        self._x: Tensor | None = None          # [P, 3] where the bounds hold
-        self._bound: Tensor | None = None      # [P, pieces] lower bounds of the pieces' distances (exact if evaluated)
-        self._dist: Tensor | None = None       # [P] the union's distance there
+        self._x: Tensor | None = None  # [P, 3] where the bounds hold
+        self._bound: Tensor | None = None  # [P, pieces] lower bounds of the pieces' distances (exact if evaluated)
+        self._dist: Tensor | None = None  # [P] the union's distance there
 
     # Lipschitz bounds hold exactly in real arithmetic; the slack covers float rounding of the plane values.
     SLACK = 1e-5
@@ -329,16 +333,16 @@ class PlaneTracker:
             return planes.reshape(points.shape[:-1])
         assert self._bound is not None and self._dist is not None
         with torch.no_grad():
-            delta = (flat - self._x).norm(dim=1)                                                # [P]
+            delta = (flat - self._x).norm(dim=1)  # [P]
             bound = self._bound - delta[:, None]
-            candidate = bound <= (self._dist + delta + self.SLACK)[:, None]                    # [P, pieces]
+            candidate = bound <= (self._dist + delta + self.SLACK)[:, None]  # [P, pieces]
             best = torch.zeros(bound.shape, dtype=torch.long, device=flat.device)
             homo = torch.cat([flat, flat.new_ones(len(flat), 1)], 1)
             for k, (start, n) in enumerate(u._blocks):
                 rows = torch.nonzero(candidate[:, k]).squeeze(1)
                 if len(rows) == 0:
                     continue
-                value, j = (homo[rows] @ u._planes_h[:, start:start + n]).max(1)
+                value, j = (homo[rows] @ u._planes_h[:, start : start + n]).max(1)
                 bound[rows, k] = value
                 best[rows, k] = start + j
             dist, piece = torch.where(candidate, bound, torch.full_like(bound, float("inf"))).min(1)
@@ -350,17 +354,18 @@ class PlaneTracker:
 class ObjectGeometry:
     """What settling reads of one object for one seed: part samples with normals, the convex pieces, their cloud."""
 
-    part_pts: Tensor        # [N, 3] surface samples (`ObjectAsset.sample_points`)
-    part_nrm: Tensor        # [N, 3] their outward normals
-    part_ids: Tensor        # [N] their part
-    part_masks: Tensor      # [P, N] which samples are on each part
+    part_pts: Tensor  # [N, 3] surface samples (`ObjectAsset.sample_points`)
+    part_nrm: Tensor  # [N, 3] their outward normals
+    part_ids: Tensor  # [N] their part
+    part_masks: Tensor  # [P, N] which samples are on each part
     n_parts: int
-    union: ConvexUnion      # the convex pieces the simulator collides
-    cloud: Tensor           # [M, 3] samples of the pieces' union boundary, checked against the hand
+    union: ConvexUnion  # the convex pieces the simulator collides
+    cloud: Tensor  # [M, 3] samples of the pieces' union boundary, checked against the hand
 
     @classmethod
-    def build(cls, obj: ObjectAsset, cfg: SettleConfig, seed: int, dtype: torch.dtype,
-              device: str | torch.device) -> ObjectGeometry:
+    def build(
+        cls, obj: ObjectAsset, cfg: SettleConfig, seed: int, dtype: torch.dtype, device: str | torch.device
+    ) -> ObjectGeometry:
         """The samples and pieces of `obj` that `ContactSettler.settle(pose, obj, seed)` uses."""
         pts, nrm, ids = obj.sample_points(cfg.part_points, seed)
         part_ids = torch.as_tensor(np.asarray(ids), dtype=torch.long, device=device)
@@ -368,10 +373,15 @@ class ObjectGeometry:
         pieces = obj.convex_parts()
         union = ConvexUnion(pieces, dtype=dtype, device=device)
         cloud = union.surface_samples(pieces, cfg.object_points, seed + 1)
-        return cls(part_pts=torch.as_tensor(np.asarray(pts), dtype=dtype, device=device),
-                   part_nrm=torch.as_tensor(np.asarray(nrm), dtype=dtype, device=device),
-                   part_ids=part_ids, part_masks=torch.stack([part_ids == p for p in range(n_parts)]),
-                   n_parts=n_parts, union=union, cloud=torch.as_tensor(cloud, dtype=dtype, device=device))
+        return cls(
+            part_pts=torch.as_tensor(np.asarray(pts), dtype=dtype, device=device),
+            part_nrm=torch.as_tensor(np.asarray(nrm), dtype=dtype, device=device),
+            part_ids=part_ids,
+            part_masks=torch.stack([part_ids == p for p in range(n_parts)]),
+            n_parts=n_parts,
+            union=union,
+            cloud=torch.as_tensor(cloud, dtype=dtype, device=device),
+        )
 
 
 def lr_scale(step: int, iterations: int, final: float) -> float:
@@ -379,16 +389,24 @@ def lr_scale(step: int, iterations: int, final: float) -> float:
     return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * step / max(1, iterations - 1)))
 
 
-def _compact_adam(opt: torch.optim.Adam, params: tuple[Tensor, ...], keep: Tensor, batch: int
-                  ) -> tuple[Tensor, Tensor, Tensor, torch.optim.Adam]:
+def _compact_adam(
+    opt: torch.optim.Adam, params: tuple[Tensor, ...], keep: Tensor, batch: int
+) -> tuple[Tensor, Tensor, Tensor, torch.optim.Adam]:
     """New leaf parameters of rows `keep` of `params` [batch, ...] and an Adam on them that carries on (same state)."""
     new = tuple(p.detach()[keep].clone().requires_grad_() for p in params)
     fresh = torch.optim.Adam([{"params": [p], "lr": g["lr"]} for p, g in zip(new, opt.param_groups)])
     for old_p, new_p in zip(params, new):
         # Adam's moments are per element: a row's are its own; the step count is shared by all.
-        fresh.state[new_p] = {k: (v[keep].clone() if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == batch
-                                  else v.clone() if torch.is_tensor(v) else v)
-                              for k, v in opt.state[old_p].items()}
+        fresh.state[new_p] = {
+            k: (
+                v[keep].clone()
+                if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == batch
+                else v.clone()
+                if torch.is_tensor(v)
+                else v
+            )
+            for k, v in opt.state[old_p].items()
+        }
     t, r, q = new
     return t, r, q, fresh
 
@@ -406,12 +424,15 @@ class ContactSettler:
         if not 0.0 < self.cfg.lr_final <= 1.0:
             raise SettleError(f"SettleConfig.lr_final must be in (0, 1], got {self.cfg.lr_final!r}")
         if self.cfg.stop_tol < 0 or self.cfg.stop_window < 1:
-            raise SettleError(f"SettleConfig.stop_tol must be >= 0 and stop_window >= 1, got {self.cfg.stop_tol!r} "
-                              f"and {self.cfg.stop_window!r}")
+            raise SettleError(
+                f"SettleConfig.stop_tol must be >= 0 and stop_window >= 1, got {self.cfg.stop_tol!r} "
+                f"and {self.cfg.stop_window!r}"
+            )
         fingers = [f for f in dict.fromkeys(hand.anchor_fingers) if f != "palm"]
         self.fingers = fingers
-        self._collision = (collision_surface_points(hand, self.cfg.collision_points)
-                           if self.cfg.collision_points > 0 else None)
+        self._collision = (
+            collision_surface_points(hand, self.cfg.collision_points) if self.cfg.collision_points > 0 else None
+        )
         self._skeleton, self._skeleton_radius, core_geom = collision_skeleton(hand, self.cfg.skeleton_spacing)
         # Core-point pairs [2, P] on geoms that the simulator collides with each other (i < j).
         self._self_pairs: Tensor | None = None
@@ -422,10 +443,11 @@ class ContactSettler:
             self._self_pairs = torch.stack([i[keep], j[keep]])
         surfaces = FingerSurfaces(hand)
         # Which core points belong to each settled finger (its links and their descendants) [F, S].
-        self._finger_core = torch.stack([torch.isin(core_geom, surfaces.geoms[surfaces.names.index(f)])
-                                         for f in fingers])
-        self.trace: list[dict[str, float]] | None = None   # set to [] to record the loss terms per iteration
-        self.steps: Tensor | None = None   # the optimiser steps each grasp of the last `settle` call took
+        self._finger_core = torch.stack(
+            [torch.isin(core_geom, surfaces.geoms[surfaces.names.index(f)]) for f in fingers]
+        )
+        self.trace: list[dict[str, float]] | None = None  # set to [] to record the loss terms per iteration
+        self.steps: Tensor | None = None  # the optimiser steps each grasp of the last `settle` call took
         self._shapes = RoundedBoxSDF(hand)
         # Per (object, seed) what settling reads of it, built once (`_object`): a few of the latest objects.
         self._objects: OrderedDict[tuple[int, int], tuple[weakref.ref, ObjectGeometry]] = OrderedDict()
@@ -485,15 +507,15 @@ class ContactSettler:
         """
         sdf = self._shapes
         with torch.no_grad():
-            d_all, order = sdf.typed_distances(points, pos, rot)                                   # [B, P, G]
+            d_all, order = sdf.typed_distances(points, pos, rot)  # [B, P, G]
             # The margin is widened by a hair: both evaluations round differently, neither may drop a point.
             b, p = torch.nonzero(d_all.amin(-1) < margin + 1e-6, as_tuple=True)
-            g = order[d_all[b, p].argmin(-1)]      # (an index only where needed: min with indices is slow)
+            g = order[d_all[b, p].argmin(-1)]  # (an index only where needed: min with indices is slow)
         out = pos.new_zeros(points.shape[0])
         if len(b) == 0:
             return out
-        c, r = sdf.frames(pos, rot)                                                          # [B, G, 3(, 3)]
-        local = ((points[b, p] - c[b, g])[:, None, :] @ r[b, g]).squeeze(1)                 # R^T (x - c)
+        c, r = sdf.frames(pos, rot)  # [B, G, 3(, 3)]
+        local = ((points[b, p] - c[b, g])[:, None, :] @ r[b, g]).squeeze(1)  # R^T (x - c)
         d_sel = sdf.rounded_box(local, sdf.half_ext.to(local)[g], sdf.radius_.to(local)[g])
         return out.index_add(0, b, torch.relu(margin - d_sel))
 
@@ -542,16 +564,15 @@ class ContactSettler:
         d = (core.index_select(1, pairs[0]) - core.index_select(1, pairs[1])).norm(dim=-1)
         return torch.relu(self.cfg.self_clearance + r[pairs[0]] + r[pairs[1]] - d).sum(1)
 
-    def targets(self, pose: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int
-                ) -> tuple[Tensor, Tensor, Tensor]:
+    def targets(self, pose: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int) -> tuple[Tensor, Tensor, Tensor]:
         """Per finger: the anchor to settle [B, F], its part [B, F] and whether the finger has one [B, F]."""
         with torch.no_grad():
             anchors = self.hand.contact_anchors(pose)
-            d = self._anchor_part_distance(anchors, part_pts, part_ids, n_parts)       # [B, A, P]
-            dmin, part = d.min(-1)                                                       # [B, A]
+            d = self._anchor_part_distance(anchors, part_pts, part_ids, n_parts)  # [B, A, P]
+            dmin, part = d.min(-1)  # [B, A]
             big = torch.finfo(d.dtype).max
             per = torch.where(self._finger_anchor[None], dmin[:, None, :], torch.full_like(dmin[:, None, :], big))
-            best, anchor = per.min(-1)                                                   # [B, F]
+            best, anchor = per.min(-1)  # [B, F]
             fpart = torch.gather(part, 1, anchor)
             active = best <= self.cfg.contact_threshold
             # A free object needs an opposing contact: the thumb is brought in from further away.
@@ -565,28 +586,33 @@ class ContactSettler:
         with torch.enable_grad():
             x = pose.detach().clone().requires_grad_()
             a = torch.gather(self.hand.contact_anchors(x), 1, anchor[..., None].expand(-1, -1, 3))
-            s = (a * normals.detach()).sum(-1)                                           # [B, F]
+            s = (a * normals.detach()).sum(-1)  # [B, F]
             # Each row of the batch depends on its own pose only: one backward per finger gives every J_n.
-            rows = [torch.autograd.grad(s[:, f].sum(), x, retain_graph=f + 1 < s.shape[1])[0][:, 6:]
-                    for f in range(s.shape[1])]
-        jn2 = torch.stack(rows, 1).pow(2).sum(-1)                                        # [B, F]
-        c = 1.0 / (jn2 + self.cfg.fc_damping ** 2) * active
+            rows = [
+                torch.autograd.grad(s[:, f].sum(), x, retain_graph=f + 1 < s.shape[1])[0][:, 6:]
+                for f in range(s.shape[1])
+            ]
+        jn2 = torch.stack(rows, 1).pow(2).sum(-1)  # [B, F]
+        c = 1.0 / (jn2 + self.cfg.fc_damping**2) * active
         return c / (c.sum(1, keepdim=True) / active.sum(1, keepdim=True).clamp(min=1)).clamp(min=1e-12)
 
     @overload
-    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: Literal[False] = False
-               ) -> Tensor: ...
+    def settle(
+        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: Literal[False] = False
+    ) -> Tensor: ...
 
     @overload
-    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, *, return_energy: Literal[True]
-               ) -> tuple[Tensor, Tensor]: ...
+    def settle(
+        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, *, return_energy: Literal[True]
+    ) -> tuple[Tensor, Tensor]: ...
 
     # A flag known only at run time: the caller branches on it (typeshed's convention for such returns).
     @overload
     def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False) -> Any: ...
 
-    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False
-               ) -> Tensor | tuple[Tensor, Tensor]:
+    def settle(
+        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False
+    ) -> Tensor | tuple[Tensor, Tensor]:
         """Settled poses [B, 6 + J] for grasps `pose` [B, 6 + J] of `obj` (an ObjectAsset).
 
         With `return_energy`, also each settled grasp's energy [B]: the objective without the pull towards the
@@ -613,10 +639,15 @@ class ContactSettler:
                     group["lr"] = lr * frac
             x = torch.cat([run.t, run.r, run.q], 1)
             terms = self._terms(run, geo, obj, x, it)
-            l_quality = (cfg.lambda_pen * terms["pen"] + cfg.lambda_contact * terms["contact"]
-                         + cfg.lambda_part * terms["part"] + cfg.lambda_fc * terms["fc"]
-                         + cfg.lambda_joint * terms["joint"] + cfg.lambda_spen * terms["spen"]
-                         + cfg.lambda_self * terms["self"])
+            l_quality = (
+                cfg.lambda_pen * terms["pen"]
+                + cfg.lambda_contact * terms["contact"]
+                + cfg.lambda_part * terms["part"]
+                + cfg.lambda_fc * terms["fc"]
+                + cfg.lambda_joint * terms["joint"]
+                + cfg.lambda_spen * terms["spen"]
+                + cfg.lambda_self * terms["self"]
+            )
             if it == cfg.iterations:
                 energy = l_quality.detach()
                 break
@@ -650,7 +681,7 @@ class ContactSettler:
         cfg, hand = self.cfg, self.hand
         pose0 = pose.detach().to(hand.device, hand.dtype)
         if cfg.couple:
-            pose0 = hand.couple(pose0)      # the settled grasp starts (and is pulled back) on the couplings
+            pose0 = hand.couple(pose0)  # the settled grasp starts (and is pulled back) on the couplings
         anchor, fpart, active = self.targets(pose0, geo.part_pts, geo.part_ids, geo.n_parts)
         # Each grasp's settled anchors as points of their links [B, F]: one frame gather per step, not all anchors.
         a_link, a_off = (x[anchor] for x in hand.anchor_layout)
@@ -658,17 +689,27 @@ class ContactSettler:
         r = pose0[:, 3:6].clone().requires_grad_()
         q = pose0[:, 6:].clone().requires_grad_()
         # Adam steps are about lr per iteration: millimetres for the root, a few milliradians for the joints.
-        opt = torch.optim.Adam([{"params": [t], "lr": cfg.lr_t}, {"params": [r], "lr": cfg.lr_r},
-                                {"params": [q], "lr": cfg.lr_q}])
-        target_mask = geo.part_masks[fpart]                                              # [B, F, N]
+        opt = torch.optim.Adam(
+            [{"params": [t], "lr": cfg.lr_t}, {"params": [r], "lr": cfg.lr_r}, {"params": [q], "lr": cfg.lr_q}]
+        )
+        target_mask = geo.part_masks[fpart]  # [B, F, N]
         return _SettleRun(
-            rows=torch.arange(len(pose0), device=hand.device), pose0=pose0, anchor=anchor, w=active.to(hand.dtype),
-            a_link=a_link, a_off=a_off, target_mask=target_mask,
+            rows=torch.arange(len(pose0), device=hand.device),
+            pose0=pose0,
+            anchor=anchor,
+            w=active.to(hand.dtype),
+            a_link=a_link,
+            a_off=a_off,
+            target_mask=target_mask,
             off_part=torch.ones(target_mask.shape, dtype=hand.dtype, device=hand.device),  # 1 m: never the nearest
-            t=t, r=r, q=q, opt=opt,
+            t=t,
+            r=r,
+            q=q,
+            opt=opt,
             # The simulator collides the convex pieces, which bulge past the mesh over concavities: the grasp is
             # settled on them, or the test would start with fingers inside the object and knock it away.
-            core_planes=PlaneTracker(geo.union))
+            core_planes=PlaneTracker(geo.union),
+        )
 
     def _terms(self, run: _SettleRun, geo: ObjectGeometry, obj: Any, x: Tensor, it: int) -> dict[str, Tensor]:
         """The objective's terms [b] at poses x of step `it`: pen, contact, part, fc, joint, spen, self, reg."""
@@ -680,17 +721,31 @@ class ContactSettler:
         l_contact, l_part, l_fc = self._contact_terms(run, geo, obj, x, pos, rot, gap, it)
         l_joint = joint_limit_energy(x[:, 6:], *(v.to(self.hand.dtype) for v in self.hand.joint_limits))
         l_spen = self._self_penetration(pos, rot)
-        l_self = (self.self_overlap(core, run.self_pairs) if self._self_pairs is not None and run.self_pairs is not None
-                  else torch.zeros_like(l_spen))
+        l_self = (
+            self.self_overlap(core, run.self_pairs)
+            if self._self_pairs is not None and run.self_pairs is not None
+            else torch.zeros_like(l_spen)
+        )
         pose0 = run.pose0
-        l_reg = (cfg.lambda_reg_t * ((x[:, :3] - pose0[:, :3]) ** 2).sum(-1) / 1e-4
-                 + cfg.lambda_reg_r * ((x[:, 3:6] - pose0[:, 3:6]) ** 2).sum(-1)
-                 + cfg.lambda_reg_q * ((x[:, 6:] - pose0[:, 6:]) ** 2).sum(-1))
-        return {"pen": l_pen, "contact": l_contact, "part": l_part, "fc": l_fc, "joint": l_joint, "spen": l_spen,
-                "self": l_self, "reg": l_reg}
+        l_reg = (
+            cfg.lambda_reg_t * ((x[:, :3] - pose0[:, :3]) ** 2).sum(-1) / 1e-4
+            + cfg.lambda_reg_r * ((x[:, 3:6] - pose0[:, 3:6]) ** 2).sum(-1)
+            + cfg.lambda_reg_q * ((x[:, 6:] - pose0[:, 6:]) ** 2).sum(-1)
+        )
+        return {
+            "pen": l_pen,
+            "contact": l_contact,
+            "part": l_part,
+            "fc": l_fc,
+            "joint": l_joint,
+            "spen": l_spen,
+            "self": l_self,
+            "reg": l_reg,
+        }
 
-    def _moved_points(self, run: _SettleRun, geo: ObjectGeometry, x: Tensor, it: int
-                      ) -> tuple[Tensor, Tensor, Tensor | None, Tensor]:
+    def _moved_points(
+        self, run: _SettleRun, geo: ObjectGeometry, x: Tensor, it: int
+    ) -> tuple[Tensor, Tensor, Tensor | None, Tensor]:
         """Link frames of poses x, the near collision samples [b, K, 3] (None: off) and the cores [b, S, 3].
 
         Refreshes what is re-picked every few steps (near object samples, near collision samples, near self
@@ -709,7 +764,7 @@ class ContactSettler:
         if surf is not None:
             assert run.near_c is not None
             surf_c = torch.gather(surf, 1, run.near_c[..., None].expand(-1, -1, 3))
-        core = self._skeleton.transform(pos, rot)                                       # [b, S, 3]
+        core = self._skeleton.transform(pos, rot)  # [b, S, 3]
         if self._self_pairs is not None and refresh:
             run.self_pairs = self._near_self_pairs(core.detach())
         if refresh or it % cfg.plane_every == 0:
@@ -719,8 +774,9 @@ class ContactSettler:
             run.planes_s = run.core_planes(core)
         return pos, rot, surf_c, core
 
-    def _penetration(self, run: _SettleRun, union: ConvexUnion, pos: Tensor, rot: Tensor, surf_c: Tensor | None,
-                     core: Tensor) -> tuple[Tensor, Tensor]:
+    def _penetration(
+        self, run: _SettleRun, union: ConvexUnion, pos: Tensor, rot: Tensor, surf_c: Tensor | None, core: Tensor
+    ) -> tuple[Tensor, Tensor]:
         """The penetration term [b] and each core point's gap to the pieces [b, S] (for the contact term)."""
         margin = self.cfg.clearance - self.cfg.press
         assert run.near is not None and run.planes_s is not None
@@ -734,16 +790,17 @@ class ContactSettler:
             d_c = union.plane_distance(surf_c, run.planes_c)
             l_pen = l_pen + torch.relu(margin - d_c).sum(1)
         # ... and each geom's core against the pieces: the overlap the simulator resolves, walls included.
-        gap = union.plane_distance(core, run.planes_s) - self._skeleton_radius              # [b, S]
+        gap = union.plane_distance(core, run.planes_s) - self._skeleton_radius  # [b, S]
         l_pen = l_pen + torch.relu(margin - gap).sum(1)
         return l_pen, gap
 
-    def _contact_terms(self, run: _SettleRun, geo: ObjectGeometry, obj: Any, x: Tensor, pos: Tensor, rot: Tensor,
-                       gap: Tensor, it: int) -> tuple[Tensor, Tensor, Tensor]:
+    def _contact_terms(
+        self, run: _SettleRun, geo: ObjectGeometry, obj: Any, x: Tensor, pos: Tensor, rot: Tensor, gap: Tensor, it: int
+    ) -> tuple[Tensor, Tensor, Tensor]:
         """The contact, part and force-balance terms [b] of the settled fingers."""
         cfg, w = self.cfg, run.w
         part_pts = geo.part_pts
-        a = self._link_points(pos, rot, run.a_link, run.a_off)                          # [b, F, 3]
+        a = self._link_points(pos, rot, run.a_link, run.a_off)  # [b, F, 3]
         # Contact-to-part-sample distances [b, F, N], for the soft normals (with a graph) and the part term.
         # torch.cdist, batched per grasp: one GEMM over the whole batch (faster in backward) rounds a row
         # differently with the batch size, and a flipped nearest sample then moves a grasp by millimetres.
@@ -763,7 +820,7 @@ class ContactSettler:
         l_contact = (w * (d_a + cfg.press) ** 2).sum(1) / 1e-4
         # Distance to the target part's samples stops a contact from sliding onto a neighbouring part.
         with torch.no_grad():
-            nearest = torch.where(run.target_mask, dp, run.off_part).argmin(-1)          # [b, F]
+            nearest = torch.where(run.target_mask, dp, run.off_part).argmin(-1)  # [b, F]
         # Distance to the nearest sample of the part, with a graph only through that sample.
         dpart = (a - part_pts[nearest]).norm(dim=-1)
         l_part = (w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
@@ -776,14 +833,14 @@ class ContactSettler:
         assert wf is not None
         f = (n_a * wf[..., None]).sum(1)
         tau = (torch.cross(a - a.mean(1, keepdim=True), n_a, dim=-1) * wf[..., None]).sum(1) / 0.05
-        return l_contact, l_part, (f ** 2).sum(-1) + (tau ** 2).sum(-1)
+        return l_contact, l_part, (f**2).sum(-1) + (tau**2).sum(-1)
 
     def _converged(self, run: _SettleRun, loss: Tensor) -> Tensor | None:
         """Early stopping: which rows [b] are done after this objective `loss` [b]; None while none is."""
         cfg = self.cfg
         # The lowest objective so far: Adam's steps make the objective itself jitter, its minimum does not.
         best = loss.detach() if not run.history else torch.minimum(run.history[-1], loss.detach())
-        run.history = (run.history + [best])[-(cfg.stop_window + 1):]
+        run.history = (run.history + [best])[-(cfg.stop_window + 1) :]
         if len(run.history) <= cfg.stop_window:
             return None
         # Converged: the lowest objective fell by less than stop_tol of itself over the window.
@@ -806,34 +863,47 @@ class ContactSettler:
 class _SettleRun:
     """What one `ContactSettler.settle` call carries between steps, per grasp still running (row)."""
 
-    rows: Tensor            # [b] which grasp of the input each row is
-    pose0: Tensor           # [b, 6 + J] the starting poses, which the regulariser pulls back to
-    anchor: Tensor          # [b, F] each finger's settled anchor
-    w: Tensor               # [b, F] 1 where the finger settles (has a part within reach), else 0
-    a_link: Tensor          # [b, F] those anchors' links
-    a_off: Tensor           # [b, F, 3] and offsets
-    target_mask: Tensor     # [b, F, N] the samples on each finger's target part
-    off_part: Tensor        # [b, F, N] 1 m: the distance that stands in for samples off the part
-    t: Tensor               # [b, 3] the optimised root translation,
-    r: Tensor               # [b, 3] axis-angle
-    q: Tensor               # [b, J] and joints (leaves)
+    rows: Tensor  # [b] which grasp of the input each row is
+    pose0: Tensor  # [b, 6 + J] the starting poses, which the regulariser pulls back to
+    anchor: Tensor  # [b, F] each finger's settled anchor
+    w: Tensor  # [b, F] 1 where the finger settles (has a part within reach), else 0
+    a_link: Tensor  # [b, F] those anchors' links
+    a_off: Tensor  # [b, F, 3] and offsets
+    target_mask: Tensor  # [b, F, N] the samples on each finger's target part
+    off_part: Tensor  # [b, F, N] 1 m: the distance that stands in for samples off the part
+    t: Tensor  # [b, 3] the optimised root translation,
+    r: Tensor  # [b, 3] axis-angle
+    q: Tensor  # [b, J] and joints (leaves)
     opt: torch.optim.Adam
     core_planes: PlaneTracker
-    history: list[Tensor] = field(default_factory=list)   # the last stop_window + 1 lowest objectives [b]
+    history: list[Tensor] = field(default_factory=list)  # the last stop_window + 1 lowest objectives [b]
     # Re-picked every refresh_every (plane_every) steps and kept in between.
-    near: Tensor | None = None          # [b, K, 3] object samples nearest the hand
-    near_c: Tensor | None = None        # [b, K] collision samples nearest the pieces
-    planes_c: Tensor | None = None      # [b, K] their active planes
-    planes_s: Tensor | None = None      # [b, S] the cores' active planes
-    self_pairs: Tensor | None = None    # [2, P] core pairs near touching
-    wf: Tensor | None = None            # [b, F] the balance term's finger weights
+    near: Tensor | None = None  # [b, K, 3] object samples nearest the hand
+    near_c: Tensor | None = None  # [b, K] collision samples nearest the pieces
+    planes_c: Tensor | None = None  # [b, K] their active planes
+    planes_s: Tensor | None = None  # [b, S] the cores' active planes
+    self_pairs: Tensor | None = None  # [2, P] core pairs near touching
+    wf: Tensor | None = None  # [b, F] the balance term's finger weights
 
     def keep(self, keep: Tensor) -> None:
         """Keep rows `keep` of every per-grasp tensor, the caches and Adam's state (grasps leaving the batch)."""
         b = len(self.rows)
         self.core_planes.keep(keep, b)
-        for name in ("rows", "pose0", "anchor", "w", "a_link", "a_off", "target_mask", "off_part", "near",
-                     "near_c", "planes_c", "planes_s", "wf"):
+        for name in (
+            "rows",
+            "pose0",
+            "anchor",
+            "w",
+            "a_link",
+            "a_off",
+            "target_mask",
+            "off_part",
+            "near",
+            "near_c",
+            "planes_c",
+            "planes_s",
+            "wf",
+        ):
             value = getattr(self, name)
             if value is not None:
                 setattr(self, name, value[keep])

@@ -23,10 +23,10 @@ class GraspTemplate:
 
     name: str
     posture: dict[str, float]
-    ref: tuple[str, ...]      # "palm" or fingertip names whose centroid goes to the target point
-    standoff: float           # metres between the target surface point and the reference point, along the normal
-    align: str                # "perp": fingers across the part's long axis; "any": random roll about the normal
-    force_closure: bool       # opposing contact normals expected (not for hooks and presses)
+    ref: tuple[str, ...]  # "palm" or fingertip names whose centroid goes to the target point
+    standoff: float  # metres between the target surface point and the reference point, along the normal
+    align: str  # "perp": fingers across the part's long axis; "any": random roll about the normal
+    force_closure: bool  # opposing contact normals expected (not for hooks and presses)
 
 
 def _fingers(mcp: float, pip: float, dip: float, names=LONG_FINGERS, abd: float = 0.0) -> dict[str, float]:
@@ -40,35 +40,67 @@ def _fingers(mcp: float, pip: float, dip: float, names=LONG_FINGERS, abd: float 
 
 
 def _thumb(cmc_flex: float, cmc_abd: float, mcp_flex: float, ip: float, mcp_abd: float = 0.0) -> dict[str, float]:
-    return {"thumb_cmc_flex": cmc_flex, "thumb_cmc_abd": cmc_abd, "thumb_mcp_flex": mcp_flex,
-            "thumb_mcp_abd": mcp_abd, "thumb_ip": ip}
+    return {
+        "thumb_cmc_flex": cmc_flex,
+        "thumb_cmc_abd": cmc_abd,
+        "thumb_mcp_flex": mcp_flex,
+        "thumb_mcp_abd": mcp_abd,
+        "thumb_ip": ip,
+    }
 
 
 TEMPLATES: dict[str, GraspTemplate] = {
     # Fingers curled about 60 % around the part, thumb opposed; the palm rests near the surface.
-    "power_wrap": GraspTemplate("power_wrap", {**_fingers(0.5, 0.6, 0.3), **_thumb(0.35, 0.5, 0.2, 0.2)},
-                                ("palm",), 0.02, "perp", True),
+    "power_wrap": GraspTemplate(
+        "power_wrap", {**_fingers(0.5, 0.6, 0.3), **_thumb(0.35, 0.5, 0.2, 0.2)}, ("palm",), 0.02, "perp", True
+    ),
     # Thumb and index pads opposed; the other fingers tucked out of the way.
-    "precision_pinch": GraspTemplate("precision_pinch",
-                                     {**_fingers(0.95, 1.3, 0.8, ("middle", "ring", "little")),
-                                      **_fingers(0.55, 0.7, 0.35, ("index",)), **_thumb(0.35, 0.6, 0.25, 0.2)},
-                                     ("thumb", "index"), 0.012, "any", True),
+    "precision_pinch": GraspTemplate(
+        "precision_pinch",
+        {
+            **_fingers(0.95, 1.3, 0.8, ("middle", "ring", "little")),
+            **_fingers(0.55, 0.7, 0.35, ("index",)),
+            **_thumb(0.35, 0.6, 0.25, 0.2),
+        },
+        ("thumb", "index"),
+        0.012,
+        "any",
+        True,
+    ),
     # Thumb, index and middle pads meeting around the part.
-    "tripod": GraspTemplate("tripod", {**_fingers(0.95, 1.3, 0.8, ("ring", "little")),
-                                       **_fingers(0.5, 0.65, 0.35, ("index", "middle")),
-                                       **_thumb(0.35, 0.6, 0.25, 0.2)},
-                            ("thumb", "index", "middle"), 0.012, "any", True),
+    "tripod": GraspTemplate(
+        "tripod",
+        {
+            **_fingers(0.95, 1.3, 0.8, ("ring", "little")),
+            **_fingers(0.5, 0.65, 0.35, ("index", "middle")),
+            **_thumb(0.35, 0.6, 0.25, 0.2),
+        },
+        ("thumb", "index", "middle"),
+        0.012,
+        "any",
+        True,
+    ),
     # Fingers bent at the middle joints like a hook, thumb relaxed away from the part.
-    "hook": GraspTemplate("hook", {**_fingers(0.45, 1.35, 0.8), **_thumb(0.0, -0.2, 0.0, 0.0)},
-                          ("index", "middle"), 0.012, "perp", False),
+    "hook": GraspTemplate(
+        "hook", {**_fingers(0.45, 1.35, 0.8), **_thumb(0.0, -0.2, 0.0, 0.0)}, ("index", "middle"), 0.012, "perp", False
+    ),
     # Thumb pad pressing against the side of the curled index finger (key grip).
-    "lateral_pinch": GraspTemplate("lateral_pinch", {**_fingers(1.0, 1.2, 0.6), **_thumb(0.55, 0.15, 0.2, 0.1)},
-                                   ("thumb",), 0.012, "any", True),
+    "lateral_pinch": GraspTemplate(
+        "lateral_pinch", {**_fingers(1.0, 1.2, 0.6), **_thumb(0.55, 0.15, 0.2, 0.1)}, ("thumb",), 0.012, "any", True
+    ),
     # Index finger nearly straight to press; the other fingers curled around the body.
-    "index_press": GraspTemplate("index_press", {**_fingers(0.75, 0.95, 0.5, ("middle", "ring", "little")),
-                                                 **_fingers(0.35, 0.45, 0.2, ("index",)),
-                                                 **_thumb(0.4, 0.5, 0.25, 0.25)},
-                                 ("index",), 0.012, "any", False),
+    "index_press": GraspTemplate(
+        "index_press",
+        {
+            **_fingers(0.75, 0.95, 0.5, ("middle", "ring", "little")),
+            **_fingers(0.35, 0.45, 0.2, ("index",)),
+            **_thumb(0.4, 0.5, 0.25, 0.25),
+        },
+        ("index",),
+        0.012,
+        "any",
+        False,
+    ),
 }
 
 
@@ -110,9 +142,16 @@ def approach_mask(normals: np.ndarray, approach: str) -> np.ndarray:
     return np.ones(len(normals), dtype=bool)
 
 
-def place_templates(hand: HandModel, template: GraspTemplate, points: np.ndarray, normals: np.ndarray,
-                    part_points: np.ndarray, n: int, rng: np.random.Generator,
-                    q_jitter: float = 0.08) -> Tensor:
+def place_templates(
+    hand: HandModel,
+    template: GraspTemplate,
+    points: np.ndarray,
+    normals: np.ndarray,
+    part_points: np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+    q_jitter: float = 0.08,
+) -> Tensor:
     """n initial human poses [n, 6 + J]: palm facing target surface points, reference point at a standoff.
 
     `points`, `normals`: candidate target surface samples on the placed part (already filtered by approach);
@@ -122,8 +161,8 @@ def place_templates(hand: HandModel, template: GraspTemplate, points: np.ndarray
     x, nrm = points[pick].astype(np.float64), _unit(normals[pick].astype(np.float64))
     palm = np.asarray(hand.config.palm_normal, dtype=np.float64)
     fingers = np.asarray(hand.config.fingers_axis, dtype=np.float64)
-    side = np.cross(palm, fingers)      # completes the hand's right-handed frame (palm, fingers, side)
-    local = np.stack([palm, fingers, side], axis=1)          # columns in the root frame
+    side = np.cross(palm, fingers)  # completes the hand's right-handed frame (palm, fingers, side)
+    local = np.stack([palm, fingers, side], axis=1)  # columns in the root frame
     rots = np.zeros((n, 3, 3))
     for i in range(n):
         want_palm = -nrm[i]

@@ -12,5 +12,16 @@ from dexgys.training.config import (
 )
 from dexgys.training.errors import ExportError, TrainConfigError, TrainError
 
-__all__ = ["DataConfig", "ExportError", "OptimConfig", "PairsConfig", "RunConfig", "StageConfig", "TrainConfig",
-           "TrainConfigError", "TrainError", "load_train_config", "preset_names"]
+__all__ = [
+    "DataConfig",
+    "ExportError",
+    "OptimConfig",
+    "PairsConfig",
+    "RunConfig",
+    "StageConfig",
+    "TrainConfig",
+    "TrainConfigError",
+    "TrainError",
+    "load_train_config",
+    "preset_names",
+]

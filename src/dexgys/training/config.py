@@ -41,12 +41,12 @@ _DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?|mps)$")
 class DataConfig:
     """Where the data is and how items are made; `root` and `objects` are usually given on the command line."""
 
-    root: str = ""             # DexGYSNet folder holding train.json (CLI --data)
-    objects: str = ""          # OakInk-style shape folder; "" -> <root>/objects
+    root: str = ""  # DexGYSNet folder holding train.json (CLI --data)
+    objects: str = ""  # OakInk-style shape folder; "" -> <root>/objects
     hand: str = "shadow"
-    n_points: int = 4096       # object points per item (the release's 4096)
+    n_points: int = 4096  # object points per item (the release's 4096)
     val_fraction: float = 0.1  # share of each category's training objects held out for validation
-    num_workers: int = 0       # DataLoader worker processes
+    num_workers: int = 0  # DataLoader worker processes
     observation: str = "full"  # "full": points of the whole surface; "partial": a share of the items (below) is
     # the single view of a seeded random camera (dexgys.objects.views, depth buffer), as a depth camera gives
     partial_share: float = 1.0  # with observation "partial": the share of items seen from one camera
@@ -76,10 +76,10 @@ class OptimConfig:
     lr: float = 2e-4
     lr_min: float = 2e-5
     weight_decay: float = 5e-6
-    batch_size: int = 64       # global batch (split over processes under torchrun)
+    batch_size: int = 64  # global batch (split over processes under torchrun)
     epochs: int = 100
-    max_steps: int = 0         # > 0: train this many steps instead of `epochs` epochs
-    grad_clip: float = 0.0     # max gradient norm; 0 = no clipping
+    max_steps: int = 0  # > 0: train this many steps instead of `epochs` epochs
+    grad_clip: float = 0.0  # max gradient norm; 0 = no clipping
     warmup_steps: int = 0
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -103,12 +103,12 @@ class RunConfig:
     """Seeding, device and the cadence of logs, validation and checkpoints (all in optimiser steps)."""
 
     seed: int = 0
-    device: str = "auto"        # auto | cpu | cuda | cuda:N | mps
+    device: str = "auto"  # auto | cpu | cuda | cuda:N | mps
     checkpoint_every: int = 1000
     log_every: int = 50
-    val_every: int = 1000       # 0 = validate only at the end
-    val_batches: int = 0        # 0 = the whole validation set
-    keep_checkpoints: int = 3   # periodic checkpoints kept (best.pt is kept apart)
+    val_every: int = 1000  # 0 = validate only at the end
+    val_batches: int = 0  # 0 = the whole validation set
+    keep_checkpoints: int = 3  # periodic checkpoints kept (best.pt is kept apart)
     tensorboard: bool = True
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -127,14 +127,14 @@ class PairsConfig:
     """QGC's training pairs: one IDGC run over every training record, matched to the nearest ground truth."""
 
     sampler: str = "ddpm"
-    steps: int = 0              # sampler steps; 0 = the sampler's default (all T for DDPM)
+    steps: int = 0  # sampler steps; 0 = the sampler's default (all T for DDPM)
     batch_size: int = 64
     samples_per_record: int = 1
     seed: int = 0
-    w_r: float = 0.05           # metres per radian of geodesic rotation angle in the matching cost
-    w_q: float = 0.01           # metres per radian of joint-space distance (L2) in the matching cost
-    match: str = "pose"         # "pose" (the cost above) or "chamfer" (hand surface chamfer, as the CD metric)
-    match_points: int = 1024    # surface points per hand for match = "chamfer"
+    w_r: float = 0.05  # metres per radian of geodesic rotation angle in the matching cost
+    w_q: float = 0.01  # metres per radian of joint-space distance (L2) in the matching cost
+    match: str = "pose"  # "pose" (the cost above) or "chamfer" (hand surface chamfer, as the CD metric)
+    match_points: int = 1024  # surface points per hand for match = "chamfer"
 
     RULES: ClassVar[dict[str, Rule]] = {
         "sampler": (lambda v: v in ("ddpm", "ddim"), "must be 'ddpm' or 'ddim'"),
@@ -155,8 +155,8 @@ class StageConfig:
 
     model: dict[str, Any] = field(default_factory=dict)
     optim: OptimConfig = field(default_factory=OptimConfig)
-    init: str = ""              # start from these weights: a model folder, run folder, trainer folder or checkpoint
-    kind: str = ""              # the network (dexgys.models.registry); "" = the stage's own (idgc, qgc)
+    init: str = ""  # start from these weights: a model folder, run folder, trainer folder or checkpoint
+    kind: str = ""  # the network (dexgys.models.registry); "" = the stage's own (idgc, qgc)
 
     def model_dict(self) -> dict[str, Any]:
         """A deep copy of the model table (the config itself stays unchanged)."""
@@ -196,9 +196,15 @@ class TrainConfig:
                 out[name]["kind"] = st.kind
         return out
 
-    def with_overrides(self, root: str | Path | None = None, objects: str | Path | None = None,
-                       device: str | None = None, max_steps: int | None = None,
-                       num_workers: int | None = None, init: str | Path | None = None) -> TrainConfig:
+    def with_overrides(
+        self,
+        root: str | Path | None = None,
+        objects: str | Path | None = None,
+        device: str | None = None,
+        max_steps: int | None = None,
+        num_workers: int | None = None,
+        init: str | Path | None = None,
+    ) -> TrainConfig:
         """A copy with command-line overrides applied (max_steps and init to both stages), values checked."""
         d = self.to_dict()
         if root is not None:
@@ -221,15 +227,29 @@ class TrainConfig:
         """Dotted keys whose values differ between two configs (keys in `ignore`, or under them, skipped)."""
         a, b = _flatten(self.to_dict()), _flatten(other.to_dict())
         keys = sorted(set(a) | set(b))
-        return [k for k in keys if a.get(k, _MISSING) != b.get(k, _MISSING)
-                and not any(k == i or k.startswith(i + ".") for i in ignore)]
+        return [
+            k
+            for k in keys
+            if a.get(k, _MISSING) != b.get(k, _MISSING) and not any(k == i or k.startswith(i + ".") for i in ignore)
+        ]
 
 
 _MISSING = object()
 # What may change between a run and its resumption without breaking exactness.
-RESUME_FREE_KEYS = ("data.root", "data.objects", "data.num_workers", "run.device", "run.checkpoint_every",
-                    "run.log_every", "run.keep_checkpoints", "run.tensorboard", "idgc.optim.max_steps",
-                    "idgc.optim.epochs", "qgc.optim.max_steps", "qgc.optim.epochs")
+RESUME_FREE_KEYS = (
+    "data.root",
+    "data.objects",
+    "data.num_workers",
+    "run.device",
+    "run.checkpoint_every",
+    "run.log_every",
+    "run.keep_checkpoints",
+    "run.tensorboard",
+    "idgc.optim.max_steps",
+    "idgc.optim.epochs",
+    "qgc.optim.max_steps",
+    "qgc.optim.epochs",
+)
 
 
 def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -275,8 +295,9 @@ def _stage(raw: Any, name: str, source: str) -> StageConfig:
     _check_kind(name, st.kind, source)
     optim = st.optim
     if optim.lr_min > optim.lr:
-        raise TrainConfigError(f"{source}: key `{name}.optim.lr_min` = {optim.lr_min!r}: must not exceed "
-                               f"`{name}.optim.lr` = {optim.lr!r}")
+        raise TrainConfigError(
+            f"{source}: key `{name}.optim.lr_min` = {optim.lr_min!r}: must not exceed `{name}.optim.lr` = {optim.lr!r}"
+        )
     if optim.epochs == 0 and optim.max_steps == 0:
         raise TrainConfigError(f"{source}: key `{name}.optim.epochs` = 0: set epochs >= 1 or max_steps >= 1")
     if st.kind != "none":
@@ -291,7 +312,7 @@ def _check_kind(stage: str, kind: str, source: str) -> None:
     try:
         model_kind(kind, stage)
     except ModelKindError as exc:
-        extra = "; or \"none\" for no refiner" if stage == "qgc" else ""
+        extra = '; or "none" for no refiner' if stage == "qgc" else ""
         raise TrainConfigError(f"{source}: key `{stage}.kind` = {kind!r}: {exc}{extra}") from None
 
 
@@ -308,8 +329,9 @@ def from_dict(raw: dict[str, Any], source: str = "<dict>") -> TrainConfig:
     for name, st in stages.items():
         hand = st.model.get("hand", data.hand)
         if hand != data.hand:
-            raise TrainConfigError(f"{source}: key `{name}.model.hand` = {hand!r}: differs from "
-                                   f"`data.hand` = {data.hand!r}")
+            raise TrainConfigError(
+                f"{source}: key `{name}.model.hand` = {hand!r}: differs from `data.hand` = {data.hand!r}"
+            )
     return TrainConfig(
         data=data,
         run=_table(RunConfig, raw.get("run", {}), "run", source),
@@ -341,14 +363,20 @@ def _config_file(path_or_preset: str | Path, relative_to: Path | None = None) ->
     if str(path_or_preset) in preset_names():
         return preset_path(str(path_or_preset))
     where = f" (from `extends` in {relative_to})" if relative_to is not None else ""
-    raise TrainConfigError(f"{path_or_preset}: no such config file{where}, and not a preset "
-                           f"(presets: {', '.join(preset_names())})")
+    raise TrainConfigError(
+        f"{path_or_preset}: no such config file{where}, and not a preset (presets: {', '.join(preset_names())})"
+    )
 
 
 def _read_raw(p: Path) -> dict[str, Any]:
     """The plain data of config file `p`, with the file it `extends` (a preset name or a path) underneath."""
-    return read_toml_extending(p, lambda base, p: _config_file(base, relative_to=p), TrainConfigError,
-                               "training config", lambda under, raw: merge(_drop_replaced_models(under, raw), raw))
+    return read_toml_extending(
+        p,
+        lambda base, p: _config_file(base, relative_to=p),
+        TrainConfigError,
+        "training config",
+        lambda under, raw: merge(_drop_replaced_models(under, raw), raw),
+    )
 
 
 def _drop_replaced_models(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

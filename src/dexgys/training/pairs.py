@@ -60,19 +60,31 @@ def chamfer_cost(hand: Any, n_points: int = 1024, pair_chunk: int = 32) -> Calla
         with torch.no_grad():
             pa = hand.surface_points(a.to(device=hand.device, dtype=hand.dtype), n=n_points)
             pb = hand.surface_points(b.to(device=hand.device, dtype=hand.dtype), n=n_points)
-            ia, ib = torch.meshgrid(torch.arange(len(a), device=hand.device), torch.arange(len(b), device=hand.device),
-                                    indexing="ij")
+            ia, ib = torch.meshgrid(
+                torch.arange(len(a), device=hand.device), torch.arange(len(b), device=hand.device), indexing="ij"
+            )
             ia, ib = ia.reshape(-1), ib.reshape(-1)
-            out = torch.cat([hand_chamfer(pa[ia[lo: lo + pair_chunk]], pb[ib[lo: lo + pair_chunk]], reduction="mean")
-                             for lo in range(0, len(ia), pair_chunk)])
+            out = torch.cat(
+                [
+                    hand_chamfer(pa[ia[lo : lo + pair_chunk]], pb[ib[lo : lo + pair_chunk]], reduction="mean")
+                    for lo in range(0, len(ia), pair_chunk)
+                ]
+            )
         return out.reshape(len(a), len(b)).double().cpu()
 
     return cost
 
 
-def match_nearest(coarse: Tensor, coarse_groups: Sequence[Hashable], targets: Tensor,
-                  target_groups: Sequence[Hashable], w_r: float = 0.0, w_q: float = 0.0, chunk: int = 1024,
-                  cost_fn: Callable[[Tensor, Tensor], Tensor] | None = None) -> tuple[Tensor, Tensor]:
+def match_nearest(
+    coarse: Tensor,
+    coarse_groups: Sequence[Hashable],
+    targets: Tensor,
+    target_groups: Sequence[Hashable],
+    w_r: float = 0.0,
+    w_q: float = 0.0,
+    chunk: int = 1024,
+    cost_fn: Callable[[Tensor, Tensor], Tensor] | None = None,
+) -> tuple[Tensor, Tensor]:
     """For each coarse grasp, the index of the cheapest target of its group, and that cost ([M] long, [M]).
 
     The cost is `grasp_cost(., ., w_r, w_q)` unless `cost_fn` (e.g. `chamfer_cost(hand)`) is given.
@@ -94,7 +106,7 @@ def match_nearest(coarse: Tensor, coarse_groups: Sequence[Hashable], targets: Te
             raise TrainError(f"no ground-truth grasp for group {g!r}")
         ks = torch.tensor(by_group[g])
         for lo in range(0, len(ms), chunk):
-            sel = torch.tensor(ms[lo: lo + chunk])
+            sel = torch.tensor(ms[lo : lo + chunk])
             c = cost_fn(coarse[sel], targets[ks])
             best, arg = c.min(dim=1)
             index[sel], cost[sel] = ks[arg], best
@@ -118,8 +130,15 @@ def pairs_ready(path: str | Path, identity: dict[str, Any]) -> bool:
         return False
 
 
-def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig, device: torch.device | str,
-               identity: dict[str, Any] | None = None, progress: bool = True) -> Path:
+def make_pairs(
+    idgc: nn.Module,
+    dataset: Any,
+    path: str | Path,
+    cfg: PairsConfig,
+    device: torch.device | str,
+    identity: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> Path:
     """Run IDGC over every record of `dataset` (a DexGYSDataset), match, and save the pairs to `path`.
 
     `identity` (JSON-able: which IDGC, which data) is stored; an existing file with the same identity is reused,
@@ -150,8 +169,14 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
             if not f.is_file():
                 batch = collate([dataset[i] for i in range(lo, hi)])
                 g = torch.Generator().manual_seed(mix_seed(cfg.seed, c, 0x9A1))
-                out = sample(batch["points"].to(device), batch["guidance"], n=cfg.samples_per_record,
-                             sampler=cfg.sampler, steps=cfg.steps or None, generator=g)
+                out = sample(
+                    batch["points"].to(device),
+                    batch["guidance"],
+                    n=cfg.samples_per_record,
+                    sampler=cfg.sampler,
+                    steps=cfg.steps or None,
+                    generator=g,
+                )
                 save_torch(out.reshape(hi - lo, cfg.samples_per_record, -1).detach().cpu().float(), f)
             chunks.append(torch.load(f, map_location="cpu"))
             bar.update(hi - lo)
@@ -161,11 +186,26 @@ def make_pairs(idgc: nn.Module, dataset: Any, path: str | Path, cfg: PairsConfig
     targets = torch.tensor([r.dex_grasp for r in recs], dtype=torch.float64)
     groups = [(r.obj_id, r.action_id) for r in recs]
     cost_fn = chamfer_cost(idgc.hand, cfg.match_points) if cfg.match == "chamfer" else None
-    target_index, cost = match_nearest(coarse, [groups[i] for i in record_index.tolist()], targets, groups,
-                                       cfg.w_r, cfg.w_q, chunk=256 if cost_fn else 1024, cost_fn=cost_fn)
-    doc = {"format": PAIRS_FORMAT, "version": PAIRS_VERSION, "identity": identity,
-           "record_index": record_index, "coarse": coarse, "target_index": target_index,
-           "target": targets[target_index].float(), "cost": cost.float()}
+    target_index, cost = match_nearest(
+        coarse,
+        [groups[i] for i in record_index.tolist()],
+        targets,
+        groups,
+        cfg.w_r,
+        cfg.w_q,
+        chunk=256 if cost_fn else 1024,
+        cost_fn=cost_fn,
+    )
+    doc = {
+        "format": PAIRS_FORMAT,
+        "version": PAIRS_VERSION,
+        "identity": identity,
+        "record_index": record_index,
+        "coarse": coarse,
+        "target_index": target_index,
+        "target": targets[target_index].float(),
+        "cost": cost.float(),
+    }
     save_torch(doc, path)
     shutil.rmtree(work, ignore_errors=True)
     return path

@@ -69,9 +69,18 @@ def _datasets(cfg: TrainConfig) -> tuple[Any, Any, ObjectSplit]:
         if d.objects:
             raise TrainConfigError(f"{cfg.source or 'config'}: key `data.objects` = {d.objects!r}: no such folder")
         objects = None  # procedural obj_ids (P...) are rebuilt from their id
-    make = lambda: DexGYSDataset(d.root, "train", objects=objects, n_points=d.n_points, hand=d.hand,  # noqa: E731
-                                 seed=cfg.run.seed,
-                                 partial_share=d.partial_share if d.observation == "partial" else 0.0)
+
+    def make() -> DexGYSDataset:
+        return DexGYSDataset(
+            d.root,
+            "train",
+            objects=objects,
+            n_points=d.n_points,
+            hand=d.hand,
+            seed=cfg.run.seed,
+            partial_share=d.partial_share if d.observation == "partial" else 0.0,
+        )
+
     train, val = make(), make()
     return train, val, split_objects(train.records, d.val_fraction, cfg.run.seed)
 
@@ -87,8 +96,10 @@ def _prepare_dir(out: Path, cfg: TrainConfig, resume: bool) -> None:
             old = from_dict(json.loads(saved.read_text()), source=str(saved))
             diff = old.differences(cfg, ignore=RESUME_FREE_KEYS)
             if diff:
-                raise TrainError(f"{out}: the config differs from the run's ({saved}) in {', '.join(diff)}; "
-                                 "resume with the same config or start a new run")
+                raise TrainError(
+                    f"{out}: the config differs from the run's ({saved}) in {', '.join(diff)}; "
+                    "resume with the same config or start a new run"
+                )
         write_json_atomic(saved, cfg.to_dict(), indent=1)
 
 
@@ -126,13 +137,20 @@ def _undo_failed_start(out: Path) -> Iterator[None]:
 def _meta(cfg: TrainConfig, stage: str, model: nn.Module, split: ObjectSplit, **extra: Any) -> dict[str, Any]:
     kind = cfg.stage(stage).kind_of(stage)
     config_dict = cast(Callable[[], dict[str, Any]], model.config_dict)  # every stage model has one
-    return {"stage": stage, "model_config": config_dict(), "hand": cfg.data.hand,
-            "train_config": cfg.to_dict(), "split": split.summary(), **({"kind": kind} if kind != stage else {}),
-            **extra}
+    return {
+        "stage": stage,
+        "model_config": config_dict(),
+        "hand": cfg.data.hand,
+        "train_config": cfg.to_dict(),
+        "split": split.summary(),
+        **({"kind": kind} if kind != stage else {}),
+        **extra,
+    }
 
 
-def _build(cfg: TrainConfig, stage: str, device: torch.device, train_set: Any = None
-           ) -> tuple[nn.Module, dict[str, Any]]:
+def _build(
+    cfg: TrainConfig, stage: str, device: torch.device, train_set: Any = None
+) -> tuple[nn.Module, dict[str, Any]]:
     """The stage's network with its initial weights, and the metadata that says where they came from.
 
     `train_set`: the stage's training view, for kinds whose config depends on it (DGTR's target sets).
@@ -150,15 +168,18 @@ def _build(cfg: TrainConfig, stage: str, device: torch.device, train_set: Any = 
     model = build_model(stage, table, load_hand(cfg.data.hand, device=device), kind.name)
     init = cfg.stage(stage).init
     if getattr(model, "needs_init", False) and not init:
-        raise TrainConfigError(f"{cfg.source or 'config'}: [{stage}.model] trains part of the network only "
-                               f"(w_base = 0): start it from trained weights with --init (or `{stage}.init`)")
+        raise TrainConfigError(
+            f"{cfg.source or 'config'}: [{stage}.model] trains part of the network only "
+            f"(w_base = 0): start it from trained weights with --init (or `{stage}.init`)"
+        )
     # A resumed run's checkpoint replaces these weights later; loading them anyway keeps the check of the source.
     return model, ({"init": load_initial_weights(model, init, stage)} if init else {})
 
 
 # ----- stages --------------------------------------------------------------------------------------------------
-def train_idgc(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
-               stop_after: int | None = None) -> dict[str, Any]:
+def train_idgc(
+    cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True, stop_after: int | None = None
+) -> dict[str, Any]:
     """Train the generator stage (IDGC, or the `[idgc] kind` baseline) into `out`; returns the trainer's summary."""
     out = Path(out)
     with _undo_failed_start(out):
@@ -168,11 +189,22 @@ def train_idgc(cfg: TrainConfig, out: str | Path, resume: bool = False, progress
         kind = stage_kind(cfg, "idgc")
         train_view, val_view = _view(kind, train, split.train), _view(kind, val, split.val)
         model, init = _build(cfg, "idgc", device, train_view)
-        trainer = Trainer(model, train_view, out, cfg.idgc.optim, cfg.run,
-                          val_view, name="idgc", num_workers=cfg.data.num_workers, resume=True,
-                          find_unused_parameters=bool(getattr(model, "has_unused_parameters", False)),
-                          device=device, stop_after=stop_after, progress=progress,
-                          meta=_meta(cfg, "idgc", model, split, **init))
+        trainer = Trainer(
+            model,
+            train_view,
+            out,
+            cfg.idgc.optim,
+            cfg.run,
+            val_view,
+            name="idgc",
+            num_workers=cfg.data.num_workers,
+            resume=True,
+            find_unused_parameters=bool(getattr(model, "has_unused_parameters", False)),
+            device=device,
+            stop_after=stop_after,
+            progress=progress,
+            meta=_meta(cfg, "idgc", model, split, **init),
+        )
         return trainer.fit()
 
 
@@ -188,8 +220,15 @@ def _wait_for_pairs(path: Path, identity: dict[str, Any], poll: float = 5.0) -> 
         time.sleep(poll)
 
 
-def train_qgc(cfg: TrainConfig, out: str | Path, idgc_checkpoint: str | Path, pairs: str | Path | None = None,
-              resume: bool = False, progress: bool = True, stop_after: int | None = None) -> dict[str, Any]:
+def train_qgc(
+    cfg: TrainConfig,
+    out: str | Path,
+    idgc_checkpoint: str | Path,
+    pairs: str | Path | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> dict[str, Any]:
     """Make QGC's pairs with a trained generator (checkpoint or trainer folder of any generator kind: QGC as a
     plug-in for a baseline), then train QGC into `out`."""
     out = Path(out)
@@ -201,14 +240,21 @@ def train_qgc(cfg: TrainConfig, out: str | Path, idgc_checkpoint: str | Path, pa
         pairs_path = Path(pairs) if pairs is not None else out / "qgc_pairs.pt"
         idgc_file = pick_checkpoint(idgc_checkpoint, "best")
         idgc, ck = load_stage_model(idgc_file, device)
-        identity = {"idgc": weights_digest(ck["model"]), "idgc_step": ck["step"], "data": str(train.path),
-                    "n_points": cfg.data.n_points, "seed": cfg.run.seed}
+        identity = {
+            "idgc": weights_digest(ck["model"]),
+            "idgc_step": ck["step"],
+            "data": str(train.path),
+            "n_points": cfg.data.n_points,
+            "seed": cfg.run.seed,
+        }
         previous = latest_checkpoint(out)
         if previous is not None:
             made_with = (load_checkpoint(previous).get("meta") or {}).get("idgc_digest")
             if made_with != identity["idgc"]:
-                raise TrainError(f"{out}: this QGC run was trained on pairs of another IDGC ({made_with}, now "
-                                 f"{identity['idgc']}, from {idgc_file}); remove {out} to retrain QGC on the new IDGC")
+                raise TrainError(
+                    f"{out}: this QGC run was trained on pairs of another IDGC ({made_with}, now "
+                    f"{identity['idgc']}, from {idgc_file}); remove {out} to retrain QGC on the new IDGC"
+                )
         if info.is_main:
             make_pairs(idgc, train, pairs_path, cfg.pairs, device, identity, progress=progress)
         else:  # rank 0 makes the pairs once; the others wait for its file (an older one does not count)
@@ -216,16 +262,36 @@ def train_qgc(cfg: TrainConfig, out: str | Path, idgc_checkpoint: str | Path, pa
         del idgc
         doc = load_pairs(pairs_path)
         model, init = _build(cfg, "qgc", device)
-        trainer = Trainer(model, QGCPairDataset(train, doc, split.train), out, cfg.qgc.optim, cfg.run,
-                          QGCPairDataset(val, doc, split.val), name="qgc", num_workers=cfg.data.num_workers,
-                          resume=True, device=device, stop_after=stop_after, progress=progress,
-                          meta=_meta(cfg, "qgc", model, split, idgc_checkpoint=str(idgc_file),
-                                     idgc_digest=identity["idgc"], pairs=str(pairs_path), **init))
+        trainer = Trainer(
+            model,
+            QGCPairDataset(train, doc, split.train),
+            out,
+            cfg.qgc.optim,
+            cfg.run,
+            QGCPairDataset(val, doc, split.val),
+            name="qgc",
+            num_workers=cfg.data.num_workers,
+            resume=True,
+            device=device,
+            stop_after=stop_after,
+            progress=progress,
+            meta=_meta(
+                cfg,
+                "qgc",
+                model,
+                split,
+                idgc_checkpoint=str(idgc_file),
+                idgc_digest=identity["idgc"],
+                pairs=str(pairs_path),
+                **init,
+            ),
+        )
         return trainer.fit()
 
 
-def train_all(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
-              stop_after: int | None = None) -> dict[str, Any]:
+def train_all(
+    cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress: bool = True, stop_after: int | None = None
+) -> dict[str, Any]:
     """IDGC, then pairs, then QGC, in RUN_DIR/idgc, RUN_DIR/qgc_pairs.pt, RUN_DIR/qgc; resumable at every step."""
     run_dir = Path(run_dir)
     with _undo_failed_start(run_dir):
@@ -238,8 +304,15 @@ def train_all(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progr
             if cfg.qgc.kind_of("qgc") == "none":  # a generator alone (a baseline without the plug-in QGC)
                 qgc = None
             else:
-                qgc = train_qgc(cfg, run_dir / "qgc", run_dir / "idgc", pairs=run_dir / "qgc_pairs.pt",
-                                resume=True, progress=progress, stop_after=stop_after)
+                qgc = train_qgc(
+                    cfg,
+                    run_dir / "qgc",
+                    run_dir / "idgc",
+                    pairs=run_dir / "qgc_pairs.pt",
+                    resume=True,
+                    progress=progress,
+                    stop_after=stop_after,
+                )
         finally:
             if joined and torch.distributed.is_initialized():
                 torch.distributed.destroy_process_group()

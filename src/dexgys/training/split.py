@@ -26,8 +26,12 @@ class ObjectSplit:
 
     def summary(self) -> dict[str, Any]:
         """Counts and the held-out object ids (for logs and model.json)."""
-        return {"train_records": len(self.train), "val_records": len(self.val),
-                "train_objects": len(self.train_objects), "val_objects": sorted(self.val_objects)}
+        return {
+            "train_records": len(self.train),
+            "val_records": len(self.val),
+            "train_objects": len(self.train_objects),
+            "val_objects": sorted(self.val_objects),
+        }
 
 
 def _rank(seed: int, category: str, obj_id: str) -> str:

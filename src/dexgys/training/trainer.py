@@ -80,14 +80,23 @@ def shard(batch: Sequence[int], rank: int, world: int) -> list[int]:
     """This process's contiguous share of a global batch (as DistributedSampler, but per batch)."""
     k, r = divmod(len(batch), world)
     lo = rank * k + min(rank, r)
-    return list(batch[lo: lo + k + (1 if rank < r else 0)])
+    return list(batch[lo : lo + k + (1 if rank < r else 0)])
 
 
 class RunBatchSampler:
     """Batches of (epoch, index) keys from a resume point to the last step, for one process of `world`."""
 
-    def __init__(self, n: int, batch_size: int, seed: int, start_epoch: int, start_batch: int, steps: int,
-                 rank: int = 0, world: int = 1) -> None:
+    def __init__(
+        self,
+        n: int,
+        batch_size: int,
+        seed: int,
+        start_epoch: int,
+        start_batch: int,
+        steps: int,
+        rank: int = 0,
+        world: int = 1,
+    ) -> None:
         self.n, self.batch_size, self.seed = n, batch_size, seed
         self.start_epoch, self.start_batch, self.steps = start_epoch, start_batch, steps
         self.rank, self.world = rank, world
@@ -101,7 +110,7 @@ class RunBatchSampler:
         while done < self.steps:
             order = epoch_permutation(self.n, self.seed, epoch)
             while b < self.per_epoch and done < self.steps:
-                batch = order[b * self.batch_size:(b + 1) * self.batch_size]
+                batch = order[b * self.batch_size : (b + 1) * self.batch_size]
                 yield [(epoch, i) for i in shard(batch, self.rank, self.world)]
                 b += 1
                 done += 1
@@ -303,11 +312,25 @@ class Trainer:
     `stop_after` ends early (with a checkpoint) without changing the schedule, as a kill followed by resume would.
     """
 
-    def __init__(self, model: nn.Module, train_set: Dataset, out: str | Path, optim: OptimConfig, run: RunConfig,
-                 val_set: Dataset | None = None, *, name: str = "train", num_workers: int = 0,
-                 resume: bool = False, device: str | torch.device | None = None, stop_after: int | None = None,
-                 progress: bool = True, meta: dict[str, Any] | None = None, find_unused_parameters: bool = False,
-                 on_step: StepHook | None = None) -> None:
+    def __init__(
+        self,
+        model: nn.Module,
+        train_set: Dataset,
+        out: str | Path,
+        optim: OptimConfig,
+        run: RunConfig,
+        val_set: Dataset | None = None,
+        *,
+        name: str = "train",
+        num_workers: int = 0,
+        resume: bool = False,
+        device: str | torch.device | None = None,
+        stop_after: int | None = None,
+        progress: bool = True,
+        meta: dict[str, Any] | None = None,
+        find_unused_parameters: bool = False,
+        on_step: StepHook | None = None,
+    ) -> None:
         self.model = model
         self.train_set = train_set
         self.val_set = val_set if val_set is not None and _dataset_len(val_set) > 0 else None
@@ -341,8 +364,9 @@ class Trainer:
         latest = latest_checkpoint(self.out)
         used = latest is not None or any((self.out / m).exists() for m in RUN_MARKERS)
         if not self.resume and used:
-            raise TrainError(f"{self.out} already holds a training run; pass --resume to continue it "
-                             "or choose an empty --out folder")
+            raise TrainError(
+                f"{self.out} already holds a training run; pass --resume to continue it or choose an empty --out folder"
+            )
         return latest
 
     def _init_dist(self) -> None:
@@ -356,7 +380,8 @@ class Trainer:
         opt = torch.optim.Adam(params, lr=o.lr, weight_decay=o.weight_decay)
         total = self.total_steps
         sched = torch.optim.lr_scheduler.LambdaLR(
-            opt, lambda s: cosine_factor(s, total, o.lr, o.lr_min, o.warmup_steps))
+            opt, lambda s: cosine_factor(s, total, o.lr, o.lr_min, o.warmup_steps)
+        )
         return opt, sched
 
     # ----- the loop --------------------------------------------------------------------------------------------
@@ -378,18 +403,22 @@ class Trainer:
             ddp = None
             if self.dist.world > 1:
                 ids = [self.device.index] if self.device.type == "cuda" else None
-                ddp = DistributedDataParallel(_LossModule(model), device_ids=ids,
-                                              find_unused_parameters=self.find_unused_parameters)
+                ddp = DistributedDataParallel(
+                    _LossModule(model), device_ids=ids, find_unused_parameters=self.find_unused_parameters
+                )
             last_ckpt = self._train(model, ddp, opt, sched, st, log, tb, resume_from)
             if tb is not None:
                 tb.close()
             if ddp is not None:
                 dist.barrier()
-            return {"step": st.step, "total_steps": self.total_steps,
-                    "best_val": st.best if st.best < math.inf else None,
-                    "checkpoint": str(last_ckpt) if last_ckpt else None,
-                    "best": str(self.out / "best.pt") if (self.out / "best.pt").is_file() else None,
-                    "finished": st.step >= self.total_steps}
+            return {
+                "step": st.step,
+                "total_steps": self.total_steps,
+                "best_val": st.best if st.best < math.inf else None,
+                "checkpoint": str(last_ckpt) if last_ckpt else None,
+                "best": str(self.out / "best.pt") if (self.out / "best.pt").is_file() else None,
+                "finished": st.step >= self.total_steps,
+            }
         finally:
             if self._created_group and dist.is_initialized():
                 dist.destroy_process_group()
@@ -401,19 +430,37 @@ class Trainer:
         load_trainable_state_dict(model, ck["model"], str(path))
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
-        st = _RunState(ck["step"], ck["epoch"], ck["batch_in_epoch"], ck["wall_time"], ck.get("best_val", math.inf),
-                       _Window.from_state(ck.get("window"), self.device))
+        st = _RunState(
+            ck["step"],
+            ck["epoch"],
+            ck["batch_in_epoch"],
+            ck["wall_time"],
+            ck.get("best_val", math.inf),
+            _Window.from_state(ck.get("window"), self.device),
+        )
         set_rng_state(ck["rng"])
         o = self.optim_cfg
         for g in opt.param_groups:  # the same expression LambdaLR uses: exact when the schedule is unchanged
             g["lr"] = g["initial_lr"] * cosine_factor(st.step, self.total_steps, o.lr, o.lr_min, o.warmup_steps)
         if ck.get("total_steps") != self.total_steps and self.dist.is_main:
-            print(f"{self.name}: schedule length changed from {ck.get('total_steps')} to "
-                  f"{self.total_steps} steps on resume", file=sys.stderr)
+            print(
+                f"{self.name}: schedule length changed from {ck.get('total_steps')} to "
+                f"{self.total_steps} steps on resume",
+                file=sys.stderr,
+            )
         return st
 
-    def _train(self, model: nn.Module, ddp: nn.Module | None, opt: torch.optim.Optimizer, sched: Any,
-               st: _RunState, log: MetricsLog, tb: Any, last_ckpt: Path | None) -> Path | None:
+    def _train(
+        self,
+        model: nn.Module,
+        ddp: nn.Module | None,
+        opt: torch.optim.Optimizer,
+        sched: Any,
+        st: _RunState,
+        log: MetricsLog,
+        tb: Any,
+        last_ckpt: Path | None,
+    ) -> Path | None:
         """The steps from `st` to the end (or `stop_after`), logged, validated and checkpointed; the last
         checkpoint written (`last_ckpt` when none is)."""
         forward: _LossFn = ddp if ddp is not None else _loss_fn(model)
@@ -425,8 +472,15 @@ class Trainer:
         loader = self._loader(st.epoch, st.pos, remaining)
         t_seg = time.perf_counter()
         t_data = time.perf_counter()
-        with tqdm(total=self.total_steps, initial=st.step, desc=self.name, unit="step", file=sys.stderr,
-                  disable=not (self.progress and self.dist.is_main), dynamic_ncols=True) as bar:
+        with tqdm(
+            total=self.total_steps,
+            initial=st.step,
+            desc=self.name,
+            unit="step",
+            file=sys.stderr,
+            disable=not (self.progress and self.dist.is_main),
+            dynamic_ncols=True,
+        ) as bar:
             for batch in loader if remaining > 0 else ():
                 t0 = time.perf_counter()
                 st.window.data_s += t0 - t_data
@@ -450,8 +504,15 @@ class Trainer:
                 t_data = time.perf_counter()
         return last_ckpt
 
-    def _step(self, forward: _LossFn, params: list[nn.Parameter],
-              opt: torch.optim.Optimizer, sched: Any, batch: dict[str, Any], st: _RunState) -> None:
+    def _step(
+        self,
+        forward: _LossFn,
+        params: list[nn.Parameter],
+        opt: torch.optim.Optimizer,
+        sched: Any,
+        batch: dict[str, Any],
+        st: _RunState,
+    ) -> None:
         """One optimiser step on `batch` (the model's noise seeded by the step), then `st` one step on."""
         batch = to_device(batch, self.device)
         seed_step(mix_seed(self.run_cfg.seed, st.step, self.dist.rank, 0x7E1), self.device)
@@ -478,7 +539,8 @@ class Trainer:
         if st.step % self.run_cfg.log_every == 0 or done:
             row.update(st.window.flush(self.name, st.step))
         val_due = self.val_set is not None and (
-            (self.run_cfg.val_every and st.step % self.run_cfg.val_every == 0) or st.step == self.total_steps)
+            (self.run_cfg.val_every and st.step % self.run_cfg.val_every == 0) or st.step == self.total_steps
+        )
         if val_due:
             val = self.validate(model)
             row.update({f"val_{k}": v for k, v in val.items()})
@@ -487,11 +549,17 @@ class Trainer:
                 self._save_best(model, st.step, st.epoch, val)
         return row
 
-    def _write_row(self, row: dict[str, Any], st: _RunState, lr: float, now: float, log: MetricsLog, tb: Any,
-                   bar: Any) -> dict[str, Any]:
+    def _write_row(
+        self, row: dict[str, Any], st: _RunState, lr: float, now: float, log: MetricsLog, tb: Any, bar: Any
+    ) -> dict[str, Any]:
         """`row` with its step, epoch, lr and wall time, appended to metrics.csv (and TensorBoard) and shown."""
-        row = {"step": st.step, "epoch": round(st.step / self.steps_per_epoch, 6), "lr": lr,
-               **row, "wall_s": round(now, 3)}
+        row = {
+            "step": st.step,
+            "epoch": round(st.step / self.steps_per_epoch, 6),
+            "lr": lr,
+            **row,
+            "wall_s": round(now, 3),
+        }
         log.append(row)
         if tb is not None:
             self._tb_write(tb, row)
@@ -501,13 +569,20 @@ class Trainer:
 
     def _loader(self, epoch: int, pos: int, steps: int) -> DataLoader:
         n = _dataset_len(self.train_set)
-        sampler = RunBatchSampler(n, self.optim_cfg.batch_size, self.run_cfg.seed, epoch, pos, steps,
-                                  self.dist.rank, self.dist.world)
+        sampler = RunBatchSampler(
+            n, self.optim_cfg.batch_size, self.run_cfg.seed, epoch, pos, steps, self.dist.rank, self.dist.world
+        )
         # A seeded generator: the loader's base seed then never comes from (or advances) the global RNG.
         gen = torch.Generator().manual_seed(mix_seed(self.run_cfg.seed, epoch, pos, 0xDA7A))
-        return DataLoader(EpochKeyed(self.train_set), batch_sampler=sampler, collate_fn=collate,
-                          num_workers=self.num_workers, generator=gen,
-                          pin_memory=self.device.type == "cuda", persistent_workers=False)
+        return DataLoader(
+            EpochKeyed(self.train_set),
+            batch_sampler=sampler,
+            collate_fn=collate,
+            num_workers=self.num_workers,
+            generator=gen,
+            pin_memory=self.device.type == "cuda",
+            persistent_workers=False,
+        )
 
     @torch.no_grad()
     def validate(self, model: nn.Module | None = None) -> dict[str, float]:
@@ -536,8 +611,9 @@ class Trainer:
                 out = _loss_fn(model)(batch)
                 for k, v in out.items():
                     if isinstance(v, Tensor) and v.numel() == 1:
-                        sums[k] = sums.get(k, torch.zeros((), dtype=torch.float64, device=self.device)) \
-                            + v.detach().double() * len(idx)
+                        sums[k] = sums.get(
+                            k, torch.zeros((), dtype=torch.float64, device=self.device)
+                        ) + v.detach().double() * len(idx)
                 count += len(idx)
         if self.dist.world > 1:
             keys = sorted(sums)
@@ -566,24 +642,58 @@ class Trainer:
     def _state(self, model: nn.Module) -> dict[str, Tensor]:
         return {k: v.detach().cpu() for k, v in trainable_state_dict(model).items()}
 
-    def _checkpoint(self, model: nn.Module, opt: torch.optim.Optimizer, sched: Any, step: int, epoch: int,
-                    pos: int, wall: float, best: float, acc: _Window) -> Path | None:
+    def _checkpoint(
+        self,
+        model: nn.Module,
+        opt: torch.optim.Optimizer,
+        sched: Any,
+        step: int,
+        epoch: int,
+        pos: int,
+        wall: float,
+        best: float,
+        acc: _Window,
+    ) -> Path | None:
         acc.check_finite(self.name, step)
         if not self.dist.is_main:
             return None
-        ck = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "name": self.name, "kind": "train",
-              "model": self._state(model), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-              "step": step, "epoch": epoch, "batch_in_epoch": pos, "total_steps": self.total_steps,
-              "steps_per_epoch": self.steps_per_epoch, "wall_time": wall, "best_val": best,
-              "window": acc.state(), "rng": rng_state(), "meta": self.meta, "world_size": self.dist.world}
+        ck = {
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
+            "name": self.name,
+            "kind": "train",
+            "model": self._state(model),
+            "optimizer": opt.state_dict(),
+            "scheduler": sched.state_dict(),
+            "step": step,
+            "epoch": epoch,
+            "batch_in_epoch": pos,
+            "total_steps": self.total_steps,
+            "steps_per_epoch": self.steps_per_epoch,
+            "wall_time": wall,
+            "best_val": best,
+            "window": acc.state(),
+            "rng": rng_state(),
+            "meta": self.meta,
+            "world_size": self.dist.world,
+        }
         path = save_torch(ck, self.out / f"step_{step:08d}.pt")
         for _, old in checkpoint_files(self.out)[: -self.run_cfg.keep_checkpoints]:
             old.unlink(missing_ok=True)
         return path
 
     def _save_best(self, model: nn.Module, step: int, epoch: int, val: dict[str, float]) -> None:
-        ck = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "name": self.name, "kind": "best",
-              "model": self._state(model), "step": step, "epoch": epoch, "val": val, "meta": self.meta}
+        ck = {
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
+            "name": self.name,
+            "kind": "best",
+            "model": self._state(model),
+            "step": step,
+            "epoch": epoch,
+            "val": val,
+            "meta": self.meta,
+        }
         save_torch(ck, self.out / "best.pt")
 
 
@@ -605,8 +715,10 @@ class _Window:
     def check_finite(self, name: str, step: int) -> None:
         bad = [k for k, v in self.sums.items() if not bool(torch.isfinite(v))]
         if bad:
-            raise TrainError(f"{name}: non-finite {', '.join(bad)} by step {step}; resume from the previous "
-                             "checkpoint with a lower lr or a smaller grad_clip")
+            raise TrainError(
+                f"{name}: non-finite {', '.join(bad)} by step {step}; resume from the previous "
+                "checkpoint with a lower lr or a smaller grad_clip"
+            )
 
     def flush(self, name: str, step: int) -> dict[str, float]:
         self.check_finite(name, step)

@@ -132,22 +132,44 @@ def _describe(events: list[dict]) -> tuple[list[str], list[str]]:
     return errors, console
 
 
-def capture(url: str, width: int = 1280, height: int = 800, wait: float = 8.0, executable: str | None = None,
-            timeout: float = 60.0, script: str | None = None) -> PageCapture:
+def capture(
+    url: str,
+    width: int = 1280,
+    height: int = 800,
+    wait: float = 8.0,
+    executable: str | None = None,
+    timeout: float = 60.0,
+    script: str | None = None,
+) -> PageCapture:
     """Open `url` in headless Chromium, let it run `wait` seconds, and return its screenshot and logged errors.
 
     `script` (JavaScript) runs in the page just before the screenshot (e.g. to close a notification).
     """
     exe = executable or find_chromium()
     if exe is None:
-        raise BrowserError("no chromium found (install Debian's package: apt-get install chromium, or set "
-                           "DEXGYS_CHROMIUM to the executable)")
+        raise BrowserError(
+            "no chromium found (install Debian's package: apt-get install chromium, or set "
+            "DEXGYS_CHROMIUM to the executable)"
+        )
     with tempfile.TemporaryDirectory(prefix="dexgys-chromium-") as tmp:
         profile = Path(tmp)
-        args = [exe, "--headless=new", "--no-sandbox", "--no-first-run", "--no-default-browser-check",
-                "--disable-dev-shm-usage", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                "--hide-scrollbars", "--mute-audio", f"--user-data-dir={profile}", "--remote-debugging-port=0",
-                "--remote-debugging-address=127.0.0.1", f"--window-size={int(width)},{int(height)}", "about:blank"]
+        args = [
+            exe,
+            "--headless=new",
+            "--no-sandbox",
+            "--no-first-run",
+            "--no-default-browser-check",
+            "--disable-dev-shm-usage",
+            "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--hide-scrollbars",
+            "--mute-audio",
+            f"--user-data-dir={profile}",
+            "--remote-debugging-port=0",
+            "--remote-debugging-address=127.0.0.1",
+            f"--window-size={int(width)},{int(height)}",
+            "about:blank",
+        ]
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             port = _wait_port(profile, proc, timeout)
@@ -160,8 +182,13 @@ def capture(url: str, width: int = 1280, height: int = 800, wait: float = 8.0, e
             try:
                 for domain in ("Page", "Runtime", "Log"):
                     s.call(f"{domain}.enable")
-                s.call("Emulation.setDeviceMetricsOverride", width=int(width), height=int(height),
-                       deviceScaleFactor=1, mobile=False)
+                s.call(
+                    "Emulation.setDeviceMetricsOverride",
+                    width=int(width),
+                    height=int(height),
+                    deviceScaleFactor=1,
+                    mobile=False,
+                )
                 s.call("Page.navigate", url=url)
                 s.pump(wait)
                 if script:

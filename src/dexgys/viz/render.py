@@ -147,8 +147,10 @@ def parse_views(text: str) -> list[str]:
         return list(VIEWS)
     bad = [v for v in names if v not in VIEWS]
     if bad or not names:
-        raise RenderError(f"unknown view {', '.join(map(repr, bad)) or repr(text)}; choose from "
-                          f"{', '.join(VIEWS)} or all (comma-separated)")
+        raise RenderError(
+            f"unknown view {', '.join(map(repr, bad)) or repr(text)}; choose from "
+            f"{', '.join(VIEWS)} or all (comma-separated)"
+        )
     return names
 
 
@@ -177,9 +179,15 @@ def hand_meshes(hand: Any, pose: Any) -> list[trimesh.Trimesh]:
     return list(posed_hand_meshes(hand, pose).values())
 
 
-def grasp_scene(hand: Any = None, pose: Any = None, obj: Any = None, *, hand_color: Color = HAND_COLOR,
-                object_color: Color = OBJECT_COLOR, part_colors: Sequence[Color] | None = None
-                ) -> tuple[list[trimesh.Trimesh], list[Color]]:
+def grasp_scene(
+    hand: Any = None,
+    pose: Any = None,
+    obj: Any = None,
+    *,
+    hand_color: Color = HAND_COLOR,
+    object_color: Color = OBJECT_COLOR,
+    part_colors: Sequence[Color] | None = None,
+) -> tuple[list[trimesh.Trimesh], list[Color]]:
     """The meshes and colours of a grasp picture, for `render_meshes`: the object first, then the posed hand.
 
     `obj` is a mesh or an ObjectAsset (drawn whole in `object_color`), or, with `part_colors`, an ObjectAsset
@@ -201,8 +209,9 @@ def grasp_scene(hand: Any = None, pose: Any = None, obj: Any = None, *, hand_col
     return meshes, colors
 
 
-def grasp_sheet(hand: Any, poses: Any, object_mesh: trimesh.Trimesh | None, views: Sequence[str] = ("iso",),
-                size: int = 320) -> np.ndarray:
+def grasp_sheet(
+    hand: Any, poses: Any, object_mesh: trimesh.Trimesh | None, views: Sequence[str] = ("iso",), size: int = 320
+) -> np.ndarray:
     """A picture sheet of grasps: one row per grasp, one column per view (object grey, hand blue)."""
     if not 16 <= size <= MAX_SIZE:
         raise RenderError(f"picture size must be 16-{MAX_SIZE} px, got {size}")
@@ -212,8 +221,9 @@ def grasp_sheet(hand: Any, poses: Any, object_mesh: trimesh.Trimesh | None, view
         raise RenderError(f"unknown view(s) {unknown}; choose from {', '.join(VIEWS)}")
     images = []
     for pose in poses:
-        meshes, colors = grasp_scene(hand, pose[None].cpu() if hasattr(pose, "cpu") else np.asarray(pose)[None],
-                                     object_mesh)
+        meshes, colors = grasp_scene(
+            hand, pose[None].cpu() if hasattr(pose, "cpu") else np.asarray(pose)[None], object_mesh
+        )
         for v in views:
             az, el = VIEWS[v]
             images.append(render_meshes(meshes, colors, width=size, height=size, azimuth=az, elevation=el))
@@ -245,14 +255,22 @@ def retarget_picture(obj: Any, hand: Any, pose: Any, width: int = 320, height: i
     from dexgys.geometry import axis_angle_to_matrix  # local: imports torch
 
     meshes, colors = grasp_scene(hand, pose.reshape(1, -1), obj, hand_color=SKIN_COLOR, part_colors=SKIN_PART_COLORS)
-    normal = (axis_angle_to_matrix(pose.reshape(1, -1)[:, 3:6].double())[0]
-              @ torch.tensor(hand.config.palm_normal, dtype=torch.float64)).numpy()
+    normal = (
+        axis_angle_to_matrix(pose.reshape(1, -1)[:, 3:6].double())[0]
+        @ torch.tensor(hand.config.palm_normal, dtype=torch.float64)
+    ).numpy()
     az, el = view_from(normal, turn=70.0)  # from beside the palm, so the object does not hide the fingers
     return render_meshes(meshes, colors, width=width, height=height, azimuth=az, elevation=el)
 
 
-def retarget_sheet(objects: Sequence[Any], human: Any, human_poses: Any, robots: Sequence[Any],
-                   robot_poses: Sequence[Any], size: int = 320) -> np.ndarray:
+def retarget_sheet(
+    objects: Sequence[Any],
+    human: Any,
+    human_poses: Any,
+    robots: Sequence[Any],
+    robot_poses: Sequence[Any],
+    size: int = 320,
+) -> np.ndarray:
     """Rows of [human, robot 1, robot 2, ...] `retarget_picture`s, one row per grasp (object i, pose i)."""
     ims = []
     for i, obj in enumerate(objects):

@@ -93,8 +93,11 @@ def _recording_steps(rec: Recording, phase: list[str]) -> Iterator[None]:
         pushed = np.nonzero(np.abs(d.xfrc_applied[:, :3]).sum(1) > 0)[0]
         if len(pushed):
             label = f"push {direction_name(d.xfrc_applied[pushed[0], :3])}"
-        elif gravity_test and np.linalg.norm(m.opt.gravity) > 0 and \
-                not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY:
+        elif (
+            gravity_test
+            and np.linalg.norm(m.opt.gravity) > 0
+            and not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY
+        ):
             label = f"gravity {direction_name(m.opt.gravity)}"
         else:
             label = phase[0]
@@ -120,8 +123,9 @@ def _label_calls(target: Any, method: str, labels: tuple[str, ...], phase: list[
     setattr(target, method, wrapped)
 
 
-def record_test(protocol: str, hand: Any, obj: Any, pose: np.ndarray, cfg: Any,
-                decomposition: str | None = None) -> Recording:
+def record_test(
+    protocol: str, hand: Any, obj: Any, pose: np.ndarray, cfg: Any, decomposition: str | None = None
+) -> Recording:
     """Run `protocol`'s test of one pose [6 + J] and record it step by step (the simulator is not changed)."""
     sim = make_simulator(protocol, hand, obj, cfg, decomposition)
     rec = Recording(protocol)
@@ -147,8 +151,12 @@ def pick_frames(frames: list[Frame], count: int) -> list[Frame]:
         return list(frames)
     keep = set(np.linspace(0, len(frames) - 1, count).round().astype(int).tolist())
     for k in range(len(frames)):
-        if k == 0 or k == len(frames) - 1 or frames[k].phase != frames[k - 1].phase or \
-                frames[k].phase != frames[min(k + 1, len(frames) - 1)].phase:
+        if (
+            k == 0
+            or k == len(frames) - 1
+            or frames[k].phase != frames[k - 1].phase
+            or frames[k].phase != frames[min(k + 1, len(frames) - 1)].phase
+        ):
             keep.add(k)
     return [frames[k] for k in sorted(keep)]
 
@@ -185,8 +193,9 @@ def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
     return ImageFont.load_default(size)
 
 
-def _wrap(draw: ImageDraw.ImageDraw, text: str, font: ImageFont.FreeTypeFont | ImageFont.ImageFont,
-          width: int) -> list[str]:
+def _wrap(
+    draw: ImageDraw.ImageDraw, text: str, font: ImageFont.FreeTypeFont | ImageFont.ImageFont, width: int
+) -> list[str]:
     """Words of `text` in lines no wider than `width` px."""
     lines: list[str] = []
     for word in text.split():
@@ -215,8 +224,14 @@ def overlay(image: np.ndarray, top: str, bottom: str, ok: bool | None) -> np.nda
     return np.asarray(img)
 
 
-def render_frames(rec: Recording, count: int = 120, width: int = 480, height: int = 360,
-                  azimuth: float | None = None, elevation: float = -25.0) -> list[np.ndarray]:
+def render_frames(
+    rec: Recording,
+    count: int = 120,
+    width: int = 480,
+    height: int = 360,
+    azimuth: float | None = None,
+    elevation: float = -25.0,
+) -> list[np.ndarray]:
     """`count` frames of the recording (hand blue, object orange), phase and verdict written over each.
 
     The camera looks at the object from the side the hand is on at the start, turned 30 degrees (`azimuth`,
@@ -249,8 +264,7 @@ def render_frames(rec: Recording, count: int = 120, width: int = 480, height: in
     if azimuth is None:
         hand = [b for b in range(1, m.nbody) if b != obj and m.body_mocapid[b] < 0]
         side = d.xpos[hand].mean(0) - d.xpos[obj] if hand else np.array([1.0, 0.0, 0.0])
-        azimuth = float(np.degrees(np.arctan2(-side[1], -side[0]))) + 30.0 if np.linalg.norm(side[:2]) > 1e-6 \
-            else 135.0
+        azimuth = float(np.degrees(np.arctan2(-side[1], -side[0]))) + 30.0 if np.linalg.norm(side[:2]) > 1e-6 else 135.0
     cam.azimuth, cam.elevation = azimuth, elevation
     opt = mujoco.MjvOption()
     opt.geomgroup[:] = 1
@@ -280,10 +294,13 @@ def encode_video(frames: list[np.ndarray], suffix: str, fps: float = 20.0) -> by
         raise ReplayError("no frames to write")
     buf = io.BytesIO()
     if suffix == ".gif":
-        imgs = [Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-                for f in frames]
-        imgs[0].save(buf, format="GIF", save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0,
-                     optimize=False)
+        imgs = [
+            Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+            for f in frames
+        ]
+        imgs[0].save(
+            buf, format="GIF", save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0, optimize=False
+        )
         return buf.getvalue()
     if suffix == ".mp4":
         import av  # local: about a second to import, and only an MP4 needs it
@@ -294,8 +311,9 @@ def encode_video(frames: list[np.ndarray], suffix: str, fps: float = 20.0) -> by
             stream.width, stream.height = w - w % 2, h - h % 2
             stream.pix_fmt = "yuv420p"
             for f in frames:
-                frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(f[:stream.height, :stream.width]),
-                                                   format="rgb24")
+                frame = av.VideoFrame.from_ndarray(
+                    np.ascontiguousarray(f[: stream.height, : stream.width]), format="rgb24"
+                )
                 for packet in stream.encode(frame):
                     container.mux(packet)
             for packet in stream.encode():

@@ -33,7 +33,7 @@ from dexgys.viz.palette import (
 )
 from dexgys.viz.render import posed_hand_meshes
 
-CONTACT_DISTANCE = 0.005     # m: hand surface points this close to the object are drawn as contacts
+CONTACT_DISTANCE = 0.005  # m: hand surface points this close to the object are drawn as contacts
 HTML_SECONDS_PER_GRASP = 3.0  # s each grasp shows in the page's timeline
 
 
@@ -98,8 +98,9 @@ def _concatenate(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
     return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))
 
 
-def grasp_views(hand: Any, asset: Any, records: list[tuple[int, Any]],
-                evals: dict[int, dict[str, Any]] | None = None) -> list[GraspView]:
+def grasp_views(
+    hand: Any, asset: Any, records: list[tuple[int, Any]], evals: dict[int, dict[str, Any]] | None = None
+) -> list[GraspView]:
     """One GraspView per (index, record): the posed hand, its contacts and, with `evals`, its verdict."""
     views = []
     for i, rec in records:
@@ -108,12 +109,17 @@ def grasp_views(hand: Any, asset: Any, records: list[tuple[int, Any]],
         touching = [str(c) for c in (row or {}).get("contacts") or []]
         inside = [m for name, m in links.items() if name in touching]
         whole = _concatenate(list(links.values()))
-        views.append(GraspView(
-            index=i, text=str(getattr(rec, "guidance", "") or ""),
-            hand=_concatenate([m for name, m in links.items() if name not in touching]) if inside
-            else whole,
-            contact_links=_concatenate(inside) if inside else None,
-            contact_points=contact_points(whole, asset), verdict=verdict_line(row), contacts=touching))
+        views.append(
+            GraspView(
+                index=i,
+                text=str(getattr(rec, "guidance", "") or ""),
+                hand=_concatenate([m for name, m in links.items() if name not in touching]) if inside else whole,
+                contact_links=_concatenate(inside) if inside else None,
+                contact_points=contact_points(whole, asset),
+                verdict=verdict_line(row),
+                contacts=touching,
+            )
+        )
     return views
 
 
@@ -140,8 +146,13 @@ def _object_nodes(server: Any, asset: Any) -> list[tuple[str, tuple[int, int, in
         if not len(mesh.faces):
             continue
         rgb = part_color(k, VIEWER_PART_RGB)
-        server.scene.add_mesh_simple(f"/object/{part}", np.asarray(mesh.vertices, dtype=np.float32),
-                                     np.asarray(mesh.faces, dtype=np.uint32), color=rgb, side="double")
+        server.scene.add_mesh_simple(
+            f"/object/{part}",
+            np.asarray(mesh.vertices, dtype=np.float32),
+            np.asarray(mesh.faces, dtype=np.uint32),
+            color=rgb,
+            side="double",
+        )
         legend.append((asset.part_labels.get(part, part), rgb))
     return legend
 
@@ -149,23 +160,44 @@ def _object_nodes(server: Any, asset: Any) -> list[tuple[str, tuple[int, int, in
 def _grasp_nodes(server: Any, view: GraspView, visible: bool) -> list[Any]:
     """Add one grasp's nodes (hand, touching links, contact points); returns their handles."""
     base = f"/grasps/g{view.index}"
-    nodes = [server.scene.add_mesh_simple(f"{base}/hand", np.asarray(view.hand.vertices, dtype=np.float32),
-                                          np.asarray(view.hand.faces, dtype=np.uint32), color=VIEWER_HAND_RGB,
-                                          visible=visible)]
+    nodes = [
+        server.scene.add_mesh_simple(
+            f"{base}/hand",
+            np.asarray(view.hand.vertices, dtype=np.float32),
+            np.asarray(view.hand.faces, dtype=np.uint32),
+            color=VIEWER_HAND_RGB,
+            visible=visible,
+        )
+    ]
     if view.contact_links is not None:
-        nodes.append(server.scene.add_mesh_simple(
-            f"{base}/touching", np.asarray(view.contact_links.vertices, dtype=np.float32),
-            np.asarray(view.contact_links.faces, dtype=np.uint32), color=VIEWER_CONTACT_LINK_RGB, visible=visible))
+        nodes.append(
+            server.scene.add_mesh_simple(
+                f"{base}/touching",
+                np.asarray(view.contact_links.vertices, dtype=np.float32),
+                np.asarray(view.contact_links.faces, dtype=np.uint32),
+                color=VIEWER_CONTACT_LINK_RGB,
+                visible=visible,
+            )
+        )
     if len(view.contact_points):
-        nodes.append(server.scene.add_point_cloud(f"{base}/contacts", np.asarray(view.contact_points, np.float32),
-                                                  colors=VIEWER_CONTACT_POINT_RGB, point_size=0.003, visible=visible))
+        nodes.append(
+            server.scene.add_point_cloud(
+                f"{base}/contacts",
+                np.asarray(view.contact_points, np.float32),
+                colors=VIEWER_CONTACT_POINT_RGB,
+                point_size=0.003,
+                visible=visible,
+            )
+        )
     return nodes
 
 
 def _legend(legend: list[tuple[str, tuple[int, int, int]]], obj_line: str) -> str:
     parts = ", ".join(f"<span style='color:rgb{rgb}'>&#9632;</span> {name}" for name, rgb in legend)
-    return (f"**{obj_line}**\n\nparts: {parts}\n\nhand: blue; links touching (evaluation): cyan; "
-            f"hand points within {CONTACT_DISTANCE * 1000:.0f} mm of the object: red")
+    return (
+        f"**{obj_line}**\n\nparts: {parts}\n\nhand: blue; links touching (evaluation): cyan; "
+        f"hand points within {CONTACT_DISTANCE * 1000:.0f} mm of the object: red"
+    )
 
 
 def _camera(server: Any, asset: Any, first: GraspView | None = None) -> None:
@@ -210,17 +242,22 @@ def write_html(path: Path, asset: Any, views: list[GraspView], title: str = "") 
 def _overlay(asset: Any, views: list[GraspView], title: str) -> str:
     """A fixed panel over the page: the object, the colours, and each grasp's time in the timeline with its text."""
     step = HTML_SECONDS_PER_GRASP
-    rows = "".join(f"<li><b>{k * step:.0f}-{(k + 1) * step:.0f} s</b> {_escape(v.caption())}</li>"
-                   for k, v in enumerate(views))
-    parts = ", ".join(f"<span style='color:rgb{part_color(k, VIEWER_PART_RGB)}'>&#9632;</span> "
-                      f"{_escape(asset.part_labels.get(p, p))}" for k, p in enumerate(asset.part_names))
-    return ("<div id='dexgys-grasps' style='position:fixed;top:8px;right:8px;max-width:380px;max-height:60vh;"
-            "overflow:auto;background:rgba(255,255,255,0.9);font:12px sans-serif;padding:6px 10px;"
-            "border-radius:6px;z-index:1000'>"
-            f"<b>{_escape(title or asset.obj_id)}</b><br>object {_escape(asset.obj_id)} ({_escape(asset.category)}); "
-            f"parts: {parts}<br>hand blue, links touching cyan, contact points red; "
-            f"the timeline below steps through the grasps:<ol start='0' style='padding-left:18px;margin:4px 0'>"
-            f"{rows}</ol></div>")
+    rows = "".join(
+        f"<li><b>{k * step:.0f}-{(k + 1) * step:.0f} s</b> {_escape(v.caption())}</li>" for k, v in enumerate(views)
+    )
+    parts = ", ".join(
+        f"<span style='color:rgb{part_color(k, VIEWER_PART_RGB)}'>&#9632;</span> {_escape(asset.part_labels.get(p, p))}"
+        for k, p in enumerate(asset.part_names)
+    )
+    return (
+        "<div id='dexgys-grasps' style='position:fixed;top:8px;right:8px;max-width:380px;max-height:60vh;"
+        "overflow:auto;background:rgba(255,255,255,0.9);font:12px sans-serif;padding:6px 10px;"
+        "border-radius:6px;z-index:1000'>"
+        f"<b>{_escape(title or asset.obj_id)}</b><br>object {_escape(asset.obj_id)} ({_escape(asset.category)}); "
+        f"parts: {parts}<br>hand blue, links touching cyan, contact points red; "
+        f"the timeline below steps through the grasps:<ol start='0' style='padding-left:18px;margin:4px 0'>"
+        f"{rows}</ol></div>"
+    )
 
 
 def _stop(server: Any) -> None:
@@ -233,8 +270,9 @@ def _escape(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
-def serve(asset: Any, views: list[GraspView], port: int, host: str = "127.0.0.1",
-          stop: threading.Event | None = None) -> Any:
+def serve(
+    asset: Any, views: list[GraspView], port: int, host: str = "127.0.0.1", stop: threading.Event | None = None
+) -> Any:
     """Run the live viewer (slider and buttons step through the grasps) until `stop` is set or Ctrl-C."""
     server = _start_server(port, host)
     _camera(server, asset, views[0] if views else None)
@@ -242,8 +280,9 @@ def serve(asset: Any, views: list[GraspView], port: int, host: str = "127.0.0.1"
     groups = [_grasp_nodes(server, v, k == 0) for k, v in enumerate(views)]
     server.gui.add_markdown(_legend(legend, f"{asset.obj_id} ({asset.category})"))
     panel = server.gui.add_markdown(views[0].markdown())
-    slider = server.gui.add_slider("grasp", min=0, max=max(1, len(views) - 1), step=1, initial_value=0,
-                                   disabled=len(views) < 2)
+    slider = server.gui.add_slider(
+        "grasp", min=0, max=max(1, len(views) - 1), step=1, initial_value=0, disabled=len(views) < 2
+    )
     prev_b = server.gui.add_button("previous")
     next_b = server.gui.add_button("next")
 

@@ -32,7 +32,7 @@ def _capsule_from_points(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
     axis = vt[0]
     along = c @ axis
     across = c - along[:, None] * axis
-    radius = float(np.mean(np.sort(np.linalg.norm(across, axis=1))[-max(1, len(pts) // 10):]))
+    radius = float(np.mean(np.sort(np.linalg.norm(across, axis=1))[-max(1, len(pts) // 10) :]))
     half = max(0.0, 0.5 * (along.max() - along.min()) - radius)
     mid = centre + axis * 0.5 * (along.max() + along.min())
     return mid, axis, radius, half
@@ -73,8 +73,13 @@ def replace_mesh_collisions(spec: mujoco.MjSpec) -> int:
 
 def _find_geom_id(model: mujoco.MjModel, body_name: str, geom: mujoco.MjsGeom) -> int:
     bid = model.body(body_name).id
-    cands = [g for g in range(model.ngeom) if model.geom_bodyid[g] == bid and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH
-             and not (model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0)]
+    cands = [
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == bid
+        and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH
+        and not (model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0)
+    ]
     if not cands:
         raise HandBuildError(f"could not locate collision mesh geom of body {body_name!r}")
     return cands[0]

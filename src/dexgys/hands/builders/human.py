@@ -86,12 +86,20 @@ def human_mjcf(hand_length: float = REFERENCE_LENGTH) -> str:
     ET.SubElement(wrist, "site", name="wrist", pos="0 0 0", size="0.004")
     # Palm flesh: the metacarpal block, from the carpus to just short of the knuckles.
     ET.SubElement(
-        wrist, "geom", name="palm", type="box",
-        pos=_fmt(np.array([-0.002, -0.003, 0.043]) * s), size=_fmt(np.array([0.040, 0.0125, 0.036]) * s),
+        wrist,
+        "geom",
+        name="palm",
+        type="box",
+        pos=_fmt(np.array([-0.002, -0.003, 0.043]) * s),
+        size=_fmt(np.array([0.040, 0.0125, 0.036]) * s),
     )
     ET.SubElement(
-        wrist, "geom", name="palm_heel", type="capsule",
-        fromto=_fmt(np.array([-0.030, -0.004, 0.012, 0.022, -0.004, 0.012]) * s), size=_fmt(0.012 * s),
+        wrist,
+        "geom",
+        name="palm_heel",
+        type="capsule",
+        fromto=_fmt(np.array([-0.030, -0.004, 0.012, 0.022, -0.004, 0.012]) * s),
+        size=_fmt(0.012 * s),
     )
 
     for finger in ("index", "middle", "ring", "little"):

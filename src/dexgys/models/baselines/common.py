@@ -65,8 +65,9 @@ class ConditionEncoders(nn.Module):
         self.object_encoder = PointNet2Encoder(encoder_preset(cfg.object_encoder))
         context = self.object_encoder.out_channels
         text_dim = cfg.text_dim or context
-        self.text_encoder = TextEncoder(cfg.text_backend, out_dim=text_dim, max_tokens=cfg.text_max_tokens,
-                                        model_dir=text_model_dir)
+        self.text_encoder = TextEncoder(
+            cfg.text_backend, out_dim=text_dim, max_tokens=cfg.text_max_tokens, model_dir=text_model_dir
+        )
         self.text_proj = nn.Identity() if text_dim == context else nn.Linear(text_dim, context)
         self.width = context
 
@@ -93,14 +94,27 @@ def mlp(sizes: Sequence[int], last_act: bool = False) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def grasp_terms(hand: HandModel, cfg: Any, x_pred: Tensor, x_target: Tensor, pred: Tensor, target: Tensor,
-                points: Tensor, obj_pen_weight: float | None = None) -> tuple[dict[str, Tensor], dict[str, float]]:
+def grasp_terms(
+    hand: HandModel,
+    cfg: Any,
+    x_pred: Tensor,
+    x_target: Tensor,
+    pred: Tensor,
+    target: Tensor,
+    points: Tensor,
+    obj_pen_weight: float | None = None,
+) -> tuple[dict[str, Tensor], dict[str, float]]:
     """Eq. (IRT)'s batch-averaged terms of predicted poses against targets, and their weights (0-weight terms
     are not computed). x_* are normalised poses [B, D], pred/target dex_grasp [B, 6+J], points [B, N, 3].
     `obj_pen_weight` overrides cfg.w_obj_pen (DGTR's phases)."""
     w_pen = cfg.w_obj_pen if obj_pen_weight is None else obj_pen_weight
-    weights = {"para": cfg.w_para, "chamfer": cfg.w_chamfer, "obj_pen": w_pen, "self_pen": cfg.w_self_pen,
-               "cmap": cfg.w_cmap}
+    weights = {
+        "para": cfg.w_para,
+        "chamfer": cfg.w_chamfer,
+        "obj_pen": w_pen,
+        "self_pen": cfg.w_self_pen,
+        "cmap": cfg.w_cmap,
+    }
     weights = {k: float(v) for k, v in weights.items() if v}
     n, seed = cfg.hand_points, cfg.hand_points_seed
     terms: dict[str, Tensor] = {}
@@ -148,8 +162,9 @@ class Checkpointable:
         return asdict(self.cfg)
 
     @classmethod
-    def from_config_dict(cls, d: dict[str, Any], hand: HandModel | None = None,
-                         text_model_dir: str | None = None) -> Any:
+    def from_config_dict(
+        cls, d: dict[str, Any], hand: HandModel | None = None, text_model_dir: str | None = None
+    ) -> Any:
         """Rebuild an (untrained) model from `config_dict()`; load the state_dict afterwards."""
         cfg = strict_from_dict(cls.config_cls, d)
         if hand is None:

@@ -73,15 +73,15 @@ class DGTRConfig(EncoderFields, GraspLossFields):
     w_translation: float = 10.0
     w_joints: float = 10.0
     w_rotation: float = 10.0
-    w_para: float = 0.0           # the release has no MSE term (its Huber terms above take its place)
+    w_para: float = 0.0  # the release has no MSE term (its Huber terms above take its place)
     w_cmap: float = 0.0
-    w_obj_pen: float = 50.0       # applied from `pen_after` on (dgtr_pen.yaml)
-    fill_targets: bool = True     # a set of K < Q targets is repeated to Q before matching, so every query trains
-    groups: int = 0               # training target sets (filled in by the training run); 0: dynamic only
-    static_after: int = 0         # training steps of dynamic matching before static matching (0: never static)
-    pen_after: int = 0            # training steps before object penetration joins the loss (0: from the start)
+    w_obj_pen: float = 50.0  # applied from `pen_after` on (dgtr_pen.yaml)
+    fill_targets: bool = True  # a set of K < Q targets is repeated to Q before matching, so every query trains
+    groups: int = 0  # training target sets (filled in by the training run); 0: dynamic only
+    static_after: int = 0  # training steps of dynamic matching before static matching (0: never static)
+    pen_after: int = 0  # training steps before object penetration joins the loss (0: from the start)
     static_fraction: float = 0.0  # > 0: static_after = this share of the run's steps (set by the training run)
-    pen_fraction: float = 0.0     # > 0: pen_after = this share of the run's steps
+    pen_fraction: float = 0.0  # > 0: pen_after = this share of the run's steps
 
 
 def hungarian(cost: Tensor) -> tuple[Tensor, Tensor]:
@@ -108,8 +108,18 @@ class DGTR(Checkpointable, nn.Module):
         self.codec = PoseCodec(hand, cfg.rotation, cfg.t_scale)
         self.cond = ConditionEncoders(cfg, text_model_dir)
         self.query = nn.Parameter(0.5 * torch.randn(cfg.queries, self.codec.dim))
-        self.decoder = PoseDecoder(self.codec.dim, self.cond.width, cfg.width, cfg.depth, cfg.heads, cfg.dim_head,
-                                   cfg.dropout, cfg.resblock_dropout, cfg.ff_mult, time=False)
+        self.decoder = PoseDecoder(
+            self.codec.dim,
+            self.cond.width,
+            cfg.width,
+            cfg.depth,
+            cfg.heads,
+            cfg.dim_head,
+            cfg.dropout,
+            cfg.resblock_dropout,
+            cfg.ff_mult,
+            time=False,
+        )
         self.register_buffer("assignment", torch.full((cfg.groups, cfg.queries), -1, dtype=torch.long))
         self.register_buffer("steps_done", torch.zeros((), dtype=torch.long))
 
@@ -160,8 +170,13 @@ class DGTR(Checkpointable, nn.Module):
         mask = batch["target_mask"].to(torch.bool)
         step = int(self.steps_done)
         groups = batch.get("group")
-        static = self.training and cfg.groups > 0 and cfg.static_after > 0 and step >= cfg.static_after \
+        static = (
+            self.training
+            and cfg.groups > 0
+            and cfg.static_after > 0
+            and step >= cfg.static_after
             and groups is not None
+        )
         assign = self.match(x, y, mask)
         if self.training and cfg.groups > 0 and groups is not None:
             g = groups.to(self.assignment.device).long()
@@ -175,12 +190,22 @@ class DGTR(Checkpointable, nn.Module):
         t_idx = assign[b_idx, q_idx]
         xm, ym = x[b_idx, q_idx], y[b_idx, t_idx]
         s = self.codec.slices()
-        terms = {name: F.huber_loss(xm[:, s[key]], ym[:, s[key]], reduction="none", delta=1.0).sum(-1).mean()
-                 for name, key in (("translation", "translation"), ("joints", "joints"), ("rotation", "rotation"))}
+        terms = {
+            name: F.huber_loss(xm[:, s[key]], ym[:, s[key]], reduction="none", delta=1.0).sum(-1).mean()
+            for name, key in (("translation", "translation"), ("joints", "joints"), ("rotation", "rotation"))
+        }
         weights = {"translation": cfg.w_translation, "joints": cfg.w_joints, "rotation": cfg.w_rotation}
         pen = cfg.w_obj_pen if (not self.training or step >= cfg.pen_after) else 0.0
-        extra, w = grasp_terms(self.hand, cfg, xm, ym, self.codec.decode(xm), batch["targets"][b_idx, t_idx],
-                               points[b_idx], obj_pen_weight=pen)
+        extra, w = grasp_terms(
+            self.hand,
+            cfg,
+            xm,
+            ym,
+            self.codec.decode(xm),
+            batch["targets"][b_idx, t_idx],
+            points[b_idx],
+            obj_pen_weight=pen,
+        )
         terms.update(extra)
         weights.update(w)
         terms["loss"] = total(terms, {k: v for k, v in weights.items() if v})
@@ -190,9 +215,18 @@ class DGTR(Checkpointable, nn.Module):
         return terms
 
     @torch.no_grad()
-    def sample(self, points: Tensor, sentences: Sequence[str], n: int = 1, sampler: str = "ddim",
-               steps: int | None = None, eta: float = 0.0, generator: torch.Generator | None = None,
-               clip_x0: bool | None = None, guidance_scale: float = 1.0) -> Tensor:
+    def sample(
+        self,
+        points: Tensor,
+        sentences: Sequence[str],
+        n: int = 1,
+        sampler: str = "ddim",
+        steps: int | None = None,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        clip_x0: bool | None = None,
+        guidance_scale: float = 1.0,
+    ) -> Tensor:
         """n of the Q predicted grasps per (cloud, sentence), picked by a seeded permutation: [B, n, 6+J].
 
         The diffusion arguments do not apply and are ignored. n > Q repeats queries (each once before any twice).

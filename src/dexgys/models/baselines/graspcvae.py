@@ -44,7 +44,7 @@ class GraspCVAEConfig(EncoderFields, GraspLossFields):
     latent: int = 64
     encoder_sizes: list[int] = field(default_factory=lambda: [512, 256])
     decoder_sizes: list[int] = field(default_factory=lambda: [1024, 256])
-    w_kl: float = 0.1   # the KL weight (GraspTTA's training code is not public: our choice, see docs/baselines.md)
+    w_kl: float = 0.1  # the KL weight (GraspTTA's training code is not public: our choice, see docs/baselines.md)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> GraspCVAEConfig:
@@ -102,9 +102,18 @@ class GraspCVAE(Checkpointable, nn.Module):
         return terms
 
     @torch.no_grad()
-    def sample(self, points: Tensor, sentences: Sequence[str], n: int = 1, sampler: str = "ddim",
-               steps: int | None = None, eta: float = 0.0, generator: torch.Generator | None = None,
-               clip_x0: bool | None = None, guidance_scale: float = 1.0) -> Tensor:
+    def sample(
+        self,
+        points: Tensor,
+        sentences: Sequence[str],
+        n: int = 1,
+        sampler: str = "ddim",
+        steps: int | None = None,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        clip_x0: bool | None = None,
+        guidance_scale: float = 1.0,
+    ) -> Tensor:
         """n grasps per (cloud, sentence): dex_grasp [B, n, 6+J], z ~ N(0, I) from `generator`.
 
         The diffusion arguments (sampler, steps, eta, clip_x0) do not apply and are ignored; guidance_scale

@@ -42,17 +42,17 @@ if TYPE_CHECKING:
 class TTAFields:
     """ContactNet's size and loss weight, and the test-time adaptation's schedule and objective weights."""
 
-    contact_points: int = 512      # hand surface points ContactNet sees
+    contact_points: int = 512  # hand surface points ContactNet sees
     contact_width: int = 128
-    w_contactnet: float = 1.0      # ContactNet's MSE in the joint training loss
-    w_base: float = 1.0            # the base's loss; 0 trains the ContactNet alone on a base loaded by `init`
-    contact_noise: float = 0.1     # std of the normalised-pose noise on ContactNet's training input hands
+    w_contactnet: float = 1.0  # ContactNet's MSE in the joint training loss
+    w_base: float = 1.0  # the base's loss; 0 trains the ContactNet alone on a base loaded by `init`
+    contact_noise: float = 0.1  # std of the normalised-pose noise on ContactNet's training input hands
     tta_steps: int = 100
-    tta_lr: float = 0.01           # Adam on the normalised pose
-    tta_consistency: float = 1.0   # w of sum over object points of (c_hand - c_net / max c_net)^2
-    tta_contact: float = 100.0     # w of the mean squared distance (m^2) of near object points to the hand
-    tta_pen: float = 7.0           # w of object penetration (m, summed over object points)
-    tta_near: float = 0.02         # m: object points this close to the hand are pulled onto it (release: 2 cm)
+    tta_lr: float = 0.01  # Adam on the normalised pose
+    tta_consistency: float = 1.0  # w of sum over object points of (c_hand - c_net / max c_net)^2
+    tta_contact: float = 100.0  # w of the mean squared distance (m^2) of near object points to the hand
+    tta_pen: float = 7.0  # w of object penetration (m, summed over object points)
+    tta_near: float = 0.02  # m: object points this close to the hand are pulled onto it (release: 2 cm)
 
 
 class ContactNet(nn.Module):
@@ -159,12 +159,15 @@ class TestTimeAdapted(Checkpointable, nn.Module):
         with torch.no_grad():
             net = self.contact_net(points, h.detach(), object_part)
             net = net / net.max(dim=1, keepdim=True).values.clamp_min(1e-6)
-        near = (d2 < cfg.tta_near ** 2).to(d2.dtype)
-        out = {"consistency": ((mine - net) ** 2).sum(-1),
-               "contact": (d2 * near).sum(-1) / near.sum(-1).clamp_min(1.0),
-               "pen": object_penetration(self.hand, pose, points)}
-        out["loss"] = cfg.tta_consistency * out["consistency"] + cfg.tta_contact * out["contact"] \
-            + cfg.tta_pen * out["pen"]
+        near = (d2 < cfg.tta_near**2).to(d2.dtype)
+        out = {
+            "consistency": ((mine - net) ** 2).sum(-1),
+            "contact": (d2 * near).sum(-1) / near.sum(-1).clamp_min(1.0),
+            "pen": object_penetration(self.hand, pose, points),
+        }
+        out["loss"] = (
+            cfg.tta_consistency * out["consistency"] + cfg.tta_contact * out["contact"] + cfg.tta_pen * out["pen"]
+        )
         return out
 
     def adapt(self, pose: Tensor, points: Tensor, steps: int | None = None) -> Tensor:
@@ -184,15 +187,34 @@ class TestTimeAdapted(Checkpointable, nn.Module):
         return self.codec.decode(x.detach())
 
     @torch.no_grad()
-    def sample(self, points: Tensor, sentences: Sequence[str], n: int = 1, sampler: str = "ddim",
-               steps: int | None = None, eta: float = 0.0, generator: torch.Generator | None = None,
-               clip_x0: bool | None = None, guidance_scale: float = 1.0, adapt: bool = True) -> Tensor:
+    def sample(
+        self,
+        points: Tensor,
+        sentences: Sequence[str],
+        n: int = 1,
+        sampler: str = "ddim",
+        steps: int | None = None,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        clip_x0: bool | None = None,
+        guidance_scale: float = 1.0,
+        adapt: bool = True,
+    ) -> Tensor:
         """The base's n grasps per (cloud, sentence), then adapted: dex_grasp [B, n, 6+J]."""
         was_training = self.training
         self.eval()
         try:
-            out = self.base.sample(points, sentences, n=n, sampler=sampler, steps=steps, eta=eta,
-                                   generator=generator, clip_x0=clip_x0, guidance_scale=guidance_scale)
+            out = self.base.sample(
+                points,
+                sentences,
+                n=n,
+                sampler=sampler,
+                steps=steps,
+                eta=eta,
+                generator=generator,
+                clip_x0=clip_x0,
+                guidance_scale=guidance_scale,
+            )
             if adapt:
                 flat = out.reshape(points.shape[0] * n, -1)
                 flat = self.adapt(flat, points.repeat_interleave(n, dim=0))

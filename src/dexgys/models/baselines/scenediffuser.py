@@ -56,10 +56,10 @@ class SceneDiffuserConfig(EncoderFields, GraspLossFields):
     steps: int = 100
     beta_start: float = 1e-4
     beta_end: float = 0.01
-    w_eps: float = 1.0            # the release's L2 on the noise
-    guidance: float = 1.0         # the optimizer's `scale` (0: plain DDPM)
-    guidance_clip: float = 0.1    # clip_grad_by_value
-    guidance_pen: float = 1.0     # weight of object penetration (m, summed over object points) in E
+    w_eps: float = 1.0  # the release's L2 on the noise
+    guidance: float = 1.0  # the optimizer's `scale` (0: plain DDPM)
+    guidance_clip: float = 0.1  # clip_grad_by_value
+    guidance_pen: float = 1.0  # weight of object penetration (m, summed over object points) in E
     guidance_self_pen: float = 1.0  # weight of self-penetration (m) in E
 
 
@@ -75,8 +75,19 @@ class SceneDiffuser(Checkpointable, nn.Module):
         self.codec = PoseCodec(hand, cfg.rotation, cfg.t_scale)
         self.diffusion = GaussianDiffusion(cfg.steps, cfg.beta_start, cfg.beta_end)
         self.cond = ConditionEncoders(cfg, text_model_dir)
-        self.decoder = PoseDecoder(self.codec.dim, self.cond.width, cfg.width, cfg.depth, cfg.heads, cfg.dim_head,
-                                   cfg.dropout, cfg.resblock_dropout, cfg.ff_mult, time=True, time_mult=cfg.time_mult)
+        self.decoder = PoseDecoder(
+            self.codec.dim,
+            self.cond.width,
+            cfg.width,
+            cfg.depth,
+            cfg.heads,
+            cfg.dim_head,
+            cfg.dropout,
+            cfg.resblock_dropout,
+            cfg.ff_mult,
+            time=True,
+            time_mult=cfg.time_mult,
+        )
 
     @property
     def text_encoder(self) -> nn.Module:
@@ -125,9 +136,18 @@ class SceneDiffuser(Checkpointable, nn.Module):
         return mean + self.cfg.guidance * variance * grad
 
     @torch.no_grad()
-    def sample(self, points: Tensor, sentences: Sequence[str], n: int = 1, sampler: str = "ddpm",
-               steps: int | None = None, eta: float = 0.0, generator: torch.Generator | None = None,
-               clip_x0: bool | None = None, guidance_scale: float = 1.0) -> Tensor:
+    def sample(
+        self,
+        points: Tensor,
+        sentences: Sequence[str],
+        n: int = 1,
+        sampler: str = "ddpm",
+        steps: int | None = None,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+        clip_x0: bool | None = None,
+        guidance_scale: float = 1.0,
+    ) -> Tensor:
         """n guided grasps per (cloud, sentence): dex_grasp [B, n, 6+J].
 
         "ddpm" is the release's sampler (all T steps); "ddim" runs `steps` (default 10) of the T with DDIM's
@@ -164,9 +184,9 @@ class SceneDiffuser(Checkpointable, nn.Module):
                 a_t, a_prev = float(ab[i]), float(ab[seq[k + 1]])
                 eps = d.predict_noise(x, t, x0)
                 sigma = eta * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev)) ** 0.5
-                mean = a_prev ** 0.5 * x0 + max(1.0 - a_prev - sigma ** 2, 0.0) ** 0.5 * eps
+                mean = a_prev**0.5 * x0 + max(1.0 - a_prev - sigma**2, 0.0) ** 0.5 * eps
                 if guided:
-                    var = torch.full_like(mean, sigma ** 2) if sigma > 0 else d.at_step(d.posterior_variance, t, x)
+                    var = torch.full_like(mean, sigma**2) if sigma > 0 else d.at_step(d.posterior_variance, t, x)
                     mean = self.guidance_step(mean, var, cloud)
                 x = mean + sigma * randn(x.shape, generator, x) if sigma > 0 else mean
         finally:

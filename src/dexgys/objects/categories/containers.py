@@ -21,8 +21,7 @@ from ..parts import (
 from .registry import register
 
 
-def _elliptic_path(x0: float, z0: float, reach: float, half_h: float, n: int = 11,
-                   span: float = 90.0) -> np.ndarray:
+def _elliptic_path(x0: float, z0: float, reach: float, half_h: float, n: int = 11, span: float = 90.0) -> np.ndarray:
     t = np.deg2rad(np.linspace(-span, span, n))
     return np.stack([x0 + reach * np.cos(t), np.zeros(n), z0 + half_h * np.sin(t)], axis=1)
 
@@ -52,13 +51,13 @@ def cup(p: dict[str, float]) -> Assembly:
     a.add("base", cylinder(fh + 0.001, rb * 0.97, rb * 0.99, 48))
     a.add("body", revolve([(0, fh), (rb, fh), (rt, h), (0, h)], 64))
     a.add("rim", mov(ring_segment(rt - w * 0.3, p["rim"], 360, 64, 10), z=h - p["rim"] * 0.5))
-    a.cut("body", revolve([(0, fh + p["bottom"]), (rb - w, fh + p["bottom"]), (rt - w, h + 0.02),
-                           (0, h + 0.02)], 64))
+    a.cut("body", revolve([(0, fh + p["bottom"]), (rb - w, fh + p["bottom"]), (rt - w, h + 0.02), (0, h + 0.02)], 64))
     return a
 
 
-def _bottle_profile(r: float, h_sh: float, h_top: float, rn: float, chamfer: float = 0.004,
-                    n: int = 10) -> list[tuple[float, float]]:
+def _bottle_profile(
+    r: float, h_sh: float, h_top: float, rn: float, chamfer: float = 0.004, n: int = 10
+) -> list[tuple[float, float]]:
     pts = [(0.0, 0.0), (r - chamfer, 0.0), (r, chamfer), (r, h_sh)]
     t = np.linspace(0, 1, n)[1:]
     # Shoulder as a quarter-cosine from the body radius down to the neck radius.
@@ -76,8 +75,19 @@ def bottle(p: dict[str, float]) -> Assembly:
     a = Assembly()
     a.add("body", revolve(_bottle_profile(r, h_sh, h_n, rn), 64))
     a.add("neck", cylinder(p["neck_length"] + 0.004, rn, rn, 40).translate((0, 0, h_n - 0.002)))
-    a.add("cap", revolve([(0, h - p["cap_height"]), (rn + 0.0025, h - p["cap_height"]),
-                          (rn + 0.0025, h - 0.0015), (rn + 0.001, h), (0, h)], 40))
+    a.add(
+        "cap",
+        revolve(
+            [
+                (0, h - p["cap_height"]),
+                (rn + 0.0025, h - p["cap_height"]),
+                (rn + 0.0025, h - 0.0015),
+                (rn + 0.001, h),
+                (0, h),
+            ],
+            40,
+        ),
+    )
     return a
 
 
@@ -94,8 +104,9 @@ def lotion_pump(p: dict[str, float]) -> Assembly:
     sh = p["stem_height"]
     a.add("pump_head", cylinder(sh + 0.002, 0.0045, 0.0045, 20).translate((0, 0, top - 0.001)))
     hr, hh = p["head_radius"], p["head_height"]
-    a.add("pump_head", revolve([(0, 0), (hr, 0), (hr, hh * 0.7), (hr * 0.7, hh), (0, hh)], 40)
-          .translate((0, 0, top + sh)))
+    a.add(
+        "pump_head", revolve([(0, 0), (hr, 0), (hr, hh * 0.7), (hr * 0.7, hh), (0, hh)], 40).translate((0, 0, top + sh))
+    )
     nl = p["nozzle_length"]
     noz = rot(cylinder(nl + hr * 0.5, 0.0038, 0.0032, 16), y=90).translate((hr * 0.5, 0, top + sh + hh * 0.45))
     a.add("nozzle", noz)
@@ -132,8 +143,7 @@ def wineglass(p: dict[str, float]) -> Assembly:
     t = np.linspace(0, 1, 16)
     z = t * bh
     t0 = 0.5
-    rr = np.where(t < t0, R * np.sqrt(np.clip(1 - (1 - t / t0) ** 2, 0, 1)),
-                  R * (1 - p["taper"] * (t - t0) / (1 - t0)))
+    rr = np.where(t < t0, R * np.sqrt(np.clip(1 - (1 - t / t0) ** 2, 0, 1)), R * (1 - p["taper"] * (t - t0) / (1 - t0)))
     rr[0] = sr * 1.5
     outer = [(0.0, 0.0)] + list(zip(rr, z)) + [(0.0, bh)]
     z0 = bt + sl
@@ -142,7 +152,9 @@ def wineglass(p: dict[str, float]) -> Assembly:
     a.add("stem", cylinder(sl + 0.004, sr, sr, 24).translate((0, 0, bt - 0.002)))
     a.add("bowl", revolve(outer, 64).translate((0, 0, z0)))
     inner_r = np.clip(rr - w, 0.0005, None)
-    inner = [(0.0, w * 2)] + [(ri, zi) for ri, zi in zip(inner_r[2:], z[2:])] + [(inner_r[-1], bh + 0.01), (0.0, bh + 0.01)]
+    inner = (
+        [(0.0, w * 2)] + [(ri, zi) for ri, zi in zip(inner_r[2:], z[2:])] + [(inner_r[-1], bh + 0.01), (0.0, bh + 0.01)]
+    )
     a.cut("bowl", revolve(inner, 64).translate((0, 0, z0)))
     return a
 
@@ -181,12 +193,13 @@ def teapot(p: dict[str, float]) -> Assembly:
     a = Assembly()
     a.add("body", revolve([(0.0, 0.0)] + list(zip(rr, zz)) + [(0.0, H)], 64))
     lh = p["lid_height"]
-    a.add("lid", revolve([(0, H - 0.004), (lr + 0.004, H - 0.004), (lr + 0.004, H),
-                          (lr * 0.6, H + lh * 0.8), (0, H + lh)], 48))
+    a.add(
+        "lid",
+        revolve([(0, H - 0.004), (lr + 0.004, H - 0.004), (lr + 0.004, H), (lr * 0.6, H + lh * 0.8), (0, H + lh)], 48),
+    )
     a.add("knob", sphere(p["knob_radius"], 16).translate((0, 0, H + lh + p["knob_radius"] * 0.6)))
     sl = p["spout_length"]
-    spout = [(R * 0.85, 0, H * 0.3), (R + sl * 0.35, 0, H * 0.45), (R + sl * 0.7, 0, H * 0.7),
-             (R + sl, 0, H * 0.9)]
+    spout = [(R * 0.85, 0, H * 0.3), (R + sl * 0.35, 0, H * 0.45), (R + sl * 0.7, 0, H * 0.7), (R + sl, 0, H * 0.9)]
     a.add("spout", capsule_chain(spout, [0.014, 0.011, 0.008, 0.006], 14))
     hr = p["handle_reach"]
     a.add("handle", capsule_chain(_elliptic_path(-R * 0.85, H * 0.55, -hr, H * 0.3, 13), p["handle_thickness"], 12))

@@ -64,7 +64,9 @@ def flashlight(p: dict[str, float]) -> Assembly:
     hr, hl = r * p["head_scale"], p["head_length"]
     a = Assembly()
     tail = 0.012
-    a.add("tail_cap", revolve([(0, 0), (r * 0.9, 0), (r * 1.02, 0.003), (r * 1.02, tail + 0.001), (0, tail + 0.001)], 40))
+    a.add(
+        "tail_cap", revolve([(0, 0), (r * 0.9, 0), (r * 1.02, 0.003), (r * 1.02, tail + 0.001), (0, tail + 0.001)], 40)
+    )
     a.add("body", cylinder(L - tail + 0.002, r, r, 40).translate((0, 0, tail)))
     z1 = L
     a.add("head", revolve([(0, z1 - 0.002), (r, z1 - 0.002), (hr, z1 + hl * 0.6), (hr, z1 + hl), (0, z1 + hl)], 48))

@@ -12,7 +12,9 @@ BUILDERS: dict[str, Builder] = {}
 
 def register(name: str) -> Callable[[Builder], Builder]:
     """Decorator: register a builder under a DexGYSNet category name."""
+
     def deco(fn: Builder) -> Builder:
         BUILDERS[name] = fn
         return fn
+
     return deco

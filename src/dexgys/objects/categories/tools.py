@@ -28,7 +28,7 @@ def knife(p: dict[str, float]) -> Assembly:
     """Kitchen knife lying in the xy-plane: blade towards +x, handle towards -x."""
     bl, bh, bt = p["blade_length"], p["blade_height"], p["blade_thickness"]
     t = np.linspace(0, 1, 12)
-    edge = np.stack([bl * t, -bh / 2 + bh * 0.85 * t ** 2.5], axis=1)       # belly curving up to the tip
+    edge = np.stack([bl * t, -bh / 2 + bh * 0.85 * t**2.5], axis=1)  # belly curving up to the tip
     spine = np.stack([bl * (1 - t) * 0.9, np.full_like(t, bh / 2)], axis=1)
     spine[0, 1] = bh / 2 - bh * 0.5 * p["tip_drop"]
     outline = np.concatenate([[[-0.01, -bh / 2]], edge, spine, [[-0.01, bh / 2]]])
@@ -47,8 +47,10 @@ def hammer(p: dict[str, float]) -> Assembly:
     a = Assembly()
     a.add("handle", cylinder(L, 1.0, 0.85, 24).scale((hrx, hry, 1.0)))
     gl = L * p["grip_fraction"]
-    a.add("grip", revolve([(0, 0), (1.1, 0), (1.2, 0.02 / gl if gl > 0 else 0), (1.15, 1.0), (0, 1.0)], 24)
-          .scale((hrx, hry, gl)))
+    a.add(
+        "grip",
+        revolve([(0, 0), (1.1, 0), (1.2, 0.02 / gl if gl > 0 else 0), (1.15, 1.0), (0, 1.0)], 24).scale((hrx, hry, gl)),
+    )
     top = L - hr
     face_len = hl * 0.45
     a.add("head", rot(cylinder(face_len, hr, hr * 1.05, 32), y=-90).translate((0, 0, top)))
@@ -67,15 +69,15 @@ def screwdriver(p: dict[str, float]) -> Assembly:
     hl, hr = p["handle_length"], p["handle_radius"]
     sl, sr = p["shaft_length"], p["shaft_radius"]
     tl = p["tip_length"]
-    prof = [(0, 0), (hr * 0.8, 0), (hr, hl * 0.08), (hr, hl * 0.75), (hr * 0.75, hl * 0.92),
-            (hr * 0.55, hl), (0, hl)]
+    prof = [(0, 0), (hr * 0.8, 0), (hr, hl * 0.08), (hr, hl * 0.75), (hr * 0.75, hl * 0.92), (hr * 0.55, hl), (0, hl)]
     a = Assembly()
     a.add("handle", revolve(prof, 40))
     n = 6
     for k in range(n):
         ang = 2 * np.pi * k / n
         flute = cylinder(hl * 0.6, hr * 0.22, hr * 0.22, 12).translate(
-            (hr * 1.08 * np.cos(ang), hr * 1.08 * np.sin(ang), hl * 0.12))
+            (hr * 1.08 * np.cos(ang), hr * 1.08 * np.sin(ang), hl * 0.12)
+        )
         a.cut("handle", flute)
     a.add("shaft", cylinder(sl + 0.004, sr, sr, 20).translate((0, 0, hl - 0.004)))
     z0 = hl + sl
@@ -116,8 +118,12 @@ def scissors(p: dict[str, float]) -> Assembly:
     a = Assembly()
     for s in (1.0, -1.0):
         blade = [(-0.008, -s * bw * 0.25), (0.0, s * bw * 0.2), (bl * 0.5, s * bw * 0.32), (bl, s * bw * 0.05)]
-        a.add("blade", extrude_cs(stroke2d(blade, [bw * 0.35, bw * 0.4, bw * 0.28, 0.001], 16), bt)
-              .translate((0, 0, s * bt * 0.45)))
+        a.add(
+            "blade",
+            extrude_cs(stroke2d(blade, [bw * 0.35, bw * 0.4, bw * 0.28, 0.001], 16), bt).translate(
+                (0, 0, s * bt * 0.45)
+            ),
+        )
         cx, cy = -sl - lr, -s * (lr * 0.9 + 0.004)
         shank = [(0.0, 0.0), (-sl * 0.6, cy * 0.5), (cx + lr * 0.8, cy * 0.8)]
         a.add("handle", capsule_chain([(x, y, s * bt * 0.45) for x, y in shank], lt, 12))

@@ -346,34 +346,7 @@ class DatasetBuilder:
                     continue  # nothing touches a part: there is nothing to say
                 h = human[i]
                 brief = brief_instruction(h["action_id"], obj.category)
-                seed = record_seed(self.cfg.seed, obj.obj_id, i, "guidance")
-                stated = None
-                if self.cfg.guidance == "grounded":
-                    facts = measure_facts(
-                        hand,
-                        poses[keep.index(i)],
-                        obj,
-                        by_part,
-                        h["action_id"],
-                        h.get("grasp_type"),
-                        seed=record_seed(self.cfg.seed, obj.obj_id, "facts") % 2**31,
-                    )
-                    g = grounded_guidance(GraspFacts(**facts), seed)
-                    text = g.text
-                    stated = {
-                        "mentions": [[p, list(f)] for p, f in g.mentions],
-                        **_jsonable(g.stated),
-                        "facts": {
-                            "approach": facts["approach"],
-                            "grasp_type": facts["grasp_type"],
-                            "tips_only": sorted(facts["tips_only"]),
-                            "avoid": list(facts["avoid"]),
-                        },
-                    }
-                elif llm is None:
-                    text = offline_guidance(brief, by_part, hand.finger_names, obj.part_labels, seed=seed).text
-                else:
-                    text = llm.guidance(brief, contact_description(info, obj.part_labels))
+                text, stated = self._sentence(hand, obj, poses[keep.index(i)], info, by_part, h, i, brief, llm)
                 rec = Record(obj.category, obj.obj_id, h["action_id"], text, robot[i])
                 s = split[obj.obj_id]
                 files[s].append(rec.to_dict())
@@ -389,6 +362,56 @@ class DatasetBuilder:
                 if stated is not None:
                     extras[s][record_key(rec)]["stated"] = stated  # what the sentence says (intent metrics)
                 counts["described"] += 1
+        return self._write_outputs(files, extras, counts, coupling)
+
+    def _sentence(
+        self,
+        hand: Any,
+        obj: Any,
+        pose: torch.Tensor,
+        info: Any,
+        by_part: Any,
+        human: dict,
+        index: int,
+        brief: str,
+        llm: Any,
+    ) -> tuple[str, dict[str, Any] | None]:
+        """One record's guidance sentence, and (grounded guidance) what it states for the intent metrics."""
+        seed = record_seed(self.cfg.seed, obj.obj_id, index, "guidance")
+        if self.cfg.guidance == "grounded":
+            facts = measure_facts(
+                hand,
+                pose,
+                obj,
+                by_part,
+                human["action_id"],
+                human.get("grasp_type"),
+                seed=record_seed(self.cfg.seed, obj.obj_id, "facts") % 2**31,
+            )
+            g = grounded_guidance(GraspFacts(**facts), seed)
+            stated = {
+                "mentions": [[p, list(f)] for p, f in g.mentions],
+                **_jsonable(g.stated),
+                "facts": {
+                    "approach": facts["approach"],
+                    "grasp_type": facts["grasp_type"],
+                    "tips_only": sorted(facts["tips_only"]),
+                    "avoid": list(facts["avoid"]),
+                },
+            }
+            return g.text, stated
+        if llm is None:
+            return offline_guidance(brief, by_part, hand.finger_names, obj.part_labels, seed=seed).text, None
+        return llm.guidance(brief, contact_description(info, obj.part_labels)), None
+
+    def _write_outputs(
+        self,
+        files: dict[str, list[dict]],
+        extras: dict[str, dict[str, dict]],
+        counts: dict[str, int],
+        coupling: list[float | None],
+    ) -> dict[str, Any]:
+        """Write train/test JSON, their extras and build_summary.json; returns the summary."""
         for s in ("train", "test"):
             atomic_write_json(self.cfg.out / f"{s}.json", files[s])
             atomic_write_json(self.cfg.out / EXTRAS_FILE.format(split=s), extras[s])

@@ -247,8 +247,18 @@ class _Writer:
         return words[0] if len(words) == 1 or self.coin(0.65) else self.pick(words[1:])
 
     def plan(self) -> None:
-        f, o = self.f, self.o
+        """Draw what the sentence will say (which parts, grasp type, tips, count, approach, avoid, task)."""
         scale = 0.0 if self.lean else 1.0
+        grasp, press, complete = self._plan_mentions(scale)
+        self._plan_grasp_type(grasp, press)
+        self._plan_tips(scale)
+        self._plan_count(complete, scale)
+        self._plan_other_fingers(complete)
+        self._plan_sentence_facts(scale)
+
+    def _plan_mentions(self, scale: float) -> tuple[str | None, str | None, bool]:
+        """The parts named and their order; returns the grasp type drawn, the pressed part, whether all are named."""
+        f, o = self.f, self.o
         parts = list(f.by_part)
         main = f.main_part
         grasp = None
@@ -265,8 +275,11 @@ class _Writer:
             named = [named[int(i)] for i in self.rng.permutation(len(named))]
         self.mentions = [_Mention(p, f.by_part[p], self._part_word(p)) for p in named]
         complete = len(named) == len(parts)
+        return grasp, press, complete
 
-        # Grasp type: a verb on the part it acts on, a grip noun there, or a sentence-level adverbial.
+    def _plan_grasp_type(self, grasp: str | None, press: str | None) -> None:
+        """The grasp type as a verb on the part it acts on, a grip noun there, or a sentence-level adverbial."""
+        main = self.f.main_part
         self.grasp, self.grasp_mode, self.grasp_target = grasp, None, None
         if grasp == "index_press":
             self.grasp_target = next(m for m in self.mentions if m.part == press)
@@ -286,7 +299,9 @@ class _Writer:
                 "press" if grasp == "index_press" else ("grasp" if self.grasp_mode == "verb" else "plain")
             )
 
-        # Fingertips: on some named groups whose every finger touches with its tip, or on the whole sentence.
+    def _plan_tips(self, scale: float) -> None:
+        """Fingertips: on some named groups whose every finger touches with its tip, or on the whole sentence."""
+        f, o = self.f, self.o
         self.tips_sentence = False
         eligible = [m for m in self.mentions if all(x in f.tips_only for x in m.fingers)]
         if eligible and self.coin(o.p_tips * scale):
@@ -297,7 +312,9 @@ class _Writer:
                 for m in chosen:
                     m.tips = True
 
-        # Finger count: only when every contact is named and the palm is free (a count of fingers proper).
+    def _plan_count(self, complete: bool, scale: float) -> None:
+        """Finger count: only when every contact is named and the palm is free (a count of fingers proper)."""
+        f, o = self.f, self.o
         self.count, self.count_mode = None, None
         if complete and "palm" not in f.touching and self.coin(o.p_count * scale):
             self.count = len(f.digits)
@@ -310,7 +327,8 @@ class _Writer:
             if self.count_mode == "only":
                 self.mentions[0].only = True
 
-        # "Your other fingers": the last group is exactly the fingers proper no other group names.
+    def _plan_other_fingers(self, complete: bool) -> None:
+        """The "your other fingers" phrase: the last group is exactly the fingers proper no other group names."""
         if complete and len(self.mentions) >= 2:
             last = self.mentions[-1]
             rest = tuple(x for m in self.mentions[:-1] for x in m.digits)
@@ -324,6 +342,9 @@ class _Writer:
             ):
                 last.other = True
 
+    def _plan_sentence_facts(self, scale: float) -> None:
+        """Approach direction, parts to keep away from, and a task phrase."""
+        f, o = self.f, self.o
         self.approach = f.approach if f.approach and self.coin(o.p_approach * scale) else None
         self.avoid = ()
         if f.avoid and self.coin(o.p_avoid * scale):

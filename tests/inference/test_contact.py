@@ -168,3 +168,45 @@ def test_select_lowest():
         select_lowest(e, 3, 1)
     with pytest.raises(ValueError, match="keep must be between 1"):
         select_lowest(e, 2, 0)
+
+
+def test_named_parts_reads_the_fingers_and_parts_a_sentence_names():
+    from dexgys.inference.contact import named_parts
+
+    obj = make_object("mug", 0)
+    fingers = ["thumb", "index", "middle", "ring", "little"]
+    texts = [
+        TEXT,
+        "Pick up the mug.",
+        "Put your thumb and index finger on the body and your ring finger on the handle.",
+    ]
+    got = named_parts(fingers, texts, obj)
+    handle, body = obj.part_names.index("handle"), obj.part_names.index("body")
+    assert got.shape == (3, 5) and got.dtype == torch.long
+    assert got[0].tolist() == [handle, handle, handle, -1, -1]
+    assert got[1].tolist() == [-1] * 5  # nothing named: every finger settles where it is
+    assert got[2].tolist() == [body, body, -1, handle, -1]
+
+
+def test_intent_rank_puts_grasps_that_miss_the_stated_approach_last():
+    from dexgys.hands import load_hand
+    from dexgys.inference.contact import INTENT_RANK, intent_rank, select_lowest, stated_approaches
+    from dexgys.metrics.intent import approach_of
+
+    hand = load_hand("shadow")
+    poses = hand.open_pose(24)
+    poses[:, 3:6] = torch.randn(24, 3, generator=torch.Generator().manual_seed(1)) * 1.5  # wrists all round
+    comes = approach_of(hand, poses)
+    assert "above" in comes and any(c != "above" for c in comes)
+    energy = torch.linspace(2.0, 1.0, 24)  # without the approach, the last grasps would be picked
+    key = intent_rank(energy, hand, poses, ["above"] * 24)
+    assert key.dtype == torch.float64
+    assert [bool(k >= INTENT_RANK) for k in key] == [c != "above" for c in comes]
+    hits = sum(c == "above" for c in comes)
+    picked = select_lowest(key, 1, hits)
+    assert all(comes[i] == "above" for i in picked.tolist())
+    assert torch.equal(intent_rank(energy, hand, poses, [None] * 24), energy.double())  # nothing stated
+    obj = make_object("mug", 0)
+    assert stated_approaches(["Grab the mug from above.", TEXT], obj) == ["above", None]
+    with pytest.raises(ValueError, match="one energy and approach per grasp"):
+        intent_rank(energy, hand, poses, ["above"])

@@ -375,6 +375,27 @@ def test_evaluate_model_counts_why_grasps_fail(trained, gen):
     assert "IDGC + QGC, dexgys-gravity6 failures:" in format_table(res)
 
 
+def test_evaluate_model_simulates_only_the_chosen_rows(trained, gen):
+    """sim_stages: the named rows get success and failures, the others every other score, the same values."""
+    from dexgys.inference.evaluate import EvalConfig, evaluate_model, format_table
+    from dexgys.inference.generator import InferenceError
+
+    data = trained[0] / "data"
+    kw = dict(n=2, max_queries=1, protocols=("dexgys-gravity6",), swap=False, features=False)
+    whole = evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(**kw))
+    some = evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(sim_stages=("idgc+qgc",), **kw))
+    assert "success_dexgys-gravity6" not in some["stages"]["idgc"] and set(some["failures"]) == {"idgc+qgc"}
+    assert some["stages"]["idgc+qgc"] == whole["stages"]["idgc+qgc"]
+    assert some["stages"]["idgc"]["cd_cm2"] == whole["stages"]["idgc"]["cd_cm2"]
+    assert "Success (dexgys-gravity6)" in format_table(some)  # the column stays: one row has it
+    with pytest.raises(InferenceError, match="only the rows"):
+        evaluate_model(
+            gen, data, "test", objects=data / "objects", cfg=EvalConfig(sim_stages=("idgc+qgc+settle",), **kw)
+        )
+    with pytest.raises(InferenceError, match="sim_stages must be among"):
+        evaluate_model(gen, data, "test", objects=data / "objects", cfg=EvalConfig(sim_stages=("qgc",), **kw))
+
+
 def test_evaluate_model_on_the_held_out_training_objects(trained, gen):
     """split "heldout": the training file's records of the objects the model was validated on, and only those."""
     from dexgys.data.dataset import DexGYSDataset

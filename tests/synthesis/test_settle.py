@@ -8,6 +8,7 @@ import torch
 import trimesh
 
 from dexgys.hands import load_hand
+from dexgys.metrics.intent import finger_part_distances
 from dexgys.objects.asset import ObjectAsset
 from dexgys.synthesis.geometry import RoundedBoxSDF
 from dexgys.synthesis.settle import (
@@ -441,3 +442,42 @@ def test_a_settler_pickles_without_its_object_cache():
     copy = pickle.loads(pickle.dumps(settler))
     assert len(settler._objects) == 1 and len(copy._objects) == 0
     assert torch.equal(copy.settle(pose, obj, seed=1), out)
+
+
+def test_a_named_finger_is_settled_onto_its_named_part():
+    """named_threshold > 0: the finger a sentence names on part "b" goes there, not to the part it is nearest."""
+    hand = load_hand("shadow")
+    near, pose = _cube_at_index(hand, 0.006)
+    c = near.mesh.bounds.mean(0)
+    # The second cube 1.5 cm beside the first, on the side away from the middle finger: only the index reaches it.
+    tips = {
+        f: hand.contact_anchors(pose)[0][[g == f for g in hand.anchor_fingers]].mean(0) for f in ("index", "middle")
+    }
+    n = np.asarray(hand.config.palm_normal, dtype=float) / np.linalg.norm(hand.config.palm_normal)
+    lateral = (tips["index"] - tips["middle"]).numpy().astype(float)
+    lateral -= (lateral @ n) * n
+    side = 0.035 * lateral / np.linalg.norm(lateral)
+    mesh = trimesh.util.concatenate([near.mesh, _box((0.02, 0.02, 0.02), centre=tuple(c + side))])
+    obj = ObjectAsset("two", "two", mesh, ["a", "b"], np.repeat([0, 1], len(near.mesh.faces)))
+    pts, _, ids = obj.sample_points(2048, 0)
+    args = (torch.as_tensor(pts, dtype=torch.float32), torch.as_tensor(ids, dtype=torch.long), 2)
+    plain = ContactSettler(hand, SettleConfig(iterations=60))
+    named_cfg = ContactSettler(hand, SettleConfig(iterations=60, named_threshold=0.06, named_weight=10.0))
+    index = plain.fingers.index("index")
+    named = torch.full((1, len(plain.fingers)), -1, dtype=torch.long)
+    named[0, index] = 1
+    _, part, active = plain.targets(pose, *args, named=named)  # threshold 0: the named part is ignored
+    assert int(part[0, index]) == 0 and bool(active[0, index])
+    _, part, active = named_cfg.targets(pose, *args, named=named)
+    assert int(part[0, index]) == 1 and bool(active[0, index])
+    assert torch.equal(plain.settle(pose, obj, named=named), plain.settle(pose, obj))
+
+    def to_b(p):
+        names, d = finger_part_distances(hand, p, pts, np.asarray(ids), 2)
+        return float(d[0, names.index("index"), 1])
+
+    # Measured: 2.1 cm at the start, 7.6 mm settled as before (the hand slides along a), 1.6 mm named.
+    named_gap, plain_gap = to_b(named_cfg.settle(pose, obj, named=named)), to_b(plain.settle(pose, obj))
+    assert named_gap < 0.003 and plain_gap > named_gap + 0.004
+    with pytest.raises(ValueError, match="named must be"):
+        named_cfg.targets(pose, *args, named=named[:, :2])

@@ -30,10 +30,10 @@ from dexgys.cli.options import (
     seed_option,
     sim_workers_option,
 )
-from dexgys.cli.settle_options import check_candidates, parse_settle_set, settle_options
+from dexgys.cli.settle_options import check_candidates, check_selection, parse_settle_set, settle_options
 from dexgys.data.dataset import split_path
 from dexgys.data.records import RecordError
-from dexgys.inference.evaluate import OBSERVATIONS, EvalConfig, format_table
+from dexgys.inference.evaluate import OBSERVATIONS, STAGE_NAMES, EvalConfig, format_table
 from dexgys.inference.evaluate import evaluate_model as run_eval
 from dexgys.inference.generator import Generator, check_memory
 from dexgys.inference.query_log import drop_torn_log, partial_path
@@ -180,6 +180,14 @@ def _progress_bars(enabled: bool) -> Iterator[Callable[[str, str], Any]]:
 @click.option("--grouping", type=click.Choice(["official", "paper"]), default="official", show_default=True)
 @max_queries_option
 @no_sim_option
+@click.option(
+    "--sim-stage",
+    "sim_stages",
+    type=click.Choice(list(STAGE_NAMES)),
+    multiple=True,
+    help="Simulate only this row (repeat it for several); the others keep every score but success "
+    "[default: every row].",
+)
 @sim_workers_option
 @seed_option
 @click.option(
@@ -241,12 +249,14 @@ def evaluate_model(
     grouping: str,
     max_queries: int | None,
     no_sim: bool,
+    sim_stages: tuple[str, ...],
     workers: int,
     seed: int,
     out: Path | None,
     settle: bool,
     settle_set: tuple[str, ...],
     candidates: int | None,
+    selection: str,
     relax: bool,
     relax_rounds: int | None,
     guidance_scale: float | None,
@@ -262,6 +272,9 @@ def evaluate_model(
     _check_usage(
         n, sampler, steps, eta, settle, settle_set, candidates, relax, relax_rounds, observation, no_swap, swap_queries
     )
+    check_selection(selection, candidates)
+    if sim_stages and no_sim:
+        raise click.UsageError("--sim-stage chooses the rows to simulate, which --no-sim skips: give one of them")
     overrides = parse_settle_set(settle_set)
     check_ray(ray_address)
     check_memory(candidates if candidates is not None else n, "grasps per query")
@@ -279,12 +292,14 @@ def evaluate_model(
         max_queries=max_queries,
         workers=workers,
         simulate=not no_sim,
+        sim_stages=tuple(sim_stages) or None,
         refine_step=refine_step,
         settle=settle or bool(overrides) or relax or candidates is not None,
         settle_overrides=overrides or None,
         relax=relax,
         relax_rounds=relax_rounds,
         candidates=candidates,
+        selection=selection,
         guidance_scale=guidance_scale,
         swap=not no_swap,
         swap_queries=swap_queries,

@@ -34,7 +34,7 @@ from dexgys.cli.options import (
     sampler_options,
     seed_option,
 )
-from dexgys.cli.settle_options import check_candidates, settle_options
+from dexgys.cli.settle_options import check_candidates, check_selection, settle_options
 from dexgys.data.records import ACTIONS, write_records
 from dexgys.hands import load_hand
 from dexgys.inference.generator import Generator, check_memory
@@ -357,6 +357,7 @@ def generate(
     refine_step: float | None,
     settle: bool,
     candidates: int | None,
+    selection: str,
     relax: bool,
     guidance_scale: float | None,
     no_couple: bool,
@@ -382,6 +383,7 @@ def generate(
         couple=not no_couple,
     )
     # ---- everything that can be checked without loading anything --------------------------------------------
+    check_selection(selection, candidates)
     _check_source(model, run_dir, obj, points_file, settle, relax, candidates)
     if points_file is not None:
         return _generate_from_points(
@@ -429,7 +431,9 @@ def generate(
 
     # ---- the grasps (and their picture) ---------------------------------------------------------------------
     click.echo(_stages(drawn, len(texts) * n, sampler, not no_refine, settle, relax), err=True)
-    res = gen.generate(asset, list(texts), n=n, settle=settle, relax=relax, candidates=candidates, **sampling)
+    res = gen.generate(
+        asset, list(texts), n=n, settle=settle, relax=relax, candidates=candidates, selection=selection, **sampling
+    )
     if category is not None:
         asset.category = category
     recs = res.to_records(cate_id=asset.category, obj_id=asset.obj_id, action_id=action_id)

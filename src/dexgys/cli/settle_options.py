@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from dexgys.config import ConfigError, parse_assignments
+from dexgys.inference.contact import DEFAULT_SELECTION, SELECTIONS
 
 # One declaration for every command, so their help cannot drift apart.
 settle_set_option: Callable[[Any], Any] = click.option(
@@ -34,6 +35,14 @@ def settle_options(
         if relax is not None:
             f = click.option("--relax", is_flag=True, help=relax)(f)
         if candidates is not None:
+            f = click.option(
+                "--selection",
+                type=click.Choice(SELECTIONS),
+                default=DEFAULT_SELECTION,
+                show_default=True,
+                help="How --candidates are ranked: by settling energy, or (intent) those that miss the approach "
+                "the sentence states (e.g. 'from above') after the others.",
+            )(f)
             f = click.option("--candidates", type=click.IntRange(min=1), default=None, help=candidates)(f)
         if settle_set:
             f = settle_set_option(f)
@@ -48,6 +57,12 @@ def check_candidates(candidates: int | None, n: int) -> None:
         raise click.UsageError(
             f"--candidates {candidates} must be at least -n ({n}): the -n kept are chosen among them"
         )
+
+
+def check_selection(selection: str, candidates: int | None) -> None:
+    """--selection ranks --candidates: a usage error when it is changed without them."""
+    if selection != DEFAULT_SELECTION and candidates is None:
+        raise click.UsageError(f"--selection {selection} ranks the grasps of --candidates: give --candidates too")
 
 
 def parse_settle_set(items: tuple[str, ...]) -> dict[str, str]:

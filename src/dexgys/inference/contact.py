@@ -10,7 +10,7 @@ such stage; its effect on intent (CD) and success is measured in docs/grasping.m
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,6 +19,8 @@ import torch
 from torch import Tensor
 
 from dexgys.config import with_overrides
+from dexgys.language import parse_guidance
+from dexgys.metrics.intent import approach_of
 from dexgys.synthesis.settle import ContactSettler, SettleConfig, settle_preset
 
 # Presets (their files say why each value): dexgys/synthesis/settle_presets/generated*.toml.
@@ -49,13 +51,26 @@ class GraspSettler:
         self._settler = ContactSettler(hand, self.config)
         self.hand = hand
 
+    @property
+    def fingers(self) -> list[str]:
+        """The fingers settling puts onto parts, in the order of `named`'s columns."""
+        return list(self._settler.fingers)
+
     def __call__(
-        self, poses: Tensor, asset: Any, seed: int = 0, batch_size: int = 64, return_energy: bool = False
+        self,
+        poses: Tensor,
+        asset: Any,
+        seed: int = 0,
+        batch_size: int = 64,
+        return_energy: bool = False,
+        named: Tensor | None = None,
     ) -> Any:
         """Settled poses [M, 6 + J] (the hand's dtype and device) for grasps `poses` [M, 6 + J] of `asset`.
 
         With `return_energy`, (poses, energy [M]): what settling left of its objective at each settled pose
-        (`ContactSettler.settle`), the score `select_lowest` ranks candidates by.
+        (`ContactSettler.settle`), the score `select_lowest` ranks candidates by. `named` [M, F]: per grasp
+        the part index its sentence names for each of `fingers` (-1: none; `named_parts`), which settling
+        puts that finger onto when the config's `named_threshold` > 0.
         """
         if poses.ndim != 2 or poses.shape[1] != 6 + self.hand.dof:
             raise ValueError(f"poses must be [M, {6 + self.hand.dof}], got {tuple(poses.shape)}")
@@ -66,13 +81,52 @@ class GraspSettler:
             return (poses.clone(), poses.new_zeros(0)) if return_energy else poses.clone()
         # Settling optimises the pose: gradients are needed even when the caller generates under no_grad.
         with torch.enable_grad():
+            chunks = named.split(batch_size) if named is not None else [None] * len(poses.split(batch_size))
             parts = [
-                self._settler.settle(chunk, asset, seed=seed, return_energy=return_energy)
-                for chunk in poses.split(batch_size)
+                self._settler.settle(chunk, asset, seed=seed, return_energy=return_energy, named=want)
+                for chunk, want in zip(poses.split(batch_size), chunks)
             ]
         if not return_energy:
             return torch.cat(parts)
         return torch.cat([p for p, _ in parts]), torch.cat([e for _, e in parts])
+
+
+def named_parts(fingers: Sequence[str], sentences: Sequence[str], asset: Any) -> Tensor:
+    """Per sentence [S, F]: the index into `asset.part_names` of the part it names for each finger (-1: none).
+
+    The sentence is read by `dexgys.language.parse_guidance` (the words a user wrote; nothing from a dataset);
+    a finger named on two parts keeps the first.
+    """
+    out = torch.full((len(sentences), len(fingers)), -1, dtype=torch.long)
+    for i, text in enumerate(sentences):
+        parsed = parse_guidance(text, asset.part_names, getattr(asset, "category", None))
+        for part, named in parsed.mentions:
+            if part not in asset.part_names:
+                continue
+            for finger in named:
+                if finger in fingers and out[i, list(fingers).index(finger)] < 0:
+                    out[i, list(fingers).index(finger)] = asset.part_names.index(part)
+    return out
+
+
+SELECTIONS = ("energy", "intent")  # how candidates are ranked (`Generator.generate(selection=)`)
+DEFAULT_SELECTION = "energy"
+INTENT_RANK = 1e6  # added to the energy of a grasp that misses its sentence's approach: it ranks after every other
+
+
+def stated_approaches(sentences: Sequence[str], asset: Any) -> list[str | None]:
+    """Per sentence, the approach it states ("above", "below", "side"; None: none), as `parse_guidance` reads it."""
+    return [parse_guidance(t, asset.part_names, getattr(asset, "category", None)).approach for t in sentences]
+
+
+def intent_rank(energy: Tensor, hand: Any, poses: Tensor, approaches: Sequence[str | None]) -> Tensor:
+    """Selection keys [M] (float64): the settling energy, plus INTENT_RANK where the grasp does not come from the
+    approach its sentence states (`approaches`, one per grasp; None: any approach is right)."""
+    if len(approaches) != len(poses) or len(energy) != len(poses):
+        raise ValueError(f"one energy and approach per grasp: {len(energy)}, {len(approaches)}, {len(poses)}")
+    comes = approach_of(hand, poses)
+    miss = torch.tensor([a is not None and c != a for a, c in zip(approaches, comes)], dtype=torch.float64)
+    return energy.double().cpu() + INTENT_RANK * miss
 
 
 def select_lowest(energy: Tensor, groups: int, keep: int) -> Tensor:

@@ -24,7 +24,14 @@ import torch
 from torch import Tensor
 
 from dexgys.data.dataset import DexGYSDataset
-from dexgys.inference.contact import select_lowest, settle_config
+from dexgys.inference.contact import (
+    DEFAULT_SELECTION,
+    SELECTIONS,
+    intent_rank,
+    select_lowest,
+    settle_config,
+    stated_approaches,
+)
 from dexgys.inference.generator import InferenceError, check_candidates
 from dexgys.inference.intent_eval import intent_scores, query_intent, swap_test
 from dexgys.inference.query_log import QueryLog, QueryLogError
@@ -67,12 +74,15 @@ class EvalConfig:
     object_points: int = 2048  # object samples for contact maps
     workers: int = 1  # simulation processes
     simulate: bool = True
+    sim_stages: tuple[str, ...] | None = None  # simulate only these rows (None: every row); simulation dominates
+    # the run's time, so a comparison can simulate the rows it reports and still score every row's geometry
     refine_step: float | None = None  # QGC residual scale (Generator.generate's; None: the model's)
     settle: bool = False  # also score the refined grasps after contact settling
     settle_overrides: dict[str, Any] | None = None  # changes to GENERATED_SETTLE (dexgys.inference.contact)
     relax: bool = False  # also score the settled grasps after simulated relaxation (dexgys.sim.relax)
     relax_rounds: int | None = None  # relaxations after the first closing (None: dexgys.sim.relax.DEFAULT_ROUNDS)
     candidates: int | None = None  # grasps drawn per query for the selection row (None: no selection)
+    selection: str = DEFAULT_SELECTION  # how the selection row ranks candidates (Generator.generate's `selection`)
     guidance_scale: float | None = None  # classifier-free guidance (None: the model's default)
     swap: bool = True  # the swap test: the query's sentence against another of the same object
     swap_queries: int | None = None  # swap pairs at most (None: every query that has a partner)
@@ -119,7 +129,7 @@ def _nearest_target(pred: Tensor, targets: Tensor, fn: Callable[[Tensor, Tensor]
 
 
 # Settings that only change how the run is carried out, not what a query's row holds.
-_RESUMABLE = ("workers", "simulate", "protocols", "swap", "swap_queries", "features")
+_RESUMABLE = ("workers", "simulate", "sim_stages", "protocols", "swap", "swap_queries", "features")
 _ROW_FORMAT = 2  # query-log rows: 2 adds the intent scores (named contacts, approach)
 
 
@@ -140,7 +150,10 @@ def _selection_stages(hand: Any, obj: Any, res: Any, cfg: EvalConfig) -> tuple[T
     """Per active stage the grasps of one query drawn with candidates: the first n, then the selected n."""
     n = cfg.n
     assert res.unsettled is not None and res.settle_energy is not None
-    picked = res.poses[select_lowest(res.settle_energy, 1, n)]
+    key = res.settle_energy
+    if cfg.selection == "intent":
+        key = intent_rank(key, hand, res.poses, stated_approaches([res.guidance[0]], obj) * len(res.poses))
+    picked = res.poses[select_lowest(key, 1, n)]
     out: tuple[Tensor, ...] = (res.coarse[:n], res.unsettled[:n], res.poses[:n], picked)
     if cfg.relax:
         rounds = DEFAULT_ROUNDS if cfg.relax_rounds is None else cfg.relax_rounds
@@ -179,6 +192,9 @@ def evaluate_model(
     cfg, settle_cfg = _checked_config(cfg or EvalConfig())
     ds, all_qs, qs = _split_queries(gen, root, split, objects, cfg)
     active, refine = _active_stages(gen, cfg)
+    absent = [s for s in cfg.sim_stages or () if s not in active]
+    if absent:
+        raise InferenceError(f"sim_stages {absent!r}: this run scores only the rows {list(active)!r}")
     threads = torch.get_num_threads()  # of the generation: poses are bit-reproducible for one count only
     log = None
     if checkpoint is not None:
@@ -236,6 +252,14 @@ def _checked_config(cfg: EvalConfig) -> tuple[EvalConfig, Any]:
     if cfg.relax and not cfg.settle:
         raise InferenceError("relax scores the settled grasps: it needs settle on")
     check_candidates(cfg.candidates, cfg.n, cfg.settle)
+    if cfg.selection not in SELECTIONS:
+        raise InferenceError(f"selection must be one of {list(SELECTIONS)}, got {cfg.selection!r}")
+    if cfg.sim_stages is not None:
+        unknown = [s for s in cfg.sim_stages if s not in STAGE_NAMES]
+        if unknown or not cfg.sim_stages:
+            raise InferenceError(f"sim_stages must be among {list(STAGE_NAMES)}, got {list(cfg.sim_stages)!r}")
+        if not cfg.simulate:
+            raise InferenceError("sim_stages chooses the rows to simulate, but simulate is off")
     if cfg.relax and cfg.relax_rounds is None:
         cfg = replace(cfg, relax_rounds=DEFAULT_ROUNDS)  # the scores record the rounds that were run
     settle_cfg = None
@@ -437,7 +461,8 @@ def _stage_scores(
     """(every stage's row of scores, the fractions of failing grasps by stage, protocol and reason)."""
     stages: dict[str, dict[str, float | None]] = {}
     protocols = list(dict.fromkeys(cfg.protocols))
-    sim_total, sim_done = sum(len(t) for t in rows.tasks.values()) * len(protocols), 0
+    simulated = [s for s in active if cfg.sim_stages is None or s in cfg.sim_stages]
+    sim_total, sim_done = sum(len(rows.tasks[s]) for s in simulated) * len(protocols), 0
 
     def sim_step(k: int) -> None:
         nonlocal sim_done
@@ -451,7 +476,7 @@ def _stage_scores(
         if features is not None:
             row.update(features.distances(rows.tasks[stage], assets))
         row.update({f"div_{m}": float(np.mean(v)) for m, v in rows.div[stage].items()})
-        if cfg.simulate:
+        if cfg.simulate and (cfg.sim_stages is None or stage in cfg.sim_stages):
             for protocol in protocols:
                 sims = evaluate_tasks(
                     hand.name,
@@ -619,7 +644,7 @@ def format_table(result: dict[str, Any]) -> str:
         ("named_all", "All named (%)", "{:.1%}"),
         ("approach_ok", "Approach (%)", "{:.1%}"),
     ]
-    cols = [c for c in cols if c[0] in result["stages"]["idgc"]]
+    cols = [c for c in cols if any(c[0] in row for row in result["stages"].values())]
     lines = ["| model | " + " | ".join(c[1] for c in cols) + " |", "| --- |" + " --- |" * len(cols)]
     present = [s for s in STAGE_NAMES if s in result["stages"]]
     names = stage_names(result)
@@ -658,7 +683,8 @@ def format_table(result: dict[str, Any]) -> str:
     swap = result.get("swap")
     if swap and swap.get("pairs"):
         lines.append(
-            f"swap test ({swap['pairs']} pairs, IDGC + QGC): own sentence nearer its targets "
+            f"swap test ({swap['pairs']} pairs, {names['idgc+qgc' if 'idgc+qgc' in result['stages'] else 'idgc']}): "
+            "own sentence nearer its targets "
             f"{swap['own_nearer_cd']:.1%} by CD, {swap['own_nearer_con']:.1%} by Con.; the two sentences' "
             f"grasps {swap['set_translation_cm']:.2f} cm / {swap['set_rotation_deg']:.1f} deg apart"
         )

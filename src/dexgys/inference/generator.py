@@ -28,7 +28,15 @@ from torch import Tensor, nn
 from dexgys.data.records import validate_record
 from dexgys.errors import DexgysError
 from dexgys.hands import load_hand
-from dexgys.inference.contact import GraspSettler
+from dexgys.inference.contact import (
+    DEFAULT_SELECTION,
+    SELECTIONS,
+    GraspSettler,
+    intent_rank,
+    named_parts,
+    select_lowest,
+    stated_approaches,
+)
 from dexgys.models.checkpoint import (
     DEFAULT_SAMPLER,
     MODEL_FILE,
@@ -188,16 +196,19 @@ def _settle(
     candidates: int | None,
     sentences: int,
     n: int,
+    named: Tensor | None = None,
+    approaches: Sequence[str | None] | None = None,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """(coarse, settled poses, poses before settling, settling energy); with candidates, the n lowest-energy
-    grasps of every sentence, lowest first."""
+    grasps of every sentence, lowest first. `named` [M, F]: each grasp's named finger parts (`named_parts`);
+    `approaches` (one per grasp): rank the grasps that miss their sentence's stated approach last
+    (`intent_rank`; None: by energy alone)."""
     unsettled = poses.float().cpu()
-    poses, energy = settler(poses, asset, seed=seed, batch_size=batch_size, return_energy=True)
+    poses, energy = settler(poses, asset, seed=seed, batch_size=batch_size, return_energy=True, named=named)
     energy = energy.float().cpu()
     if candidates is not None:
-        from dexgys.inference.contact import select_lowest  # local: imports MuJoCo and trimesh (seconds)
-
-        keep = select_lowest(energy, sentences, n)
+        key = energy if approaches is None else intent_rank(energy, settler.hand, poses, approaches)
+        keep = select_lowest(key, sentences, n)
         on = keep.to(poses.device)
         coarse, poses, unsettled, energy = coarse[on], poses[on], unsettled[keep], energy[keep]
     return coarse, poses, unsettled, energy
@@ -460,6 +471,7 @@ class Generator:
         candidates: int | None = None,
         guidance_scale: float | None = None,
         couple: bool = True,
+        selection: str = DEFAULT_SELECTION,
     ) -> GraspResult:
         """n grasps per sentence (sentence-major order); every random step seeded by `seed`.
 
@@ -473,6 +485,8 @@ class Generator:
         `DEFAULT_ROUNDS` None stands for; a mesh too).
         `candidates` (with `settle`): sample and settle this many grasps per sentence and keep the `n` with
         the lowest settling energy, lowest first (`dexgys.inference.contact.select_lowest`); None keeps all `n`.
+        `selection` "intent" ranks the candidates that do not come from the approach the sentence states
+        ("from above", read by `dexgys.language.parse_guidance`) after the others; "energy": by energy alone.
         `guidance_scale` (classifier-free guidance, >= 0): 1 samples the conditional model as trained, larger
         values push the grasps further toward what the sentence asks (x0 = x0(null) + s (x0(text) - x0(null)));
         None: the model's default (1 for a model trained without condition dropout).
@@ -486,6 +500,8 @@ class Generator:
         steps, eta = self._sampler_settings(sampler, steps, eta)
         _check_scale(object, scale)
         check_candidates(candidates, n, settle)
+        if selection not in SELECTIONS:
+            raise InferenceError(f"selection must be one of {list(SELECTIONS)}, got {selection!r}")
         drawn = n if candidates is None else candidates
         check_memory(len(sentences) * drawn)
         asset, pts, offset = self.object_points(object, seed, n_points, scale)
@@ -509,8 +525,14 @@ class Generator:
         coarse, poses, coupling_error = self._fit_hand(coarse, poses, offset, couple)
         unsettled, energy = None, None
         if settler is not None:
+            # The parts the sentence names for each finger, which settling puts those fingers onto (when the
+            # settling config's named_threshold is on).
+            named = named_parts(settler.fingers, sentences, asset).repeat_interleave(drawn, 0)
+            approaches = None
+            if selection == "intent":
+                approaches = [a for a in stated_approaches(sentences, asset) for _ in range(drawn)]
             coarse, poses, unsettled, energy = _settle(
-                settler, coarse, poses, asset, int(seed), batch_size, candidates, len(sentences), n
+                settler, coarse, poses, asset, int(seed), batch_size, candidates, len(sentences), n, named, approaches
             )
         unrelaxed, relaxed = None, None
         if relax:
@@ -519,6 +541,7 @@ class Generator:
             "seed": seed,
             "sampler": sampler,
             "candidates": candidates,
+            "selection": selection if candidates is not None else None,
             "steps": self.diffusion_steps if sampler == "ddpm" else steps,  # that ran
             "eta": float(eta) if sampler == "ddim" else None,
             "refine_step": float(refine_step) if refine else None,

@@ -97,9 +97,14 @@ class SettleConfig:
     # stop_window steps is done and leaves the batch, which runs on smaller (0: every grasp runs every step).
     stop_tol: float = 0.0
     stop_window: int = 10
+    # Since issue 35 (the sentence decides the grasp). A finger the sentence names on a part (`settle(named=)`)
+    # is settled onto that part when its nearest anchor is within this of it, wherever the finger touches now
+    # (0: off; the named contacts are ignored, as before).
+    named_threshold: float = 0.0
+    named_weight: float = 1.0  # the part term of a finger on its named part, in units of lambda_part
 
     # Fields added after datasets were built with this config, and the default that keeps them out of `key()`.
-    NEUTRAL = {"lr_final": 1.0, "stop_tol": 0.0, "stop_window": 10}
+    NEUTRAL = {"lr_final": 1.0, "stop_tol": 0.0, "stop_window": 10, "named_threshold": 0.0, "named_weight": 1.0}
 
     def key(self) -> dict[str, Any]:
         """The settings as a dict for hashing: `asdict`, less the NEUTRAL fields that are at their default."""
@@ -564,8 +569,15 @@ class ContactSettler:
         d = (core.index_select(1, pairs[0]) - core.index_select(1, pairs[1])).norm(dim=-1)
         return torch.relu(self.cfg.self_clearance + r[pairs[0]] + r[pairs[1]] - d).sum(1)
 
-    def targets(self, pose: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int) -> tuple[Tensor, Tensor, Tensor]:
-        """Per finger: the anchor to settle [B, F], its part [B, F] and whether the finger has one [B, F]."""
+    def targets(
+        self, pose: Tensor, part_pts: Tensor, part_ids: Tensor, n_parts: int, named: Tensor | None = None
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Per finger: the anchor to settle [B, F], its part [B, F] and whether the finger has one [B, F].
+
+        `named` [B, F] (part index, -1: none): the part the sentence names for each finger; with
+        `named_threshold` > 0 such a finger is settled onto that part (its anchor nearest to it) when within
+        the threshold, instead of onto the part it is nearest to.
+        """
         with torch.no_grad():
             anchors = self.hand.contact_anchors(pose)
             d = self._anchor_part_distance(anchors, part_pts, part_ids, n_parts)  # [B, A, P]
@@ -579,7 +591,26 @@ class ContactSettler:
             if "thumb" in self.fingers:
                 ti = self.fingers.index("thumb")
                 active[:, ti] |= best[:, ti] <= self.cfg.thumb_threshold
+            if named is not None and self.cfg.named_threshold > 0:
+                anchor, fpart, active = self._named_targets(d, named, anchor, fpart, active)
         return anchor, fpart, active
+
+    def _named_targets(
+        self, d: Tensor, named: Tensor, anchor: Tensor, fpart: Tensor, active: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """`targets` with each named finger [B, F] on its named part, given anchor-part distances d [B, A, P]."""
+        named = named.to(device=d.device, dtype=torch.long)
+        if named.shape != anchor.shape:
+            raise SettleError(f"named must be [grasps, fingers] = {tuple(anchor.shape)}, got {tuple(named.shape)}")
+        want = named >= 0
+        part = named.clamp(min=0)  # [B, F]
+        b, a, _ = d.shape
+        # Each anchor's distance to each finger's named part [B, F, A]; anchors of other fingers never count.
+        dn = torch.gather(d.transpose(1, 2), 1, part[:, :, None].expand(-1, -1, a))
+        dn = torch.where(self._finger_anchor[None], dn, torch.full_like(dn, torch.finfo(d.dtype).max))
+        near, nearest = dn.min(-1)  # [B, F]
+        use = want & (near <= self.cfg.named_threshold)
+        return torch.where(use, nearest, anchor), torch.where(use, part, fpart), active | use
 
     def squeeze_weights(self, pose: Tensor, anchor: Tensor, normals: Tensor, active: Tensor) -> Tensor:
         """Relative normal force of each settled finger under a fixed-depth squeeze [B, F] (mean 1 over active)."""
@@ -598,20 +629,33 @@ class ContactSettler:
 
     @overload
     def settle(
-        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: Literal[False] = False
+        self,
+        pose: Tensor,
+        obj: ObjectAsset,
+        seed: int = 0,
+        return_energy: Literal[False] = False,
+        named: Tensor | None = None,
     ) -> Tensor: ...
 
     @overload
     def settle(
-        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, *, return_energy: Literal[True]
+        self,
+        pose: Tensor,
+        obj: ObjectAsset,
+        seed: int = 0,
+        *,
+        return_energy: Literal[True],
+        named: Tensor | None = None,
     ) -> tuple[Tensor, Tensor]: ...
 
     # A flag known only at run time: the caller branches on it (typeshed's convention for such returns).
     @overload
-    def settle(self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False) -> Any: ...
+    def settle(
+        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False, named: Tensor | None = None
+    ) -> Any: ...
 
     def settle(
-        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False
+        self, pose: Tensor, obj: ObjectAsset, seed: int = 0, return_energy: bool = False, named: Tensor | None = None
     ) -> Tensor | tuple[Tensor, Tensor]:
         """Settled poses [B, 6 + J] for grasps `pose` [B, 6 + J] of `obj` (an ObjectAsset).
 
@@ -619,13 +663,15 @@ class ContactSettler:
         starting pose (penetration, contact, part, balance, joint-limit and self terms with their weights),
         evaluated once more at the settled pose. What settling could not remove is left in it, and a grasp
         with more left fails the simulated tests more often (docs/grasping.md), so it ranks candidates.
+        `named` [B, F]: the part index the sentence names for each finger of `self.fingers` (-1: none), used
+        when `named_threshold` > 0 (`targets`).
         """
         cfg = self.cfg
         if pose.shape[0] == 0:
             empty = pose.clone()
             return (empty, pose.new_zeros(0)) if return_energy else empty
         geo = self._object(obj, seed)
-        run = self._start(pose, geo)
+        run = self._start(pose, geo, named)
         # What each grasp of the input ended at; grasps that stop early fill theirs in as they leave the batch.
         done_pose, done_energy = run.pose0.clone(), run.pose0.new_zeros(len(run.pose0))
         self.steps = torch.full((len(run.pose0),), cfg.iterations, dtype=torch.long)
@@ -676,13 +722,13 @@ class ContactSettler:
             return done_pose, done_energy
         return done_pose
 
-    def _start(self, pose: Tensor, geo: ObjectGeometry) -> _SettleRun:
+    def _start(self, pose: Tensor, geo: ObjectGeometry, named: Tensor | None = None) -> _SettleRun:
         """The state of a `settle` call on grasps `pose` [B, 6 + J]: targets, the optimiser, the caches."""
         cfg, hand = self.cfg, self.hand
         pose0 = pose.detach().to(hand.device, hand.dtype)
         if cfg.couple:
             pose0 = hand.couple(pose0)  # the settled grasp starts (and is pulled back) on the couplings
-        anchor, fpart, active = self.targets(pose0, geo.part_pts, geo.part_ids, geo.n_parts)
+        anchor, fpart, active = self.targets(pose0, geo.part_pts, geo.part_ids, geo.n_parts, named)
         # Each grasp's settled anchors as points of their links [B, F]: one frame gather per step, not all anchors.
         a_link, a_off = (x[anchor] for x in hand.anchor_layout)
         t = pose0[:, :3].clone().requires_grad_()
@@ -693,11 +739,17 @@ class ContactSettler:
             [{"params": [t], "lr": cfg.lr_t}, {"params": [r], "lr": cfg.lr_r}, {"params": [q], "lr": cfg.lr_q}]
         )
         target_mask = geo.part_masks[fpart]  # [B, F, N]
+        w = active.to(hand.dtype)
+        part_w = w
+        if named is not None and cfg.named_threshold > 0 and cfg.named_weight != 1.0:
+            on_named = active & (fpart == named.to(fpart.device))
+            part_w = w * torch.where(on_named, cfg.named_weight, 1.0).to(hand.dtype)
         return _SettleRun(
             rows=torch.arange(len(pose0), device=hand.device),
             pose0=pose0,
             anchor=anchor,
-            w=active.to(hand.dtype),
+            w=w,
+            part_w=part_w,
             a_link=a_link,
             a_off=a_off,
             target_mask=target_mask,
@@ -823,7 +875,7 @@ class ContactSettler:
             nearest = torch.where(run.target_mask, dp, run.off_part).argmin(-1)  # [b, F]
         # Distance to the nearest sample of the part, with a graph only through that sample.
         dpart = (a - part_pts[nearest]).norm(dim=-1)
-        l_part = (w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
+        l_part = (run.part_w * torch.relu(dpart - cfg.part_slack) ** 2).sum(1) / 1e-4
         if cfg.fc_weights == "squeeze":
             if it % cfg.refresh_every == 0:
                 run.wf = self.squeeze_weights(x, run.anchor, n_a, w)
@@ -867,6 +919,7 @@ class _SettleRun:
     pose0: Tensor  # [b, 6 + J] the starting poses, which the regulariser pulls back to
     anchor: Tensor  # [b, F] each finger's settled anchor
     w: Tensor  # [b, F] 1 where the finger settles (has a part within reach), else 0
+    part_w: Tensor  # [b, F] the part term's weights: w, times named_weight on a named part
     a_link: Tensor  # [b, F] those anchors' links
     a_off: Tensor  # [b, F, 3] and offsets
     target_mask: Tensor  # [b, F, N] the samples on each finger's target part
@@ -894,6 +947,7 @@ class _SettleRun:
             "pose0",
             "anchor",
             "w",
+            "part_w",
             "a_link",
             "a_off",
             "target_mask",

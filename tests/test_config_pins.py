@@ -47,7 +47,8 @@ def test_settling_presets_are_the_configs_they_were() -> None:
     # The Python expressions these presets replaced.
     before = replace(SettleConfig(), contact_threshold=0.05, thumb_threshold=0.08, lambda_self=3000.0, iterations=300)
     assert BEFORE_ISSUE_31 == before
-    assert GENERATED_SETTLE == replace(before, iterations=150, lr_t=1.6e-3, lr_r=6e-3, lr_q=3e-2, lr_final=0.3)
+    fast = replace(before, iterations=150, lr_t=1.6e-3, lr_r=6e-3, lr_q=3e-2, lr_final=0.3)  # issue 31
+    assert GENERATED_SETTLE == replace(fast, named_threshold=0.07, named_weight=10.0)  # issue 35
     assert BUILD_SETTLE == replace(SettleConfig(), lambda_self=3000.0) == settle_preset("build")
     assert type(BUILD_SETTLE.lambda_self) is float and type(GENERATED_SETTLE.iterations) is int
     assert set(settle_preset_names()) == {"build", "generated", "generated_before_issue_31"}

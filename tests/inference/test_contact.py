@@ -144,7 +144,8 @@ def test_generated_settling_is_the_old_objective_with_faster_steps():
         for f in fields(GENERATED_SETTLE)
         if getattr(GENERATED_SETTLE, f.name) != getattr(BEFORE_ISSUE_31, f.name)
     }
-    assert changed and changed <= speed
+    named = {"named_threshold", "named_weight"}  # issue 35: named contacts, inert for a grasp without a sentence
+    assert changed and changed <= speed | named and GENERATED_SETTLE.named_threshold > 0
     assert GENERATED_SETTLE.lr_final < 1.0
     from dexgys.inference.contact import FAST_SETTLE_OVERRIDES
 

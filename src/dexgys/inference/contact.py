@@ -110,7 +110,10 @@ def named_parts(fingers: Sequence[str], sentences: Sequence[str], asset: Any) ->
 
 
 SELECTIONS = ("energy", "intent")  # how candidates are ranked (`Generator.generate(selection=)`)
-DEFAULT_SELECTION = "energy"
+# Chosen on 20 held-out training-object queries x 16 (docs/grasping.md, "Named settling and intent selection"):
+# where the sentence states an approach, 60.4 -> 78.1 % of the kept grasps come from it, for dgb-fc 35.0 -> 33.8 %
+# and dexgys-gravity6 68.1 -> 65.0 % (with named settling in both).
+DEFAULT_SELECTION = "intent"
 INTENT_RANK = 1e6  # added to the energy of a grasp that misses its sentence's approach: it ranks after every other
 
 

@@ -56,13 +56,13 @@ def test_a_pose_on_the_coupling_has_no_error() -> None:
     assert float(fixed[0, 6 + a] + fixed[0, 6 + b]) == pytest.approx(1.0)
 
 
-def test_dexgysnet_style_poses_mostly_break_the_coupling() -> None:
-    """The shipped build's training poses, made with all 22 joints free, break the MJCF's coupling (87-94 %)."""
+def test_the_shipped_build_keeps_the_coupling() -> None:
+    """The shipped build's training poses lie on the MJCF's coupling (builds since 2026-12-21 settle onto it; the
+    build before, made with all 22 joints free as DexGYSNet's poses are, broke it in 87-94 % of the poses)."""
     hand = load_hand("shadow")
     recs = json.loads((REPO / "datasets/shadow-default/train.json").read_text())
     q = torch.tensor([r["dex_grasp"] for r in recs], dtype=torch.float64)[:, 6:]
-    broken = (hand.couplings.violation(q) > 1e-9).double().mean(0)
-    assert broken.min() > 0.8 and broken.max() < 0.97
+    assert float(hand.couplings.violation(q).max()) < 1e-8  # JSON's rounding of the angles, no more
 
 
 def test_bad_coupling_tables_name_the_field() -> None:

@@ -364,7 +364,7 @@ CASES: list[Case] = [
     C("gen-seed-huge", _gen("--seed", "99999999999999999999999"), 2, "--seed", "range"),
     C("gen-candidates-no-settle", _gen("--candidates", "16"), 2, "--candidates", "--settle"),
     C("gen-candidates-few", _gen("-n", "8", "--settle", "--candidates", "4"), 2, "--candidates", "at least"),
-    C("gen-selection-alone", _gen("--settle", "--selection", "intent"), 2, "--selection", "--candidates"),
+    C("gen-selection-alone", _gen("--settle", "--selection", "energy"), 2, "--selection", "--candidates"),
     C("gen-action-id", _gen("--action-id", "0009"), 2, "--action-id"),
     C("gen-category-blank", _gen("--category", "  "), 2, "--category"),
     C("gen-device-potato", _gen("--device", "potato"), 2, "--device", "not a device"),
@@ -638,7 +638,7 @@ CASES: list[Case] = [
     C("em-settle-set", "evaluate-model --data {toy} --no-sim --settle-set junk", 2, "key=value"),
     C("em-sim-stage-no-sim", "evaluate-model --data {toy} --no-sim --sim-stage idgc", 2, "--no-sim"),
     C("em-sim-stage-bad", "evaluate-model --data {toy} --sim-stage qgc", 2, "--sim-stage"),
-    C("em-selection-alone", "evaluate-model --data {toy} --no-sim --selection intent", 2, "--candidates"),
+    C("em-selection-alone", "evaluate-model --data {toy} --no-sim --selection energy", 2, "--candidates"),
     C("em-protocol-old", "evaluate-model --data {toy} --protocol fc", 2, "--protocol"),
     C("em-data-absent", "evaluate-model --data {out}/nodata --no-sim", 2, "--data", "does not exist"),
     # --- data ---------------------------------------------------------------------------------------------------

@@ -82,8 +82,15 @@ class GraspSettler:
         # Settling optimises the pose: gradients are needed even when the caller generates under no_grad.
         with torch.enable_grad():
             chunks = named.split(batch_size) if named is not None else [None] * len(poses.split(batch_size))
+            # `named` only when given: a settler of the code before issue 35 (benchmarks compare with it) lacks it.
             parts = [
-                self._settler.settle(chunk, asset, seed=seed, return_energy=return_energy, named=want)
+                self._settler.settle(
+                    chunk,
+                    asset,
+                    seed=seed,
+                    return_energy=return_energy,
+                    **({"named": want} if want is not None else {}),
+                )
                 for chunk, want in zip(poses.split(batch_size), chunks)
             ]
         if not return_energy:

@@ -218,6 +218,17 @@ def baseline_source(spec: str) -> str:
     return str(path)
 
 
+class _IgnoreNamed:
+    """The ContactSettler of an earlier settle.py, called as today's: `named` (issue 35) did not exist then."""
+
+    def __init__(self, settler: Any) -> None:
+        self._settler = settler
+        self.fingers = settler.fingers
+
+    def settle(self, pose: Any, obj: Any, seed: int = 0, return_energy: bool = False, named: Any = None) -> Any:
+        return self._settler.settle(pose, obj, seed=seed, return_energy=return_energy)
+
+
 def baseline_generator(gen: Any, path: str) -> Any:
     """A copy of `gen` (the same networks) whose settling is the ContactSettler of the settle.py at `path`."""
     import copy
@@ -234,7 +245,7 @@ def baseline_generator(gen: Any, path: str) -> Any:
         spec.loader.exec_module(module)
         config = module.SettleConfig(**BEFORE_GENERATED)
         settler = GraspSettler(gen.hand)
-        settler._settler, settler.config = module.ContactSettler(gen.hand, config), config
+        settler._settler, settler.config = _IgnoreNamed(module.ContactSettler(gen.hand, config)), config
     except (OSError, AttributeError, TypeError, ImportError) as exc:
         fail(f"--baseline {path}: {exc} (pass a dexgys/synthesis/settle.py from an earlier commit)")
     other = copy.copy(gen)

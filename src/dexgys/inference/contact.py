@@ -10,6 +10,7 @@ such stage; its effect on intent (CD) and success is measured in docs/grasping.m
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -19,7 +20,7 @@ import torch
 from torch import Tensor
 
 from dexgys.config import with_overrides
-from dexgys.language import parse_guidance
+from dexgys.language import ParsedGuidance, parse_guidance
 from dexgys.metrics.intent import approach_of
 from dexgys.synthesis.settle import ContactSettler, SettleConfig, settle_preset
 
@@ -82,15 +83,8 @@ class GraspSettler:
         # Settling optimises the pose: gradients are needed even when the caller generates under no_grad.
         with torch.enable_grad():
             chunks = named.split(batch_size) if named is not None else [None] * len(poses.split(batch_size))
-            # `named` only when given: a settler of the code before issue 35 (benchmarks compare with it) lacks it.
             parts = [
-                self._settler.settle(
-                    chunk,
-                    asset,
-                    seed=seed,
-                    return_energy=return_energy,
-                    **({"named": want} if want is not None else {}),
-                )
+                self._settler.settle(chunk, asset, seed=seed, return_energy=return_energy, named=want)
                 for chunk, want in zip(poses.split(batch_size), chunks)
             ]
         if not return_energy:
@@ -106,8 +100,7 @@ def named_parts(fingers: Sequence[str], sentences: Sequence[str], asset: Any) ->
     """
     out = torch.full((len(sentences), len(fingers)), -1, dtype=torch.long)
     for i, text in enumerate(sentences):
-        parsed = parse_guidance(text, asset.part_names, getattr(asset, "category", None))
-        for part, named in parsed.mentions:
+        for part, named in _read(text, asset).mentions:
             if part not in asset.part_names:
                 continue
             for finger in named:
@@ -126,7 +119,18 @@ INTENT_RANK = 1e6  # added to the energy of a grasp that misses its sentence's a
 
 def stated_approaches(sentences: Sequence[str], asset: Any) -> list[str | None]:
     """Per sentence, the approach it states ("above", "below", "side"; None: none), as `parse_guidance` reads it."""
-    return [parse_guidance(t, asset.part_names, getattr(asset, "category", None)).approach for t in sentences]
+    return [_read(t, asset).approach for t in sentences]
+
+
+@functools.lru_cache(maxsize=1024)
+def _parse(text: str, part_names: tuple[str, ...], category: str | None) -> ParsedGuidance:
+    return parse_guidance(text, part_names, category)
+
+
+def _read(text: str, asset: Any) -> ParsedGuidance:
+    """`parse_guidance` of `text` for `asset`'s parts, read once per (sentence, parts, category): settling and
+    selection both read each sentence of a call, and an evaluation reads a query's sentence again."""
+    return _parse(text, tuple(asset.part_names), getattr(asset, "category", None))
 
 
 def intent_rank(energy: Tensor, hand: Any, poses: Tensor, approaches: Sequence[str | None]) -> Tensor:

@@ -525,12 +525,9 @@ class Generator:
         coarse, poses, coupling_error = self._fit_hand(coarse, poses, offset, couple)
         unsettled, energy = None, None
         if settler is not None:
-            # The parts the sentence names for each finger, which settling puts those fingers onto when the
-            # settling config's named_threshold is on (a config without the field, e.g. a benchmark's copy of
-            # the code before issue 35, has it off).
-            named = None
-            if getattr(settler.config, "named_threshold", 0.0) > 0:
-                named = named_parts(settler.fingers, sentences, asset).repeat_interleave(drawn, 0)
+            # The parts the sentence names for each finger, which settling puts those fingers onto (when the
+            # settling config's named_threshold is on).
+            named = named_parts(settler.fingers, sentences, asset).repeat_interleave(drawn, 0)
             approaches = None
             if selection == "intent":
                 approaches = [a for a in stated_approaches(sentences, asset) for _ in range(drawn)]
